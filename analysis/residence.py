@@ -1,0 +1,638 @@
+"""Residence time of blood in a chamber, from a tracked-particle store.
+
+Contract
+--------
+* Input is a :class:`hemosph.store.Store` (or its path).  What is read: the particles table (``id``,
+  ``origin``, ``m``), the events (``entered`` / ``exited`` / ``deleted`` with ``id``, ``t``), the first
+  frame (which particles are fluid at t = 0), the samples (``age``, positions) for maps, and
+  ``fluid.rho0``, ``numerics.dx``, ``numerics.h_factor``, ``numerics.kernel`` from the scene.  This module
+  never imports the solver.  SI units; float64; in 2-D masses are per unit depth (kg/m), so "volumes" are
+  areas per unit depth, m^2 (= m^3 per m of depth).
+* A *stay* is one uninterrupted period of a particle inside the fluid region: ``[t_in, t_out)``, entered at
+  ``t_in`` (0 for a particle that is fluid at t = 0), left at ``t_out`` (NaN while still inside at the end of
+  the store, ``t_end``).  A particle inside at time t is one with a stay ``t_in <= t < t_out``.  A particle
+  that leaves and comes back (reverse flow) has several stays.  :func:`stays` builds them from the events.
+* Residence time (:func:`residence_times`): from a particle's first entry to its last exit; particles still
+  inside at ``t_end`` are *right-censored* at ``t_end - t_in``.  For particles present at t = 0 the entry
+  time is unknown and taken as 0, so their residence time is a lower bound (left-truncated); the default
+  cohort is therefore the inflow (particles that entered during the run).
+* :func:`kaplan_meier` estimates the survival function S(t) = P(residence time > t) with right censoring
+  (Kaplan & Meier 1958), optionally mass-weighted.
+* Cycles ``k = 0, 1, ...`` are ``[t0 + k T, t0 + (k+1) T]``; an event at time t belongs to cycle k when
+  ``a < t <= b`` (``a``, ``b`` its start and end), the state "inside at a" uses ``t_in <= a < t_out``.  Only
+  cycles with ``b <= t_end`` (up to round-off) are analysed.
+* :func:`washout` gives the mass fraction of the blood present at a cycle's start that has not left after
+  n cycles, beside the well-mixed bound ``(1 - EF)^n``; :func:`four_components` splits every cycle into
+  direct flow, retained inflow, delayed ejection and residual volume (Eriksson et al. 2010).
+* :func:`residence_map` interpolates the particles' ages onto a grid with :func:`analysis.fields.to_grid`
+  (NaN outside the fluid).
+* Figure functions save a PNG (style of :mod:`analysis.plots`, SI units on every axis) and return its path.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+
+from hemosph.store import Store, open_store
+
+from . import fields, plots
+
+__all__ = [
+    "as_store",
+    "scene_dict",
+    "store_rho0",
+    "store_t_end",
+    "store_outline",
+    "stays",
+    "residence_times",
+    "KaplanMeier",
+    "kaplan_meier",
+    "Washout",
+    "washout",
+    "four_components",
+    "age_snapshot",
+    "residence_map",
+    "km_figure",
+    "washout_figure",
+    "residence_map_figure",
+]
+
+_ROUND = 1e-9  # relative tolerance on cycle boundaries against t_end
+
+
+# ------------------------------------------------------------------------------------------ store helpers
+def as_store(store) -> Store:
+    """A :class:`Store` from a Store or a run-directory path."""
+    return store if isinstance(store, Store) else open_store(store)
+
+
+def scene_dict(store) -> dict:
+    """The store's resolved scene (``scene.toml``) as a dict; empty when there is none."""
+    text = as_store(store).scene_text
+    return tomllib.loads(text) if text else {}
+
+
+def store_rho0(store, rho0: float | None = None) -> float:
+    """Reference density [kg/m^3]: ``rho0`` if given, else the scene's ``fluid.rho0``."""
+    if rho0 is not None:
+        return float(rho0)
+    val = scene_dict(store).get("fluid", {}).get("rho0")
+    if val is None:
+        raise ValueError("the store's scene has no fluid.rho0; pass rho0=")
+    return float(val)
+
+
+def store_t_end(store) -> float:
+    """Last time the store covers [s]: the largest ``t`` of its globals, frames, samples and events."""
+    st = as_store(store)
+    ends = [float(f[1]) for f in st.manifest.get("frames", [])[-1:]]
+    for table in ("globals", "samples", "events"):
+        for path in st.part_paths(table):
+            hi = _max_statistic(path, "t")
+            if hi is None:  # no statistics: read the column
+                col = pq.read_table(path, columns=["t"])["t"].to_numpy() if "t" in pq.read_schema(path).names \
+                    else np.zeros(0)
+                hi = float(np.nanmax(col)) if col.size else None
+            if hi is not None:
+                ends.append(hi)
+    if not ends:
+        raise ValueError(f"store {st.path} holds no times (no globals, frames, samples or events)")
+    return max(ends)
+
+
+def _max_statistic(path, column: str) -> float | None:
+    """Largest value of ``column`` in a Parquet file from its row-group statistics (None if any is missing)."""
+    md = pq.read_metadata(path)
+    names = md.schema.names
+    if column not in names:
+        return None
+    j = names.index(column)
+    best = None
+    for g in range(md.num_row_groups):
+        rg = md.row_group(g)
+        if rg.num_rows == 0:
+            continue
+        stt = rg.column(j).statistics
+        if stt is None or not stt.has_min_max:
+            return None
+        best = float(stt.max) if best is None else max(best, float(stt.max))
+    return best
+
+
+def store_outline(store) -> np.ndarray | None:
+    """The fluid region's outline ((M, 2) array [m]) from the scene, or None where it cannot be told.
+
+    ``geometry.outline``, else ``geometry.builder``'s ``build_outline()["outline"]``, else the box
+    ``[0, L] x [0, H]`` of a cavity or channel.
+    """
+    sc = scene_dict(store)
+    geo = sc.get("geometry", {})
+    kind = sc.get("scene", {}).get("type", "")
+    if geo.get("outline"):
+        return np.asarray(geo["outline"], dtype=np.float64)
+    if geo.get("builder"):
+        try:
+            mod = importlib.import_module(f"geometries.{geo['builder']}")
+            return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
+        except Exception:
+            return None
+    if kind in ("cavity", "channel") and "length" in geo:
+        L = float(geo["length"])
+        H = L if kind == "cavity" else float(geo.get("height", 0.0)) or L
+        return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
+    return None
+
+
+def _first_frame(st: Store) -> tuple[pd.DataFrame, float] | None:
+    """(id, kind, m of the first frame, its t), or None without frames."""
+    frames = st.frames()
+    if frames.empty:
+        return None
+    return st.frame(int(frames["step"].iloc[0]), columns=["id", "kind", "m"]), float(frames["t"].iloc[0])
+
+
+def _particle_table(st: Store) -> pd.DataFrame:
+    """id, origin, m of every particle: the particles table, else the frames (origin: initial if in the
+    first frame, else 'unknown')."""
+    parts = st.particles()
+    if not parts.empty and {"id", "m"} <= set(parts.columns):
+        out = parts.drop_duplicates("id", keep="last")
+        origin = out["origin"].astype(str) if "origin" in out.columns else pd.Series("unknown", index=out.index)
+        return pd.DataFrame({"id": out["id"].to_numpy(np.int64), "origin": origin.to_numpy(object),
+                             "m": out["m"].to_numpy(np.float64)})
+    if not st.part_paths("frames"):
+        raise ValueError(f"store {st.path} has neither a particles table nor frames: no particle masses")
+    fr = st.dataset("frames").to_table(columns=["id", "step", "m"]).to_pandas()
+    fr = fr.sort_values(["id", "step"], kind="stable").drop_duplicates("id", keep="first")
+    step0 = int(st.frames()["step"].iloc[0])
+    return pd.DataFrame({"id": fr["id"].to_numpy(np.int64),
+                         "origin": np.where(fr["step"].to_numpy() == step0, "initial", "unknown").astype(object),
+                         "m": fr["m"].to_numpy(np.float64)})
+
+
+# ------------------------------------------------------------------------------------------------- stays
+def stays(store) -> pd.DataFrame:
+    """Every stay of every particle in the fluid region, one row each.
+
+    Columns: ``id``, ``m`` [kg/m], ``origin`` (particles table), ``initial`` (True for a stay that starts
+    with the particle fluid at t = 0), ``t_in`` [s], ``t_out`` [s] (NaN: still inside at the end),
+    ``opening_in`` / ``opening_out`` (event ``opening``; -1 for an initial stay or an open one).
+
+    Rules: a particle is fluid at t = 0 when the first frame (if it is at t = 0) says ``kind == 'fluid'``;
+    without such a frame, when its origin is ``initial`` and its first entered/exited event is an exit or
+    it has none.  ``entered`` opens a stay, ``exited`` closes it (``deleted`` of a fluid particle too);
+    repeated events of one kind are merged and zero-length stays dropped.  Sorted by (id, t_in).
+    """
+    st = as_store(store)
+    parts = _particle_table(st)
+    ev = st.events()
+    if not ev.empty and {"id", "t", "event"} <= set(ev.columns):
+        ev = ev[ev["event"].astype(str).isin(["entered", "exited", "deleted"])]
+        opening = ev["opening"].to_numpy(np.int64) if "opening" in ev.columns else np.full(len(ev), -1)
+        ev = pd.DataFrame({"id": ev["id"].to_numpy(np.int64), "t": ev["t"].to_numpy(np.float64),
+                           "inside": (ev["event"].astype(str) == "entered").to_numpy(),
+                           "deleted": (ev["event"].astype(str) == "deleted").to_numpy(),
+                           "opening": opening})
+    else:
+        ev = pd.DataFrame({"id": np.zeros(0, np.int64), "t": np.zeros(0), "inside": np.zeros(0, bool),
+                           "deleted": np.zeros(0, bool), "opening": np.zeros(0, np.int64)})
+
+    # who is fluid at t = 0
+    first = _first_frame(st)
+    if first is not None and abs(first[1]) <= 0.0:
+        fr = first[0]
+        fluid0 = set(fr.loc[fr["kind"].astype(str) == "fluid", "id"].astype(np.int64))
+        initial = parts["id"].isin(fluid0).to_numpy()
+        extra = np.array(sorted(fluid0 - set(parts["id"])), np.int64)  # fluid at 0 but not in the table
+        if extra.size:
+            m0 = fr.set_index("id").loc[extra, "m"].to_numpy(np.float64)
+            parts = pd.concat([parts, pd.DataFrame({"id": extra, "origin": "initial", "m": m0})], ignore_index=True)
+            initial = np.concatenate([initial, np.ones(extra.size, bool)])
+    else:
+        io = ev[~ev["deleted"]].sort_values(["id", "t"], kind="stable").drop_duplicates("id", keep="first")
+        first_in = pd.Series(io["inside"].to_numpy(np.float64), index=io["id"].to_numpy())  # 1 entered, 0 exited
+        fi = first_in.reindex(parts["id"].to_numpy()).to_numpy(np.float64)  # NaN: no entered/exited event
+        deleted = parts["id"].isin(ev.loc[ev["deleted"], "id"]).to_numpy()
+        initial = (parts["origin"].astype(str).to_numpy() == "initial") & ((fi == 0.0) | (np.isnan(fi) & ~deleted))
+    # transitions: an opening at t = 0 for the initial particles, then the events (a deletion only closes)
+    start = pd.DataFrame({"id": parts["id"].to_numpy(np.int64)[initial], "t": 0.0, "inside": True,
+                          "deleted": False, "opening": -1, "init": True})
+    ev = ev.assign(init=False)
+    tr = pd.concat([start, ev], ignore_index=True)
+    tr = tr[tr["id"].isin(parts["id"])]
+    # on one time: the opening first, then the closing (a stay entered and left on one step has zero length)
+    tr = tr.sort_values(["id", "t", "inside"], ascending=[True, True, False], kind="stable", ignore_index=True)
+    ids = tr["id"].to_numpy()
+    inside = tr["inside"].to_numpy(bool)
+    new_id = np.r_[True, ids[1:] != ids[:-1]]
+    prev_inside = np.r_[False, inside[:-1]]
+    prev_inside[new_id] = False  # every particle starts outside (initial ones get their t = 0 opening)
+    keep = inside != prev_inside  # drop repeated events of one kind (e.g. 'deleted' after 'exited')
+    tr = tr[keep].reset_index(drop=True)
+    ids = tr["id"].to_numpy()
+    inside = tr["inside"].to_numpy(bool)
+    opens = np.flatnonzero(inside)
+    nxt = opens + 1
+    has_close = nxt < len(tr)
+    has_close[has_close] = (ids[nxt[has_close]] == ids[opens[has_close]]) & ~inside[nxt[has_close]]
+    t_in = tr["t"].to_numpy(np.float64)[opens]
+    t_out = np.full(opens.size, np.nan)
+    op_out = np.full(opens.size, -1, np.int64)
+    t_out[has_close] = tr["t"].to_numpy(np.float64)[nxt[has_close]]
+    op_out[has_close] = tr["opening"].to_numpy(np.int64)[nxt[has_close]]
+    out = pd.DataFrame({"id": ids[opens], "initial": tr["init"].to_numpy(bool)[opens], "t_in": t_in, "t_out": t_out,
+                        "opening_in": tr["opening"].to_numpy(np.int64)[opens], "opening_out": op_out})
+    out = out[~(out["t_out"] <= out["t_in"])]  # zero-length stays
+    info = parts.set_index("id")
+    out.insert(1, "m", info.loc[out["id"], "m"].to_numpy(np.float64))
+    out.insert(2, "origin", info.loc[out["id"], "origin"].to_numpy(object))
+    return out.sort_values(["id", "t_in"], kind="stable", ignore_index=True)
+
+
+def residence_times(store, cohort: str = "inflow", *, t_end: float | None = None,
+                    stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Residence time of each particle, right-censored for those still inside at ``t_end``.
+
+    ``duration = t_out - t_in`` with ``t_in`` the particle's first entry (0 if fluid at t = 0) and
+    ``t_out`` its last exit; a particle still inside at ``t_end`` (default :func:`store_t_end`) has
+    ``observed = False`` and ``duration = t_end - t_in`` (right-censored).  ``cohort``: ``'inflow'``
+    (particles that entered during the run, the default), ``'initial'`` (fluid at t = 0: entry time
+    unknown, durations are lower bounds) or ``'all'``.
+
+    Columns: ``id, m, origin, initial, t_in, t_out, duration, observed, n_stays``.
+    """
+    if cohort not in ("inflow", "initial", "all"):
+        raise ValueError(f"cohort must be 'inflow', 'initial' or 'all', got {cohort!r}")
+    s = stays(store) if stays_table is None else stays_table
+    t_end = store_t_end(store) if t_end is None else float(t_end)
+    s = s.sort_values(["id", "t_in"], kind="stable")
+    first = s.drop_duplicates("id", keep="first")  # (not groupby.first/last: they skip NaN)
+    last = s.drop_duplicates("id", keep="last")
+    out = pd.DataFrame({"id": first["id"].to_numpy(np.int64), "m": first["m"].to_numpy(np.float64),
+                        "origin": first["origin"].to_numpy(object), "initial": first["initial"].to_numpy(bool),
+                        "t_in": first["t_in"].to_numpy(np.float64), "t_out": last["t_out"].to_numpy(np.float64),
+                        "n_stays": s.groupby("id", sort=True).size().to_numpy(np.int64)})
+    out["observed"] = np.isfinite(out["t_out"].to_numpy())
+    out["duration"] = np.where(out["observed"], out["t_out"], t_end) - out["t_in"]
+    if cohort == "inflow":
+        out = out[~out["initial"]]
+    elif cohort == "initial":
+        out = out[out["initial"]]
+    return out[["id", "m", "origin", "initial", "t_in", "t_out", "duration", "observed", "n_stays"]].reset_index(
+        drop=True)
+
+
+# ----------------------------------------------------------------------------------------- Kaplan-Meier
+@dataclass(frozen=True)
+class KaplanMeier:
+    """Kaplan-Meier estimate: at each distinct event time ``t[i]`` the number (or weight) at risk
+    ``n_at_risk[i]``, of events ``n_events[i]``, the survival ``survival[i] = S(t[i])`` (right-continuous
+    step function, S = 1 before ``t[0]``) and Greenwood's standard error ``se[i]``."""
+
+    t: np.ndarray
+    n_at_risk: np.ndarray
+    n_events: np.ndarray
+    survival: np.ndarray
+    se: np.ndarray
+    n_total: float
+    n_censored: float
+
+    def __call__(self, t) -> np.ndarray:
+        """S(t) at arbitrary times (the step function; 1 before the first event)."""
+        t = np.asarray(t, dtype=np.float64)
+        k = np.searchsorted(self.t, t, side="right")
+        s = np.concatenate([[1.0], self.survival])
+        return s[k]
+
+    def median(self) -> float:
+        """Smallest t with S(t) <= 1/2 (NaN if S stays above 1/2)."""
+        k = np.flatnonzero(self.survival <= 0.5)
+        return float(self.t[k[0]]) if k.size else math.nan
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame({"t": self.t, "n_at_risk": self.n_at_risk, "n_events": self.n_events,
+                             "survival": self.survival, "se": self.se})
+
+
+def kaplan_meier(durations, observed, weights=None) -> KaplanMeier:
+    """Kaplan-Meier product-limit estimator of the survival function with right censoring.
+
+    Kaplan & Meier (1958), *Nonparametric estimation from incomplete observations*, JASA 53, 457::
+
+        S(t) = prod_{t_i <= t} (1 - d_i / n_i)
+
+    over the distinct times ``t_i`` of observed events, with ``d_i`` the events at ``t_i`` and ``n_i`` the
+    number at risk just before ``t_i`` (durations >= t_i; a censoring at ``t_i`` counts as at risk at
+    ``t_i``).  ``weights`` (e.g. particle masses) replace the counts by sums of weights.  Greenwood's
+    variance ``Var S = S^2 sum_{t_i <= t} d_i / (n_i (n_i - d_i))`` gives ``se`` (its usual meaning holds
+    for unit weights; ``se = 0`` once S = 0).
+    """
+    d = np.asarray(durations, dtype=np.float64).ravel()
+    e = np.asarray(observed, dtype=bool).ravel()
+    w = np.ones_like(d) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
+    if not (d.shape == e.shape == w.shape):
+        raise ValueError("durations, observed and weights must have one length")
+    if np.any(~np.isfinite(d)) or np.any(d < 0):
+        raise ValueError("durations must be finite and >= 0")
+    if np.any(w < 0) or np.any(~np.isfinite(w)):
+        raise ValueError("weights must be finite and >= 0")
+    order = np.argsort(d, kind="stable")
+    d, e, w = d[order], e[order], w[order]
+    times = np.unique(d[e])
+    # at risk at t_i: weight of durations >= t_i
+    wsum_from = np.concatenate([np.cumsum(w[::-1])[::-1], [0.0]])
+    n_at = wsum_from[np.searchsorted(d, times, side="left")]
+    ev_w = np.bincount(np.searchsorted(times, d[e]), weights=w[e], minlength=times.size) if times.size else \
+        np.zeros(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(n_at > 0, 1.0 - ev_w / n_at, 1.0)
+        surv = np.cumprod(frac)
+        gw = np.where(n_at > ev_w, ev_w / (n_at * (n_at - ev_w)), np.inf)
+        var = surv**2 * np.cumsum(gw)
+    se = np.where(surv > 0, np.sqrt(var), 0.0)
+    return KaplanMeier(t=times, n_at_risk=n_at, n_events=ev_w, survival=surv, se=se, n_total=float(w.sum()),
+                       n_censored=float(w[~e].sum()))
+
+
+# ------------------------------------------------------------------------------------- cycles, washout
+def _cycles(t0: float, period: float, t_end: float, n_cycles: int | None) -> np.ndarray:
+    if not (period > 0 and math.isfinite(period)):
+        raise ValueError(f"period must be > 0, got {period!r}")
+    avail = int(math.floor((t_end - t0) / period * (1 + _ROUND) + _ROUND))
+    n = avail if n_cycles is None else min(int(n_cycles), avail)
+    if n < 1:
+        raise ValueError(f"no complete cycle of {period:g} s from t0 = {t0:g} s before t_end = {t_end:g} s")
+    return t0 + period * np.arange(n + 1, dtype=np.float64)
+
+
+def _inside(t_in, t_out, t) -> np.ndarray:
+    return (t_in <= t) & ~(t_out <= t)  # NaN t_out: still inside
+
+
+@dataclass(frozen=True)
+class Washout:
+    """Washout from the cycle starting at ``t_start``: ``remaining[n]`` (mass fraction of the blood
+    present at ``t_start`` that has not left by ``t[n] = t_start + n T``), the well-mixed reference
+    ``well_mixed[n] = (1 - EF)^n``, the mean ejection fraction ``ejection_fraction`` and its values
+    per cycle ``ef_per_cycle`` (outflow volume of the cycle / volume at its start), the volume present
+    at ``t_start`` ``volume_start`` [m^2]."""
+
+    n: np.ndarray
+    t: np.ndarray
+    remaining: np.ndarray
+    remaining_number: np.ndarray
+    well_mixed: np.ndarray
+    ejection_fraction: float
+    ef_per_cycle: np.ndarray
+    volume_start: float
+    t_start: float
+    period: float
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame({"n": self.n, "t": self.t, "remaining": self.remaining,
+                             "remaining_number": self.remaining_number, "well_mixed": self.well_mixed})
+
+
+def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho0: float | None = None,
+            t_end: float | None = None, stays_table: pd.DataFrame | None = None) -> Washout:
+    """Washout curve of the blood present at ``t0``, beside the well-mixed bound.
+
+    Present at ``t0``: stays with ``t_in <= t0 < t_out``.  After n cycles::
+
+        R(n) = sum_{present at t0, t_out > t0 + n T} m  /  sum_{present at t0} m
+
+    (mass-weighted; ``remaining_number`` weighs every particle alike).  A particle that has left counts
+    as washed out even if it comes back later.  Well-mixed reference: a chamber that ejects the fraction
+    EF of its (perfectly mixed) content each cycle keeps ``(1 - EF)^n`` of it; EF is the mean over the
+    analysed cycles of (outflow volume of cycle k) / (volume present at its start), volumes = mass / rho0.
+    The reference is exact for a well-mixed chamber that is full at each cycle start, which is the case
+    when ``t0`` is end-diastole (the classical ejection fraction, SV / EDV).  Cycles as in the module
+    docstring; ``n`` runs to the last complete cycle before ``t_end`` (or ``n_cycles``).
+    """
+    st_tab = stays(store) if stays_table is None else stays_table
+    t_end = store_t_end(store) if t_end is None else float(t_end)
+    rho0 = store_rho0(store, rho0)
+    bounds = _cycles(float(t0), float(period), t_end, n_cycles)
+    t_in = st_tab["t_in"].to_numpy(np.float64)
+    t_out = st_tab["t_out"].to_numpy(np.float64)
+    m = st_tab["m"].to_numpy(np.float64)
+    present = _inside(t_in, t_out, bounds[0])
+    m0 = m[present].sum()
+    if m0 <= 0:
+        raise ValueError(f"no blood inside at t0 = {t0:g} s")
+    rem = np.array([m[present & ~(t_out <= b)].sum() / m0 for b in bounds])
+    rem_n = np.array([np.count_nonzero(present & ~(t_out <= b)) / np.count_nonzero(present) for b in bounds])
+    ef = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        v_start = m[_inside(t_in, t_out, a)].sum() / rho0
+        v_out = m[(t_out > a) & (t_out <= b)].sum() / rho0
+        ef.append(v_out / v_start if v_start > 0 else math.nan)
+    ef = np.asarray(ef)
+    EF = float(np.nanmean(ef))
+    n = np.arange(bounds.size)
+    return Washout(n=n, t=bounds, remaining=rem, remaining_number=rem_n, well_mixed=(1.0 - EF) ** n,
+                   ejection_fraction=EF, ef_per_cycle=ef, volume_start=m0 / rho0, t_start=float(bounds[0]),
+                   period=float(period))
+
+
+def four_components(store, t0: float, period: float, *, n_cycles: int | None = None, rho0: float | None = None,
+                    t_end: float | None = None, stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Per-cycle four-component volumes in the spirit of Eriksson et al. (2010).
+
+    Eriksson, Carhall, Dyverfeldt, Engvall, Bolger & Ebbers (2010), *Semi-automatic quantification of
+    4D left ventricular blood flow*, J. Cardiovasc. Magn. Reson. 12:9.  For cycle k, ``[a, b] = [t0 + k T,
+    t0 + (k+1) T]``, each stay ``[t_in, t_out)`` with volume m / rho0 is one of (or none of)::
+
+        direct flow        a < t_in <= b  and  a < t_out <= b     entered and left during the cycle
+        retained inflow    a < t_in <= b  and  t_out > b           entered, still inside at its end
+        delayed ejection   t_in <= a < t_out  and  t_out <= b      present at its start, left during it
+        residual volume    t_in <= a  and  t_out > b               present at its start and at its end
+
+    (``t_out = NaN``, still inside at the end of the store, counts as > b).  Identities:
+    direct + retained = inflow, direct + delayed = outflow, delayed + residual = volume at the start,
+    retained + residual = volume at the end.  ``inflow`` / ``outflow`` are summed from the ``entered`` /
+    ``exited`` transitions of the stays, ``v_start`` / ``v_end`` from the stays inside at a / b.  Columns
+    (volumes in m^2 per unit depth in 2-D): ``cycle, t_start, t_end, direct, retained, delayed, residual,
+    inflow, outflow, v_start, v_end`` and each component's fraction of ``total = v_start + inflow``.
+    """
+    st_tab = stays(store) if stays_table is None else stays_table
+    t_end = store_t_end(store) if t_end is None else float(t_end)
+    rho0 = store_rho0(store, rho0)
+    bounds = _cycles(float(t0), float(period), t_end, n_cycles)
+    t_in = st_tab["t_in"].to_numpy(np.float64)
+    t_out = st_tab["t_out"].to_numpy(np.float64)
+    vol = st_tab["m"].to_numpy(np.float64) / rho0
+    rows = []
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        ent = (t_in > a) & (t_in <= b)
+        left = (t_out > a) & (t_out <= b)  # NaN compares False
+        start = _inside(t_in, t_out, a)
+        stays_after = ~(t_out <= b)
+        row = {"cycle": k, "t_start": a, "t_end": b,
+               "direct": vol[ent & left].sum(), "retained": vol[ent & stays_after].sum(),
+               "delayed": vol[start & left].sum(), "residual": vol[start & stays_after].sum(),
+               "inflow": vol[ent].sum(), "outflow": vol[left].sum(),
+               "v_start": vol[start].sum(), "v_end": vol[_inside(t_in, t_out, b)].sum()}
+        total = row["v_start"] + row["inflow"]
+        for c in ("direct", "retained", "delayed", "residual"):
+            row[f"{c}_fraction"] = row[c] / total if total > 0 else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ------------------------------------------------------------------------------------------------ maps
+def age_snapshot(store, t: float, *, stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Tracked particles inside the fluid at the sample step nearest to ``t``: ``id, t, x, y, rho, m, age``
+    (and ``kind = 'fluid'``), from the samples (positions and ages of one instant), masses from the
+    particles table (else the frames), inside-ness from :func:`stays`."""
+    st = as_store(store)
+    if not st.part_paths("samples"):
+        raise ValueError(f"store {st.path} has no samples (run with tracking.select = 'all')")
+    interval = scene_dict(st).get("tracking", {}).get("interval")
+    steps = pd.DataFrame()
+    if interval:  # read only the samples near t
+        win = [("t", ">=", float(t) - 1.5 * float(interval)), ("t", "<=", float(t) + 1.5 * float(interval))]
+        steps = st.samples(columns=["step", "t"], filters=win).drop_duplicates("step")
+    if steps.empty:
+        steps = st.samples(columns=["step", "t"]).drop_duplicates("step")
+    k = int(np.argmin(np.abs(steps["t"].to_numpy(np.float64) - float(t))))
+    step, ts = int(steps["step"].iloc[k]), float(steps["t"].iloc[k])
+    sm = st.samples(columns=["id", "step", "t", "x", "y", "rho", "age"], filters=[("step", "==", step)])
+    s = stays(st) if stays_table is None else stays_table
+    ins = s[_inside(s["t_in"].to_numpy(), s["t_out"].to_numpy(), ts)]
+    masses = ins.drop_duplicates("id").set_index("id")["m"]
+    sm = sm[sm["id"].isin(masses.index)].reset_index(drop=True)
+    sm["m"] = masses.loc[sm["id"]].to_numpy(np.float64)
+    sm["kind"] = "fluid"
+    return sm.sort_values("id", ignore_index=True)
+
+
+def residence_map(store, t: float, *, nx: int = 100, ny: int | None = None, bounds=None, h: float | None = None,
+                  kernel: str | None = None, outline=None, min_shepard: float = 0.5):
+    """Eulerian residence-time map: particle ages at the sample step nearest ``t`` interpolated on a grid.
+
+    SPH interpolation with Shepard normalisation (:func:`analysis.fields.to_grid`; Monaghan 1992)::
+
+        T(r) = sum_b (m_b / rho_b) age_b W(|r - r_b|, h) / sum_b (m_b / rho_b) W(|r - r_b|, h)
+
+    over the fluid particles.  ``h`` and ``kernel`` default to the scene's ``numerics.h_factor x
+    numerics.dx`` and ``numerics.kernel``; ``bounds`` (first and last nodes, m) default to the centres of
+    ``nx x ny`` cells tiling the outline's (or the particles') bounding box, ``ny`` to keep cells square.
+    Nodes with Shepard sum < ``min_shepard`` and nodes outside ``outline`` (default :func:`store_outline`;
+    pass ``False`` for none) are NaN.  The ages of particles present at
+    t = 0 are lower bounds.  Returns ``X, Y, T`` (``(ny, nx)`` arrays, m, m, s) and the time of the samples.
+    """
+    st = as_store(store)
+    snap = age_snapshot(st, t)
+    num = scene_dict(st).get("numerics", {})
+    if h is None:
+        if "dx" not in num:
+            raise ValueError("the store's scene has no numerics.dx; pass h=")
+        h = float(num.get("h_factor", 1.25)) * float(num["dx"])
+    kernel = kernel or num.get("kernel", "quartic")
+    if outline is None:
+        outline = store_outline(st)
+    elif outline is False:
+        outline = None
+    if bounds is None:  # nodes at the centres of nx x ny square-ish cells tiling the bounding box
+        pts = np.asarray(outline, float) if outline is not None else snap[["x", "y"]].to_numpy(float)
+        x0, x1, y0, y1 = pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max()
+        if ny is None:
+            ny = max(2, int(round(nx * (y1 - y0) / (x1 - x0)))) if x1 > x0 else nx
+        cx, cy = (x1 - x0) / nx, (y1 - y0) / ny
+        bounds = (x0 + cx / 2, x1 - cx / 2, y0 + cy / 2, y1 - cy / 2)
+    if ny is None:
+        w, hh = bounds[1] - bounds[0], bounds[3] - bounds[2]
+        ny = max(2, int(round(nx * hh / w))) if w > 0 else nx
+    X, Y, g = fields.to_grid(snap, ["age"], h, nx, ny, bounds=bounds, kernel=kernel, kinds=("fluid",),
+                             min_shepard=min_shepard)
+    T = g["age"]
+    if outline is not None:
+        from matplotlib.path import Path as MplPath
+
+        inside = MplPath(np.asarray(outline, float)).contains_points(np.column_stack([X.ravel(), Y.ravel()]),
+                                                                     radius=1e-12)
+        T = np.where(inside.reshape(T.shape), T, np.nan)
+    return X, Y, T, float(snap["t"].iloc[0]) if len(snap) else float(t)
+
+
+# --------------------------------------------------------------------------------------------- figures
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=plots.DPI, format="png")
+    return path
+
+
+def km_figure(curves: Mapping[str, KaplanMeier] | KaplanMeier, path, *, reference=None, title: str = "",
+              band: bool = True) -> Path:
+    """Kaplan-Meier survival curves S(t) [-] against residence time t [s], with +-1.96 se bands.
+
+    ``curves``: one estimate or a mapping label -> estimate; ``reference``: optional ``(t, S, label)``
+    drawn dashed (e.g. ``exp(-t/T)``).  Saves a PNG and returns its path.
+    """
+    if isinstance(curves, KaplanMeier):
+        curves = {"Kaplan-Meier": curves}
+    fig, axes = plots.new_figure(1, 1)
+    ax = axes[0, 0]
+    for label, km in curves.items():
+        tt = np.concatenate([[0.0], km.t])
+        ss = np.concatenate([[1.0], km.survival])
+        line = ax.step(tt, ss, where="post", label=f"{label} (n = {km.n_total:.4g}, censored {km.n_censored:.4g})")[0]
+        if band and km.t.size:
+            se = np.concatenate([[0.0], km.se])
+            ax.fill_between(tt, np.clip(ss - 1.96 * se, 0, 1), np.clip(ss + 1.96 * se, 0, 1), step="post",
+                            alpha=0.2, color=line.get_color(), linewidth=0)
+    if reference is not None:
+        rt, rs, rl = reference
+        ax.plot(rt, rs, "--", color="k", label=rl)
+    ax.set_ylim(0, 1.02)
+    plots.apply_style(ax, xlabel="residence time t [s]", ylabel="survival S(t) [-]", title=title)
+    ax.legend(loc="best", fontsize=plots.STYLE["legend.fontsize"])
+    return _save(fig, path)
+
+
+def washout_figure(curves: Mapping[str, Washout] | Washout, path, *, title: str = "") -> Path:
+    """Washout curves: remaining fraction [-] against cycles n [-], each with its well-mixed (1 - EF)^n
+    drawn dashed.  Saves a PNG and returns its path."""
+    if isinstance(curves, Washout):
+        curves = {f"from t = {curves.t_start:.3g} s": curves}
+    fig, axes = plots.new_figure(1, 1)
+    ax = axes[0, 0]
+    for label, w in curves.items():
+        line = ax.plot(w.n, w.remaining, "o-", label=f"{label}")[0]
+        ax.plot(w.n, w.well_mixed, "--", color=line.get_color(),
+                label=f"well mixed (1 - EF)^n, EF = {w.ejection_fraction:.3f}")
+    ax.set_ylim(0, 1.02)
+    plots.apply_style(ax, xlabel="cycles n [-]", ylabel="fraction remaining [-]", title=title)
+    ax.legend(loc="best", fontsize=plots.STYLE["legend.fontsize"])
+    return _save(fig, path)
+
+
+def residence_map_figure(X, Y, T, path, *, outline=None, title: str = "", vmax: float | None = None) -> Path:
+    """Residence-time map T [s] on the grid (axes x, y [m], equal aspect), ``outline`` ((N, 2) [m], e.g.
+    :func:`store_outline`) drawn in black.  Saves a PNG and returns its path."""
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    w, hh = np.ptp(X) or 1.0, np.ptp(Y) or 1.0
+    fig, axes = plots.new_figure(1, 1, size=(6.5, float(np.clip(5.0 * hh / w + 1.2, 2.4, 6.0))))
+    ax = axes[0, 0]
+    pm = ax.pcolormesh(X, Y, np.ma.masked_invalid(T), shading="nearest", cmap=plots.STYLE["cmap"], vmin=0.0,
+                       vmax=vmax)
+    cb = fig.colorbar(pm, ax=ax)
+    cb.set_label("residence time [s]", fontsize=plots.STYLE["axes.labelsize"])
+    if outline is not None:
+        ol = np.asarray(outline, float).reshape(-1, 2)
+        ol = np.vstack([ol, ol[:1]])
+        ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=1.0)
+    ax.set_aspect("equal", adjustable="box")
+    plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
+    return _save(fig, path)
