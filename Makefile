@@ -31,6 +31,7 @@ validate: install
 
 bench: install
 	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/neighbor_search.py --threads 1
 
 lint: install
 	$(BIN)/ruff check .
