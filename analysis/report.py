@@ -1,0 +1,848 @@
+"""The analysis report of a run with openings (the LV scenes): figures, tables and a summary.md.
+
+Contract
+--------
+``make_report(run, out=None, *, cycle_period=None, cycle=None, ...)`` reads the store at ``run`` (a run
+directory or a :class:`hemosph.store.Store`; read only, never the solver) and writes the report directory
+``out`` (default ``RUN/report``)::
+
+    summary.md              the run's parameters, every piece below with its figures embedded, and what
+                            was skipped and why
+    report.json             {"pieces": [{name, title, status, reason, files, seconds}], ...}
+    velocity_maps.png       velocity vector maps at ``times`` [s] into the analysed cycle (the paper's
+    velocity_t{t}s.png      Fig. 7; one panel, and one file per instant named by its absolute time t):
+                            u, v interpolated (analysis.fields.to_grid) onto a grid masked to the fluid
+                            (Shepard sum >= 0.5 and inside the outline), arrows coloured by speed on one
+                            colour scale, over the outline; from the frame nearest each instant
+    pathlines_t.png         pathlines of particles released at several locations at the start of the
+    pathlines_tau.png       analysed cycle, followed until they leave (the paper's Fig. 8), coloured by
+    pathlines.csv           time since release and by shear stress
+    residence_map.png       Eulerian residence-time map at the end of the analysed cycle (or of the run)
+    residence_km.png/.csv   residence-time distribution: Kaplan-Meier survival, inflow censored at t_end
+    washout.png/.csv        washout from t = 0 over the complete cycles, with the well-mixed (1 - EF)^n
+    components.csv/.md      four-component volumes per cycle (Eriksson et al. 2010), with the prescribed
+                            inflow of each cycle beside the measured one
+    vortex_tracks.png/.csv  vortex-centre tracks over the analysed cycle (Graftieaux Gamma1/Gamma2)
+    shear_sacc.png, shear_hi.png, shear_joint.png, shear_stats.csv
+                            shear-exposure distributions (stress accumulation, hemolysis index) per
+                            cohort (initial, inflow) and the joint residence time / stress accumulation
+
+* Cycles: cycle k is ``[k T, (k + 1) T]`` (``k = 0, 1, ...``, as in :mod:`analysis.residence`) with
+  ``T = cycle_period`` or the scene's ``inlet.period``.  The analysed cycle is ``cycle`` or the last
+  complete one (``(k + 1) T <= t_end``).  Without a period or a complete cycle the cycle-based pieces
+  (washout, components) are skipped; the velocity maps, the pathlines and the vortex track then use the
+  whole run (maps at up to four frames spread over it), and summary.md says so.
+* Robustness: every piece runs on its own; an exception in one (an expected :class:`Skip`, e.g. "no
+  vortex core found", or any error) is caught, the piece is listed as skipped with its reason in
+  summary.md and report.json, and the others are written.  Only an unreadable store raises.
+* The prescribed inflow (int U(t) W dt over the run and per cycle) uses the solver's own waveform,
+  :func:`hemosph.openbc.inlet_volume`, with the scene's ``[inlet]`` over the defaults of
+  :class:`hemosph.scene.Inlet`, and W the inlet segment's length (``inlet.segment``, else the geometry
+  builder's); the measured one is the globals' ``inlet_volume`` (else ``mass_in / rho0``).
+* Progress messages go to stderr (``progress=False`` silences them).  SI units on every axis and in
+  every table (2-D volumes are areas per unit depth, m^2); figures in the style of :mod:`analysis.plots`.
+* ``python -m analysis.report RUN [--out DIR] [--cycle-period T] [--cycle K]`` and
+  ``hemosph report RUN ...`` (:func:`cli_main`) run it; exit code 0 when summary.md was written (even
+  with skipped pieces), 2 for bad input (no store at RUN, T <= 0, K < 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from hemosph.store import Store, open_store
+
+from . import fields, pathlines, plots, residence, shear, vortex
+
+__all__ = ["DEFAULT_TIMES", "Skip", "Piece", "Report", "make_report", "velocity_figure", "add_arguments", "cli_main",
+           "main"]
+
+#: Instants of the velocity maps [s into the cycle]: the paper's Fig. 7 (Shahriari et al. 2010).
+DEFAULT_TIMES = (0.2, 0.4, 0.5, 0.6)
+
+_EPS = 1e-9
+
+
+class Skip(Exception):  # noqa: N818 -- a reason, not an error
+    """Raised by a piece that cannot be made for this run; its message is the reason shown in summary.md."""
+
+
+@dataclasses.dataclass
+class Piece:
+    """One part of the report: ``status`` is ``'done'`` or ``'skipped'`` (``reason`` then says why)."""
+
+    name: str
+    title: str
+    status: str = "done"
+    reason: str | None = None
+    files: list[str] = dataclasses.field(default_factory=list)
+    markdown: str = ""
+    seconds: float = 0.0
+
+
+@dataclasses.dataclass
+class Report:
+    """What :func:`make_report` wrote: the directory, summary.md and the pieces in order."""
+
+    out: Path
+    summary: Path
+    pieces: list[Piece]
+
+    @property
+    def skipped(self) -> dict[str, str]:
+        return {p.name: p.reason or "" for p in self.pieces if p.status != "done"}
+
+    @property
+    def files(self) -> list[Path]:
+        return [self.out / f for p in self.pieces for f in p.files]
+
+
+# ------------------------------------------------------------------------------------------ formatting
+def _g(v, digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    return f"{float(v):.{digits}g}"
+
+
+def _md_table(df: pd.DataFrame, digits: int = 4) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(str(c) for c in cols) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        cells = []
+        for v in row:
+            if isinstance(v, float | np.floating | int | np.integer) and not isinstance(v, bool | np.bool_):
+                cells.append(_g(v, digits))
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _img(name: str, alt: str) -> str:
+    return f"![{alt}]({name})"
+
+
+# ------------------------------------------------------------------------------------------- context
+class _Context:
+    """What the pieces share: the store, its scene, geometry, numerics, the cycle and cached tables."""
+
+    def __init__(self, store: Store, out: Path, cycle_period, cycle, times, release_points, log):
+        self.store = store
+        self.out = out
+        self.log = log
+        self.scene = residence.scene_dict(store)
+        num = self.scene.get("numerics", {})
+        self.name = str(self.scene.get("scene", {}).get("name", store.path.name))
+        self.dx = float(num["dx"]) if "dx" in num else None
+        self.h = float(num.get("h_factor", 1.25)) * self.dx if self.dx else None
+        self.kernel = str(num.get("kernel", "quartic"))
+        self.rho0 = float(self.scene.get("fluid", {}).get("rho0", math.nan))
+        try:
+            self.t_end = residence.store_t_end(store)
+        except ValueError:  # nothing committed yet: every piece skips, the summary says why
+            self.t_end = 0.0
+        self.frames = store.frames()
+        self.times = tuple(float(t) for t in times)
+        self.release_points = release_points
+        self._outline = self._inlet_seg = None
+        self._geometry_done = False
+        self._stays = None
+        self.has_samples = bool(store.part_paths("samples"))
+        self._set_cycle(cycle_period, cycle)
+
+    # geometry -------------------------------------------------------------------------------------
+    def _geometry(self) -> None:
+        if self._geometry_done:
+            return
+        self._geometry_done = True
+        self._outline = residence.store_outline(self.store)
+        seg = self.scene.get("inlet", {}).get("segment") or None
+        geo = self.scene.get("geometry", {})
+        if not seg and geo.get("builder"):
+            try:
+                import importlib
+
+                g = importlib.import_module(f"geometries.{geo['builder']}").build_outline()
+                seg = np.asarray(g["inlet"]["segment"], float).tolist()
+            except Exception:
+                seg = None
+        self._inlet_seg = np.asarray(seg, float) if seg else None
+
+    @property
+    def outline(self):
+        self._geometry()
+        return self._outline
+
+    @property
+    def inlet_segment(self):
+        self._geometry()
+        return self._inlet_seg
+
+    def bbox(self) -> tuple[float, float, float, float]:
+        if self.outline is not None:
+            o = self.outline
+            return float(o[:, 0].min()), float(o[:, 0].max()), float(o[:, 1].min()), float(o[:, 1].max())
+        snap = self.store.snapshot(float(self.frames["t"].iloc[0]))
+        fl = snap[snap["kind"].astype(str) == "fluid"]
+        return float(fl["x"].min()), float(fl["x"].max()), float(fl["y"].min()), float(fl["y"].max())
+
+    def stays(self) -> pd.DataFrame:
+        if self._stays is None:
+            self._stays = residence.stays(self.store)
+        return self._stays
+
+    # cycle ----------------------------------------------------------------------------------------
+    def _set_cycle(self, cycle_period, cycle) -> None:
+        period = float(self.scene.get("inlet", {}).get("period", 0.0) or 0.0)
+        self.period_source = "scene inlet.period"
+        if cycle_period is not None:
+            period, self.period_source = float(cycle_period), "--cycle-period"
+        self.period = period if period > 0 else None
+        self.n_complete = int(math.floor(self.t_end / self.period * (1 + _EPS) + _EPS)) if self.period else 0
+        self.cycle_index = None
+        self.window = None  # (a, b) of the analysed cycle
+        self.no_cycle = None  # why there is no analysed cycle
+        if self.period is None:
+            self.no_cycle = ("no cycle period: the scene's inlet.period is 0 (not periodic) and --cycle-period "
+                             "was not given")
+        elif self.n_complete < 1:
+            self.no_cycle = (f"no complete cycle: the store ends at t = {self.t_end:.4g} s, before the first "
+                             f"cycle of T = {self.period:.4g} s ends")
+        else:
+            k = self.n_complete - 1 if cycle is None else int(cycle)
+            if k >= self.n_complete:
+                self.no_cycle = (f"cycle {k} ([{k * self.period:.4g}, {(k + 1) * self.period:.4g}] s) is not "
+                                 f"complete in the store (t_end = {self.t_end:.4g} s; complete cycles: 0.."
+                                 f"{self.n_complete - 1})")
+            else:
+                self.cycle_index = k
+                self.window = (k * self.period, (k + 1) * self.period)
+
+    def require_cycles(self) -> None:
+        if self.period is None or self.n_complete < 1:
+            raise Skip(self.no_cycle)
+
+    def span(self) -> tuple[float, float, str]:
+        """(a, b, words) of the analysed window: the cycle, else the whole run."""
+        if self.window is not None:
+            a, b = self.window
+            return a, b, f"cycle {self.cycle_index}, t = {a:.4g}-{b:.4g} s"
+        t0 = float(self.frames["t"].iloc[0]) if not self.frames.empty else 0.0
+        return t0, self.t_end, f"the whole run, t = {t0:.4g}-{self.t_end:.4g} s, no analysed cycle"
+
+    def frames_in(self, a: float, b: float) -> pd.DataFrame:
+        ft = self.frames["t"].to_numpy(float)
+        tol = _EPS * max(1.0, abs(b))
+        return self.frames[(ft >= a - tol) & (ft <= b + tol)]
+
+    def snapshot(self, t: float):
+        return self.store.snapshot(t)
+
+
+# --------------------------------------------------------------------------------------- velocity maps
+def _vector_grid(ctx: _Context, snap, spacing: float, bbox):
+    x0, x1, y0, y1 = bbox
+    nx = max(2, int(round((x1 - x0) / spacing)))
+    ny = max(2, int(round((y1 - y0) / spacing)))
+    cx, cy = (x1 - x0) / nx, (y1 - y0) / ny
+    X, Y, g = fields.to_grid(snap, ["u", "v"], ctx.h, nx, ny, bounds=(x0 + cx / 2, x1 - cx / 2, y0 + cy / 2,
+                                                                       y1 - cy / 2), kernel=ctx.kernel)
+    U, V = g["u"], g["v"]
+    if ctx.outline is not None:
+        from matplotlib.path import Path as MplPath
+
+        inside = MplPath(ctx.outline).contains_points(np.column_stack([X.ravel(), Y.ravel()]), radius=1e-12)
+        inside = inside.reshape(U.shape)
+        U, V = np.where(inside, U, np.nan), np.where(inside, V, np.nan)
+    return X, Y, U, V
+
+
+def _draw_vectors(fig, ax, X, Y, U, V, *, outline=None, vmax=None, spacing=None, title="", colorbar=True):
+    ok = np.isfinite(U) & np.isfinite(V)
+    speed = np.hypot(U, V)
+    vmax = float(np.nanmax(speed[ok])) if vmax is None and ok.any() else (vmax or 1.0)
+    vmax = vmax if vmax > 0 else 1.0
+    spacing = spacing or float(np.ptp(X[0]) / max(X.shape[1] - 1, 1)) or 1.0
+    if ok.any():
+        q = ax.quiver(X[ok], Y[ok], U[ok], V[ok], speed[ok], cmap=plots.STYLE["cmap"], angles="xy",
+                      scale_units="xy", scale=vmax / (1.4 * spacing), pivot="mid", width=0.004, clim=(0.0, vmax))
+        if colorbar:
+            fig.colorbar(q, ax=ax).set_label("speed |u| [m/s]", fontsize=plots.STYLE["axes.labelsize"])
+    if outline is not None:
+        ol = np.asarray(outline, float).reshape(-1, 2)
+        ax.plot(np.r_[ol[:, 0], ol[0, 0]], np.r_[ol[:, 1], ol[0, 1]], "-", color="k", linewidth=1.0)
+    ax.set_aspect("equal", adjustable="datalim")
+    plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
+
+
+def velocity_figure(X, Y, U, V, path, *, outline=None, vmax: float | None = None, title: str = "") -> Path:
+    """Velocity vectors of a gridded field (``X, Y, U, V`` as from :func:`analysis.fields.to_grid`, NaN
+    outside the fluid) coloured by speed [m/s] on ``[0, vmax]``, over ``outline`` ((N, 2) [m], drawn
+    closed); axes x, y [m], equal aspect.  Arrows are scaled so that ``vmax`` spans 1.4 grid cells.  Saves
+    a PNG and returns its path."""
+    w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
+    fig, axes = plots.new_figure(1, 1, size=(6.0, float(np.clip(5.0 * hh / w + 1.0, 2.4, 7.0))))
+    _draw_vectors(fig, axes[0, 0], X, Y, U, V, outline=outline, vmax=vmax, title=title)
+    return plots._save(fig, path)
+
+
+def _piece_velocity(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty:
+        raise Skip("the store has no frames")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    a, b, words = ctx.span()
+    ft = ctx.frames["t"].to_numpy(float)
+    note = ""
+    if ctx.window is not None:
+        rel = [t for t in ctx.times if -_EPS <= t <= (b - a) * (1 + _EPS)]
+        dropped = [t for t in ctx.times if t not in rel]
+        if not rel:
+            raise Skip(f"none of the instants {list(ctx.times)} s lies within the cycle of {b - a:.4g} s")
+        wanted = [(f"t = {t:g} s into the cycle", a + t) for t in rel]
+        if dropped:
+            note = f" Instants {dropped} s lie beyond the cycle length and were left out."
+    else:
+        inside = ctx.frames_in(a, b)
+        pick = np.unique(np.linspace(0, len(inside) - 1, min(4, len(inside))).round().astype(int))
+        wanted = [(f"t = {inside['t'].iloc[i]:.4g} s", float(inside["t"].iloc[i])) for i in pick]
+        note = f" No analysed cycle ({ctx.no_cycle}): frames spread over the run instead."
+    x0, x1, y0, y1 = ctx.bbox()
+    spacing = max(x1 - x0, y1 - y0) / 32.0
+    if ctx.dx:
+        spacing = max(spacing, ctx.dx)
+    maps = []
+    frame_dt = float(np.median(np.diff(ft))) if ft.size > 1 else 0.0
+    for label, t in wanted:
+        k = int(np.argmin(np.abs(ft - t)))
+        tf = float(ft[k])
+        snap = ctx.store.frame(int(ctx.frames["step"].iloc[k]))
+        X, Y, U, V = _vector_grid(ctx, snap, spacing, (x0, x1, y0, y1))
+        if not np.isfinite(U).any():
+            raise Skip(f"the frame at t = {tf:.4g} s has no fluid to interpolate")
+        off = f" (nearest frame t = {tf:.4g} s)" if abs(tf - t) > 1e-6 * max(1.0, abs(t)) else ""
+        if frame_dt and abs(tf - t) > 0.51 * frame_dt:
+            off += " -- far from the instant asked"
+        maps.append((label, t, tf, off, X, Y, U, V))
+    vmax = max(float(np.nanmax(np.hypot(m[6], m[7]))) for m in maps)
+    rows = []
+    for label, t, tf, off, X, Y, U, V in maps:
+        name = f"velocity_t{t:.3f}s.png"
+        velocity_figure(X, Y, U, V, ctx.out / name, outline=ctx.outline, vmax=vmax,
+                        title=f"{ctx.name}: {label}{off}")
+        piece.files.append(name)
+        sp = np.hypot(U, V)
+        rows.append({"instant": label, "t [s]": t, "frame t [s]": tf, "max speed [m/s]": float(np.nanmax(sp)),
+                     "mean speed [m/s]": float(np.nanmean(sp)), "figure": f"[{name}]({name})"})
+    # the panel of all instants (Fig. 7)
+    n = len(maps)
+    w, hh = x1 - x0 or 1.0, y1 - y0 or 1.0
+    fig, axes = plots.new_figure(n, 1, size=(3.6, float(np.clip(3.2 * hh / w + 0.8, 2.0, 6.5))))
+    for ax, (label, _t, tf, off, X, Y, U, V) in zip(axes[0], maps):
+        _draw_vectors(fig, ax, X, Y, U, V, outline=ctx.outline, vmax=vmax, spacing=spacing,
+                      title=label + (f"\n(frame t = {tf:.4g} s)" if off else ""),
+                      colorbar=ax is axes[0, -1])
+    fig.suptitle(f"{ctx.name}: velocity, {words}", fontsize=plots.STYLE["axes.titlesize"])
+    plots._save(fig, ctx.out / "velocity_maps.png")
+    piece.files.insert(0, "velocity_maps.png")
+    piece.markdown = (f"Velocity interpolated (SPH, Shepard-normalised, h = {_g(ctx.h)} m, {ctx.kernel} kernel) "
+                      f"onto a grid of {spacing:.3g} m masked to the fluid; arrows coloured by speed on one "
+                      f"scale, 0-{vmax:.3g} m/s. Window: {words}.{note}\n\n"
+                      f"{_img('velocity_maps.png', 'velocity maps')}\n\n{_md_table(pd.DataFrame(rows))}")
+
+
+# ------------------------------------------------------------------------------------------ pathlines
+def _release_points(ctx: _Context) -> np.ndarray:
+    if ctx.release_points is not None:
+        return np.asarray(ctx.release_points, float).reshape(-1, 2)
+    x0, x1, y0, y1 = ctx.bbox()
+    pts = [(x0 + fx * (x1 - x0), y0 + fy * (y1 - y0)) for fy in (0.25, 0.5, 0.75) for fx in (0.25, 0.5, 0.75)]
+    seg = ctx.inlet_segment
+    if seg is not None and ctx.dx:
+        mid = seg.mean(axis=0)
+        t = seg[1] - seg[0]
+        n = np.array([-t[1], t[0]]) / (np.hypot(*t) or 1.0)
+        for sgn in (1, -1):  # the inward side: the one inside the outline
+            p = mid + sgn * 4 * ctx.dx * n
+            pts.insert(0, tuple(p))
+    pts = np.asarray(pts, float)
+    if ctx.outline is not None:
+        from matplotlib.path import Path as MplPath
+
+        pts = pts[MplPath(ctx.outline).contains_points(pts)]
+    return pts
+
+
+def _piece_pathlines(ctx: _Context, piece: Piece) -> None:
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (run with tracking.select = 'all')")
+    a, _b, words = ctx.span()
+    pts = _release_points(ctx)
+    if len(pts) == 0:
+        raise Skip("no release point lies inside the fluid region")
+    sel = pathlines.nearest_ids(ctx.store, pts, a, source="samples")
+    tol = 2.0 * ctx.dx if ctx.dx else np.inf
+    far = sel[sel["distance"] > tol]
+    sel = sel[sel["distance"] <= tol].drop_duplicates("id")
+    if sel.empty:
+        raise Skip(f"no tracked fluid particle within {tol:.3g} m of the release points at t = {a:.4g} s")
+    t0 = float(sel["t0"].iloc[0])
+    cols = [c for c in ("tau", "age", "u", "v") if c in set(ctx.store.schema("samples").names)]
+    ev = ctx.store.events()
+    # (pathlines._append_exits needs an events table with an 'event' column: without one, no exit markers)
+    with_exit = not ev.empty and "event" in ev.columns
+    paths = pathlines.pathlines(ctx.store, sel["id"].to_numpy(), t_start=t0, columns=cols, include_exit=with_exit)
+    if paths.empty:
+        raise Skip(f"the released particles have no samples inside the fluid after t = {t0:.4g} s")
+    paths.insert(1, "release", paths["id"].map(sel.set_index("id")["release"]).to_numpy())
+    paths["t_since_release"] = paths["t"] - t0
+    paths.to_csv(ctx.out / "pathlines.csv", index=False)
+    title = f"{ctx.name}: pathlines released at t = {t0:.4g} s"
+    pathlines.pathline_figure(paths, ctx.out / "pathlines_t.png", colour_by="t_since_release", outline=ctx.outline,
+                              title=title)
+    piece.files += ["pathlines_t.png", "pathlines.csv"]
+    if "tau" in paths.columns and np.isfinite(paths["tau"].to_numpy(float)).any():
+        pathlines.pathline_figure(paths, ctx.out / "pathlines_tau.png", colour_by="tau", outline=ctx.outline,
+                                  title=title)
+        piece.files.insert(1, "pathlines_tau.png")
+    rows = []
+    last = paths.groupby("id").tail(1).set_index("id")
+    first = paths.groupby("id").head(1).set_index("id")
+    for r in sel.itertuples():
+        if r.id not in last.index:
+            continue
+        ex = bool(last.loc[r.id, "exit"]) if "exit" in last.columns else False
+        rows.append({"release": int(r.release), "id": int(r.id), "x0 [m]": first.loc[r.id, "x"],
+                     "y0 [m]": first.loc[r.id, "y"], "followed [s]": last.loc[r.id, "t"] - t0,
+                     "fate": f"left at t = {last.loc[r.id, 't']:.4g} s" if ex else
+                     f"inside at t = {last.loc[r.id, 't']:.4g} s (end of its samples)"})
+    extra = f" {len(far)} release point(s) had no particle within {tol:.3g} m and were dropped." if len(far) else ""
+    figs = "\n".join(_img(f, f) for f in piece.files if f.endswith(".png"))
+    piece.markdown = (f"{len(rows)} particles, nearest to {len(pts)} release points at the start of the window "
+                      f"({words}), followed from their samples until they leave (a cross marks the exit). "
+                      f"Data: [pathlines.csv](pathlines.csv).{extra}\n\n{figs}\n\n{_md_table(pd.DataFrame(rows))}")
+
+
+# ------------------------------------------------------------------------------------------ residence
+def _piece_residence_map(ctx: _Context, piece: Piece) -> None:
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (run with tracking.select = 'all')")
+    _a, b, words = ctx.span()
+    X, Y, T, ts = residence.residence_map(ctx.store, b, nx=80)
+    if not np.isfinite(T).any():
+        raise Skip(f"no fluid particle to interpolate at t = {ts:.4g} s")
+    residence.residence_map_figure(X, Y, T, ctx.out / "residence_map.png", outline=ctx.outline,
+                                   title=f"{ctx.name}: residence time at t = {ts:.4g} s")
+    piece.files.append("residence_map.png")
+    piece.markdown = (f"Particle ages (residence time since entry; a lower bound for blood present at t = 0) "
+                      f"interpolated at t = {ts:.4g} s, the end of the window ({words}): mean "
+                      f"{np.nanmean(T):.4g} s, max {np.nanmax(T):.4g} s.\n\n{_img('residence_map.png', 'map')}")
+
+
+def _piece_residence_km(ctx: _Context, piece: Piece) -> None:
+    st = ctx.stays()
+    if st.empty:
+        raise Skip("no particle stays in the fluid region (no frames, particles table or events)")
+    res = residence.residence_times(ctx.store, "all", stays_table=st, t_end=ctx.t_end)
+    curves, rows, tabs = {}, [], []
+    for label, sel in (("inflow", ~res["initial"]), ("initial (lower bounds)", res["initial"])):
+        r = res[sel.to_numpy(bool)]
+        if r.empty:
+            continue
+        km = residence.kaplan_meier(r["duration"].to_numpy(float), r["observed"].to_numpy(bool))
+        curves[label] = km
+        tabs.append(km.to_frame().assign(cohort=label))
+        rows.append({"cohort": label, "particles": len(r), "left": int(r["observed"].sum()),
+                     "censored (inside at t_end)": int((~r["observed"]).sum()), "median [s]": km.median(),
+                     "mean observed [s]": float(r.loc[r["observed"], "duration"].mean())
+                     if r["observed"].any() else math.nan})
+    if not curves:
+        raise Skip("no particle with a residence time")
+    residence.km_figure(curves, ctx.out / "residence_km.png", title=f"{ctx.name}: residence-time distribution")
+    pd.concat(tabs, ignore_index=True).to_csv(ctx.out / "residence_km.csv", index=False)
+    piece.files += ["residence_km.png", "residence_km.csv"]
+    piece.markdown = (f"Kaplan-Meier survival S(t) = P(residence time > t), particles still inside at "
+                      f"t_end = {ctx.t_end:.4g} s right-censored; the blood present at t = 0 has unknown entry "
+                      f"times (lower bounds). Data: [residence_km.csv](residence_km.csv).\n\n"
+                      f"{_img('residence_km.png', 'Kaplan-Meier')}\n\n{_md_table(pd.DataFrame(rows))}")
+
+
+def _piece_washout(ctx: _Context, piece: Piece) -> None:
+    ctx.require_cycles()
+    w = residence.washout(ctx.store, 0.0, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end, stays_table=ctx.stays())
+    residence.washout_figure(w, ctx.out / "washout.png", title=f"{ctx.name}: washout, T = {ctx.period:.4g} s")
+    df = w.to_frame()
+    df["ef_of_cycle"] = np.r_[w.ef_per_cycle, np.nan]
+    df.to_csv(ctx.out / "washout.csv", index=False)
+    piece.files += ["washout.png", "washout.csv"]
+    tab = df.rename(columns={"n": "cycles n", "t": "t [s]", "remaining": "remaining (mass) [-]",
+                             "remaining_number": "remaining (number) [-]", "well_mixed": "well mixed [-]",
+                             "ef_of_cycle": "EF of cycle n [-]"})
+    piece.markdown = (f"Mass fraction of the blood present at t = 0 still inside after n cycles of "
+                      f"T = {ctx.period:.4g} s ({ctx.period_source}), beside a well-mixed chamber with the mean "
+                      f"ejection fraction EF = {w.ejection_fraction:.4g}: (1 - EF)^n. Data: "
+                      f"[washout.csv](washout.csv).\n\n{_img('washout.png', 'washout')}\n\n{_md_table(tab)}")
+
+
+def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:
+    """Prescribed inflow volume int U(t) W dt over [t0, t1] [m^2] from the scene's inlet (NaN if unknown)."""
+    inl = ctx.scene.get("inlet")
+    seg = ctx.inlet_segment
+    if not inl or seg is None:
+        return math.nan
+    from types import SimpleNamespace
+
+    from hemosph.openbc import inlet_volume
+    from hemosph.scene import Inlet
+
+    kw = {f.name: f.default for f in dataclasses.fields(Inlet)}
+    kw.update({k: v for k, v in inl.items() if k in kw})
+    width = float(np.hypot(*(seg[1] - seg[0])))
+    return inlet_volume(SimpleNamespace(**kw), width, t0, t1)
+
+
+def _piece_components(ctx: _Context, piece: Piece) -> None:
+    ctx.require_cycles()
+    df = residence.four_components(ctx.store, 0.0, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end,
+                                   stays_table=ctx.stays())
+    try:
+        df["prescribed_inflow"] = [_prescribed_inflow(ctx, a, b) for a, b in zip(df["t_start"], df["t_end"])]
+    except Exception as e:  # the table stands without it
+        ctx.log(f"  prescribed inflow per cycle not available: {e}")
+        df["prescribed_inflow"] = math.nan
+    df.to_csv(ctx.out / "components.csv", index=False)
+    tab = pd.DataFrame({"cycle": df["cycle"], "t [s]": [f"{a:.4g}-{b:.4g}" for a, b in zip(df["t_start"],
+                                                                                            df["t_end"])]})
+    for c in ("direct", "retained", "delayed", "residual"):
+        tab[f"{c} [m^2]"] = df[c]
+        tab[f"{c} [%]"] = 100 * df[f"{c}_fraction"]
+    tab["inflow [m^2]"] = df["inflow"]
+    tab["prescribed inflow [m^2]"] = df["prescribed_inflow"]
+    tab["outflow [m^2]"] = df["outflow"]
+    md = _md_table(tab)
+    (ctx.out / "components.md").write_text(
+        f"# Four-component volumes per cycle: {ctx.name}, T = {ctx.period:.4g} s\n\n{md}\n", encoding="utf-8")
+    piece.files += ["components.csv", "components.md"]
+    piece.markdown = (f"Each cycle's blood split as in Eriksson et al. (2010): direct flow (entered and left in "
+                      f"the cycle), retained inflow (entered, still inside at its end), delayed ejection (present "
+                      f"at its start, left during it), residual volume (present at start and end); volumes per "
+                      f"unit depth, m^2; percentages of the volume at the start plus the inflow. Prescribed "
+                      f"inflow = int U(t) W dt of the scene's inlet. Data: [components.csv](components.csv), "
+                      f"[components.md](components.md).\n\n{md}")
+
+
+# --------------------------------------------------------------------------------------------- vortex
+def _piece_vortex(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty:
+        raise Skip("the store has no frames")
+    if ctx.dx is None:
+        raise Skip("the scene has no numerics.dx (grid spacing and h)")
+    a, b, words = ctx.span()
+    fr = ctx.frames_in(a, b)
+    if fr.empty:
+        raise Skip(f"no frame in the window ({words})")
+    bbox = ctx.bbox()
+    # grid spacing: dx, coarser when the grid would exceed ~40 000 nodes
+    spacing = max(ctx.dx, math.sqrt((bbox[1] - bbox[0]) * (bbox[3] - bbox[2]) / 40_000.0))
+    cores, tracks = vortex.cores_from_store(ctx.store, fr["t"].to_numpy(float), spacing=spacing, bounds=bbox,
+                                            h=ctx.h, kernel=ctx.kernel)
+    if cores.empty:
+        raise Skip(f"no vortex core (|Gamma2| > 2/pi over >= 4 grid cells) in the {len(fr)} frames of the "
+                   f"window ({words})")
+    tracks.to_csv(ctx.out / "vortex_tracks.csv", index=False)
+    mid = fr.iloc[len(fr) // 2]
+    snap = ctx.store.frame(int(mid["step"]))
+    X, Y, U, V = vortex.grid_snapshot(snap, spacing, bbox, ctx.h, ctx.kernel)
+    om = vortex.vorticity(X, Y, U, V)
+    vortex.track_figure(tracks, ctx.out / "vortex_tracks.png", outline=ctx.outline, field=(X, Y, om),
+                        title=f"{ctx.name}: vortex centres, {a:.4g}-{b:.4g} s (vorticity at {mid['t']:.4g} s)")
+    piece.files += ["vortex_tracks.png", "vortex_tracks.csv"]
+    rows = []
+    for k, tr in tracks.groupby("track"):
+        rows.append({"track": int(k), "sign": "CCW" if int(tr["sign"].iloc[0]) > 0 else "CW", "frames": len(tr),
+                     "t [s]": f"{tr['t'].min():.4g}-{tr['t'].max():.4g}", "start (x, y) [m]":
+                     f"({tr['xc'].iloc[0]:.4g}, {tr['yc'].iloc[0]:.4g})", "end (x, y) [m]":
+                     f"({tr['xc'].iloc[-1]:.4g}, {tr['yc'].iloc[-1]:.4g})",
+                     "mean circulation [m^2/s]": float(tr["circulation"].mean()),
+                     "mean area [m^2]": float(tr["area"].mean())})
+    rows.sort(key=lambda r: (-r["frames"], -abs(r["mean circulation [m^2/s]"])))
+    shown = pd.DataFrame(rows[:8])
+    piece.markdown = (f"Cores where |Gamma2| > 2/pi (Graftieaux et al. 2001) on a {spacing:.3g} m grid, centre at "
+                      f"the |Gamma1| peak, linked across the {len(fr)} frames of the window ({words}) into "
+                      f"{len(rows)} tracks ({len(cores)} cores); the longest-lived shown. Data: "
+                      f"[vortex_tracks.csv](vortex_tracks.csv).\n\n{_img('vortex_tracks.png', 'tracks')}\n\n"
+                      f"{_md_table(shown)}")
+
+
+# ---------------------------------------------------------------------------------------------- shear
+def _piece_shear(ctx: _Context, piece: Piece) -> None:
+    if not ctx.has_samples and "final_sacc" not in set(ctx.store.schema("particles").names):
+        raise Skip("the store has neither samples nor a particles table with final_sacc")
+    ex = shear.exposure(ctx.store, stays_table=ctx.stays())
+    if ex.empty:
+        raise Skip("no particle with a shear exposure")
+    cohorts = {}
+    for label, origin in (("inflow", "inflow"), ("initial", "initial")):
+        m = shear.cohort_mask(ex, origin=origin)
+        if m.any():
+            cohorts[label] = m
+    rows = []
+    for q in ("sacc", "hi", "tau_max", "age"):
+        if q not in ex.columns:
+            continue
+        for label, m in cohorts.items():
+            v = ex.loc[m, q].to_numpy(float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                rows.append({"quantity": shear.LABELS.get(q, q), "cohort": label, "particles": v.size,
+                             "median": float(np.median(v)), "95th percentile": float(np.percentile(v, 95)),
+                             "max": float(v.max())})
+    pd.DataFrame(rows).to_csv(ctx.out / "shear_stats.csv", index=False)
+    for q, name, words in (("sacc", "shear_sacc.png", "stress accumulation"), ("hi", "shear_hi.png",
+                                                                            "hemolysis index")):
+        if q not in ex.columns:
+            continue
+        pos = ex[q].to_numpy(float)
+        pos = pos[np.isfinite(pos) & (pos > 0)]
+        log = pos.size > 1 and pos.max() > 100 * pos.min()
+        d = shear.distributions(ex, q, cohorts, bins=40, log=log)
+        shear.distribution_figure(d, ctx.out / name, title=f"{ctx.name}: {words}", log=log)
+        piece.files.append(name)
+    if {"age", "sacc"} <= set(ex.columns):
+        joint = shear.joint_distribution(ex, "age", "sacc")
+        shear.joint_figure(joint, ctx.out / "shear_joint.png", title=f"{ctx.name}: residence time vs stress")
+        piece.files.append("shear_joint.png")
+    piece.files.append("shear_stats.csv")
+    figs = "\n".join(_img(f, f) for f in piece.files if f.endswith(".png"))
+    thr = shear.store_thresholds(ctx.store)
+    piece.markdown = (f"Per-particle exposure at the end of each particle's stay (the solver's integrals along the "
+                      f"path): stress accumulation int tau dt [Pa s], Giersiepen hemolysis index HI = C D^beta [%] "
+                      f"(C = 3.62e-5, alpha = 2.416, beta = 0.785), peak sampled tau [Pa]; thresholds "
+                      f"{thr[0]:g} / {thr[1]:g} Pa. Data: [shear_stats.csv](shear_stats.csv).\n\n{figs}\n\n"
+                      f"{_md_table(pd.DataFrame(rows))}")
+
+
+# ------------------------------------------------------------------------------------------ parameters
+def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
+    """(rows of the run-parameter table, notes on what could not be told)."""
+    st, m = ctx.store, ctx.store.manifest
+    meta = m.get("meta", {}) or {}
+    notes = []
+    rows = [("scene", f"`{ctx.name}`: {ctx.scene.get('scene', {}).get('description', '')}"),
+            ("run directory", f"`{st.path}`"),
+            ("status", str(m.get("status")) + (f" ({m['message']})" if m.get("message") else "")),
+            ("hemosph version / created", f"{m.get('hemosph_version')} / {m.get('created')}")]
+    if meta.get("synthetic"):
+        rows.append(("synthetic store", f"{meta['synthetic']} (hemosph.testing.write_synthetic_store, not a run)"))
+    rows.append(("dx, h, kernel", f"{_g(ctx.dx)} m, {_g(ctx.h)} m, {ctx.kernel}"))
+    fl = ctx.scene.get("fluid", {})
+    rows.append(("rho0, nu", f"{_g(fl.get('rho0'))} kg/m^3, {_g(fl.get('nu'))} m^2/s"))
+    g = pd.DataFrame()
+    try:
+        g = st.globals()
+    except Exception as e:
+        notes.append(f"globals unreadable: {e}")
+    n_end = int(g["n_fluid"].iloc[-1]) if "n_fluid" in g.columns and len(g) else None
+    rows.append(("particles", f"{meta.get('n_particles', 'n/a')} in all at the start, {meta.get('n_fluid', 'n/a')} "
+                 f"fluid at the start, {_g(n_end)} fluid at the end"))
+    steps = int(g["step"].max()) if "step" in g.columns and len(g) else m.get("last_committed_step")
+    rows.append(("steps, simulated time", f"{_g(steps)} steps to t = {ctx.t_end:.6g} s"))
+    rows.append(("frames", f"{len(ctx.frames)}" + (f", t = {ctx.frames['t'].iloc[0]:.4g}-"
+                                                  f"{ctx.frames['t'].iloc[-1]:.4g} s" if len(ctx.frames) else "")))
+    wall = float(g["wall_s"].max()) if "wall_s" in g.columns and len(g) else math.nan
+    rows.append(("wall time", f"{wall:.1f} s" if math.isfinite(wall) else "n/a (not recorded)"))
+    if "ledger_error" in g.columns and len(g):
+        err = float(np.nanmax(np.abs(g["ledger_error"].to_numpy(float))))
+        pm = math.nan
+        try:
+            parts = st.particles()
+            if "m" in parts.columns and len(parts):
+                pm = float(parts["m"].min())
+        except Exception:
+            pass
+        rel = f" ({err / pm:.3g} particle masses)" if math.isfinite(pm) and pm > 0 else ""
+        rows.append(("mass-ledger error, max over the run", f"{err:.3g} kg/m{rel}"))
+    else:
+        notes.append("no mass ledger in the globals (a scene without openings)")
+    if len(g):
+        t_last = float(g["t"].iloc[-1])
+        if "inlet_volume" in g.columns:
+            measured, how = float(g["inlet_volume"].iloc[-1]), "inlet_volume"
+        elif "mass_in" in g.columns and math.isfinite(ctx.rho0):
+            measured, how = float(g["mass_in"].iloc[-1]) / ctx.rho0, "mass_in / rho0"
+        else:
+            measured, how = math.nan, ""
+        try:
+            presc = _prescribed_inflow(ctx, 0.0, t_last)
+        except Exception as e:
+            presc = math.nan
+            notes.append(f"prescribed inflow not computed: {type(e).__name__}: {e}")
+        if math.isfinite(measured) or math.isfinite(presc):
+            diff = (f", {100 * (measured - presc) / presc:+.2f} %" if math.isfinite(measured) and
+                    math.isfinite(presc) and presc > 0 else "")
+            quantum = f"; one particle: {ctx.dx ** 2:.3g} m^2" if ctx.dx else ""
+            rows.append((f"inflow volume to t = {t_last:.4g} s", f"{_g(measured)} m^2 ({how}) vs prescribed "
+                         f"{_g(presc)} m^2 (int U(t) W dt){diff}{quantum}"))
+    if ctx.period:
+        cyc = (f"T = {ctx.period:.4g} s ({ctx.period_source}), {ctx.n_complete} complete cycle(s); analysed: "
+               + (f"cycle {ctx.cycle_index}, {ctx.window[0]:.4g}-{ctx.window[1]:.4g} s" if ctx.window else
+                  f"none ({ctx.no_cycle})"))
+    else:
+        cyc = f"none ({ctx.no_cycle})"
+    rows.append(("cycle", cyc))
+    return rows, notes
+
+
+# ------------------------------------------------------------------------------------------- driver
+_PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
+    ("velocity", "Velocity vector maps (Fig. 7)", _piece_velocity),
+    ("pathlines", "Pathlines (Fig. 8)", _piece_pathlines),
+    ("residence_map", "Residence-time map", _piece_residence_map),
+    ("residence_distribution", "Residence-time distribution", _piece_residence_km),
+    ("washout", "Washout", _piece_washout),
+    ("components", "Four components per cycle", _piece_components),
+    ("vortex", "Vortex-centre track", _piece_vortex),
+    ("shear", "Shear exposure", _piece_shear),
+]
+
+
+def _log_fn(progress: bool):
+    def log(msg: str) -> None:
+        if progress:
+            print(f"hemosph report: {msg}", file=sys.stderr, flush=True)
+
+    return log
+
+
+def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int | None = None,
+                times: Sequence[float] = DEFAULT_TIMES, release_points=None, progress: bool = True,
+                pieces: Sequence[str] | None = None) -> Report:
+    """Write the report of the store ``run`` into ``out`` (default ``RUN/report``); see the module docstring.
+
+    ``cycle_period`` [s] (default the scene's ``inlet.period``), ``cycle`` (the cycle k analysed, default
+    the last complete one), ``times`` (instants of the velocity maps [s into the cycle]), ``release_points``
+    ((N, 2) [m], default a 3 x 3 grid over the outline's bounding box kept inside it, plus a point 4 dx
+    inside the inlet), ``pieces`` (names to make, default all: velocity, pathlines, residence_map,
+    residence_distribution, washout, components, vortex, shear).  Raises only when ``run`` holds no
+    readable store or for a bad argument; returns a :class:`Report`.
+    """
+    store = run if isinstance(run, Store) else open_store(run)
+    if cycle_period is not None and not (float(cycle_period) > 0 and math.isfinite(float(cycle_period))):
+        raise ValueError(f"cycle_period must be > 0, got {cycle_period!r}")
+    if cycle is not None and int(cycle) < 0:
+        raise ValueError(f"cycle must be >= 0, got {cycle!r}")
+    known = [p[0] for p in _PIECES]
+    if pieces is not None and set(pieces) - set(known):
+        raise ValueError(f"unknown pieces {sorted(set(pieces) - set(known))}; known: {known}")
+    out = Path(out) if out is not None else store.path / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    log = _log_fn(progress)
+    t_start = time.perf_counter()
+    log(f"{store.path} -> {out}")
+    ctx = _Context(store, out, cycle_period, cycle, times, release_points, log)
+    todo = [p for p in _PIECES if pieces is None or p[0] in pieces]
+    done: list[Piece] = []
+    for i, (name, title, fn) in enumerate(todo, start=1):
+        piece = Piece(name, title)
+        log(f"[{i}/{len(todo)}] {title} ...")
+        t0 = time.perf_counter()
+        try:
+            fn(ctx, piece)
+        except Skip as e:
+            piece.status, piece.reason = "skipped", str(e)
+        except Exception as e:  # one piece failing must not stop the others
+            piece.status, piece.reason = "skipped", f"failed: {type(e).__name__}: {e}"
+            if progress:
+                traceback.print_exc(file=sys.stderr)
+        piece.seconds = time.perf_counter() - t0
+        if piece.status != "done":
+            for f in piece.files:  # a half-made piece leaves no file behind
+                (out / f).unlink(missing_ok=True)
+            piece.files = []
+            log(f"[{i}/{len(todo)}] {title}: skipped -- {piece.reason}")
+        else:
+            log(f"[{i}/{len(todo)}] {title}: {len(piece.files)} file(s), {piece.seconds:.1f} s")
+        done.append(piece)
+    summary = _write_summary(ctx, done)
+    (out / "report.json").write_text(json.dumps(
+        {"run": str(store.path), "scene": ctx.name, "cycle_period": ctx.period, "cycle": ctx.cycle_index,
+         "window": list(ctx.window) if ctx.window else None, "t_end": ctx.t_end,
+         "pieces": [{k: v for k, v in dataclasses.asdict(p).items() if k != "markdown"} for p in done]},
+        indent=1) + "\n", encoding="utf-8")
+    log(f"wrote {summary} ({time.perf_counter() - t_start:.1f} s; "
+        f"{sum(p.status == 'done' for p in done)} of {len(done)} pieces made)")
+    return Report(out=out, summary=summary, pieces=done)
+
+
+def _write_summary(ctx: _Context, pieces: list[Piece]) -> Path:
+    try:
+        rows, notes = _parameters(ctx)
+    except Exception as e:
+        rows, notes = [("scene", ctx.name)], [f"run parameters incomplete: {type(e).__name__}: {e}"]
+    lines = [f"# Report: {ctx.name}", "", f"Made by `hemosph report` from the store `{ctx.store.path}`.", "",
+             "## Run", "", "| parameter | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in rows]
+    if notes:
+        lines += ["", *[f"- {n}" for n in notes]]
+    lines += ["", "## Contents", ""]
+    for p in pieces:
+        if p.status == "done":
+            links = ", ".join(f"[{f}]({f})" for f in p.files)
+            lines.append(f"- {p.title}: {links}")
+        else:
+            lines.append(f"- {p.title}: **skipped** -- {p.reason}")
+    for p in pieces:
+        if p.status == "done":
+            lines += ["", f"## {p.title}", "", p.markdown.strip()]
+    skipped = [p for p in pieces if p.status != "done"]
+    lines += ["", "## Skipped", ""]
+    lines += [f"- {p.title} (`{p.name}`): {p.reason}" for p in skipped] if skipped else ["Nothing."]
+    path = ctx.out / "summary.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The ``report`` arguments: RUN, --out, --cycle-period, --cycle (as ``hemosph report`` has them)."""
+    p.add_argument("run", help="run directory (store)")
+    p.add_argument("--out", help="report directory (default: RUN/report)")
+    p.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period)")
+    p.add_argument("--cycle", type=int, help="cycle k analysed, [k T, (k+1) T] (default: the last complete one)")
+    return p
+
+
+def cli_main(a) -> int:
+    """Run :func:`make_report` for parsed arguments (``run``, ``out``, ``cycle_period``, ``cycle``)."""
+    try:
+        rep = make_report(a.run, getattr(a, "out", None), cycle_period=getattr(a, "cycle_period", None),
+                          cycle=getattr(a, "cycle", None))
+    except (FileNotFoundError, ValueError) as e:
+        print(f"hemosph: error: {e}", file=sys.stderr)
+        return 2
+    print(f"report: {rep.summary}" + (f" ({len(rep.skipped)} piece(s) skipped: {', '.join(rep.skipped)})"
+                                      if rep.skipped else ""))
+    return 0
+
+
+def main(argv=None) -> int:
+    p = add_arguments(argparse.ArgumentParser(prog="python -m analysis.report",
+                                              description="write the analysis report of a run"))
+    return cli_main(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

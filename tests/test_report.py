@@ -1,0 +1,146 @@
+"""analysis.report and ``hemosph report``: the report of a store with openings, on the synthetic duct store.
+
+The synthetic duct (plug flow, hemosph.testing.write_synthetic_store) runs to t = 0.195 s with frames every
+0.05 s; a cycle period of 0.1 s gives one complete cycle [0, 0.1] s.  Plug flow has no vortex, so the
+vortex piece must be reported as skipped, with its reason, while every other piece is written.
+"""
+
+import ast
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import report as R
+from hemosph import cli
+from hemosph.testing import write_synthetic_store
+
+PERIOD = 0.1
+TIMES = (0.0, 0.05, 0.1)
+
+
+@pytest.fixture(scope="module")
+def duct(tmp_path_factory):
+    return write_synthetic_store(tmp_path_factory.mktemp("report") / "duct", "duct")
+
+
+@pytest.fixture(scope="module")
+def full(duct):
+    return R.make_report(duct, cycle_period=PERIOD, times=TIMES, progress=False)
+
+
+def _links(md: str) -> list[str]:
+    return re.findall(r"\]\(([^)\s]+)\)", md)
+
+
+def test_report_writes_summary_and_every_file_it_lists(full, duct):
+    assert full.out == duct / "report"
+    md = full.summary.read_text()
+    links = _links(md)
+    assert links, "summary.md links nothing"
+    for name in links:
+        assert (full.out / name).is_file(), f"summary.md links {name}, which does not exist"
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    for name in ("velocity_maps.png", "pathlines_t.png", "residence_map.png", "residence_km.png", "washout.png",
+                 "shear_sacc.png", "shear_hi.png", "shear_joint.png"):
+        assert name in images, f"{name} not embedded"
+    done = {p.name for p in full.pieces if p.status == "done"}
+    assert done == {"velocity", "pathlines", "residence_map", "residence_distribution", "washout", "components",
+                    "shear"}
+    for f in full.files:
+        assert f.is_file() and f.stat().st_size > 0
+    # the run's parameters
+    for key in ("scene", "dx, h, kernel", "particles", "steps, simulated time", "wall time",
+                "mass-ledger error", "inflow volume", "cycle"):
+        assert f"| {key}" in md
+    assert "T = 0.1 s (--cycle-period)" in md
+    assert [f"velocity_t{t:.3f}s.png" for t in TIMES] == [f for f in full.pieces[0].files if f != "velocity_maps.png"]
+
+
+def test_plug_flow_has_no_vortex_and_says_so(full):
+    assert set(full.skipped) == {"vortex"}
+    assert "no vortex core" in full.skipped["vortex"]
+    md = full.summary.read_text()
+    skipped = md.split("## Skipped", 1)[1]
+    assert "Vortex-centre track" in skipped and "no vortex core" in skipped
+    assert not list(full.out.glob("vortex*"))
+    rep = json.loads((full.out / "report.json").read_text())
+    by_name = {p["name"]: p for p in rep["pieces"]}
+    assert by_name["vortex"]["status"] == "skipped" and by_name["washout"]["status"] == "done"
+    assert rep["window"] == [0.0, PERIOD]
+
+
+def test_tables_hold_the_identities(full):
+    c = pd.read_csv(full.out / "components.csv")
+    assert len(c) == 1 and c["cycle"].tolist() == [0]
+    np.testing.assert_allclose(c["direct"] + c["retained"], c["inflow"], rtol=1e-12)
+    np.testing.assert_allclose(c["direct"] + c["delayed"], c["outflow"], rtol=1e-12)
+    np.testing.assert_allclose(c["delayed"] + c["residual"], c["v_start"], rtol=1e-12)
+    # plug flow at 0.1 m/s through a 2 mm duct: 2e-5 m^2 per 0.1 s prescribed
+    np.testing.assert_allclose(c["prescribed_inflow"], 0.1 * 0.002 * PERIOD, rtol=1e-9)
+    np.testing.assert_allclose(c["inflow"], c["prescribed_inflow"], rtol=0.1)
+    w = pd.read_csv(full.out / "washout.csv")
+    assert w["remaining"].iloc[0] == 1.0 and np.all(np.diff(w["remaining"]) <= 0)
+    p = pd.read_csv(full.out / "pathlines.csv")
+    assert p["release"].nunique() >= 5 and (p["t"] >= 0).all()
+    assert (full.out / "components.md").read_text().count("\n| 0 |") == 1
+
+
+def test_failing_piece_is_skipped_not_raised(duct, tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise RuntimeError("exposure exploded")
+
+    monkeypatch.setattr(R.shear, "exposure", boom)
+    rep = R.make_report(duct, tmp_path / "rep", cycle_period=PERIOD, progress=False,
+                        pieces=["residence_distribution", "shear"])
+    assert rep.skipped == {"shear": "failed: RuntimeError: exposure exploded"}
+    md = rep.summary.read_text()
+    assert "**skipped** -- failed: RuntimeError: exposure exploded" in md
+    assert (rep.out / "residence_km.png").is_file()
+    assert not list(rep.out.glob("shear*"))
+
+
+def test_without_a_cycle_the_cycle_pieces_are_skipped(duct, tmp_path):
+    # the duct's inflow is constant: no inlet.period, no --cycle-period
+    rep = R.make_report(duct, tmp_path / "nocycle", progress=False, pieces=["velocity", "washout", "components"])
+    assert set(rep.skipped) == {"washout", "components"}
+    assert all("no cycle period" in why for why in rep.skipped.values())
+    vel = rep.pieces[0]
+    assert vel.status == "done" and len(vel.files) == 1 + 4  # the panel + four frames spread over the run
+    assert "frames spread over the run" in rep.summary.read_text()
+    # a cycle the store does not hold
+    rep = R.make_report(duct, tmp_path / "late", cycle_period=PERIOD, cycle=5, progress=False, pieces=["washout"])
+    assert rep.skipped == {}
+    assert "cycle 5 ([0.5, 0.6] s) is not complete" in rep.summary.read_text()
+
+
+def test_cli_report(duct, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(R, "_PIECES", [p for p in R._PIECES if p[0] == "washout"])  # the CLI path, one piece
+    out = tmp_path / "cli"
+    assert cli.main(["report", str(duct), "--out", str(out), "--cycle-period", str(PERIOD), "--cycle", "0"]) == 0
+    assert f"report: {out / 'summary.md'}" in capsys.readouterr().out
+    assert (out / "summary.md").is_file() and (out / "washout.png").is_file()
+    assert cli.main(["report", str(tmp_path / "nothing")]) == 2
+    assert "no hemosph store" in capsys.readouterr().err
+    assert cli.main(["report", str(duct), "--cycle-period", "0"]) == 2
+    with pytest.raises(ValueError, match="unknown pieces"):
+        R.make_report(duct, tmp_path / "x", pieces=["nope"], progress=False)
+
+
+def test_cli_imports_analysis_lazily():
+    """hemosph.cli imports the analysis package only inside a function (the report command)."""
+    tree = ast.parse(Path(cli.__file__).read_text())
+    parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
+    found = []
+    for node in ast.walk(tree):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+            [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+        if any(n == "analysis" or n.startswith("analysis.") for n in names):
+            up = node
+            while up in parents and not isinstance(up, ast.FunctionDef):
+                up = parents[up]
+            found.append(isinstance(up, ast.FunctionDef))
+    assert found and all(found)
