@@ -247,6 +247,8 @@ def _append_exits(store, paths: pd.DataFrame) -> pd.DataFrame:
     last = paths.groupby("id").tail(1).set_index("id")
     t_exit = exit_times(store, last.index.to_numpy(), after=last["t"])
     ev = store.events()
+    if ev.empty or "event" not in ev:  # a store without events (no openings): nothing to append
+        return paths.assign(exit=False)
     ev = ev[ev["event"].isin(_EXIT_EVENTS)].sort_values("event", key=lambda e: e != "exited", kind="stable")
     rows = []
     for i, te in t_exit.dropna().items():

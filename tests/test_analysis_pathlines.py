@@ -186,3 +186,11 @@ def test_segments_carry_the_mean_colour_and_never_join_two_particles(duct):
         P.pathline_figure(paths, "unused.png", colour_by="nope")
     with pytest.raises(ValueError, match="label"):
         P.pathline_figure(paths, "unused.png", colour_by="p")
+
+
+def test_include_exit_on_a_store_without_events_regression(tmp_path):
+    """Bug: pathlines(..., include_exit=True) raised KeyError 'event' on a store with no events table."""
+    store = open_store(T.write_synthetic_store(tmp_path / "cav", "cavity", n_particles=50, n_samples=6))
+    ids = store.particles()["id"].to_numpy()[:3]
+    paths = P.pathlines(store, ids, include_exit=True)
+    assert not paths["exit"].any() and set(paths["id"]) == set(ids)
