@@ -497,6 +497,47 @@ def _piece_washout(ctx: _Context, piece: Piece) -> None:
                       f"[washout.csv](washout.csv).\n\n{_img('washout.png', 'washout')}\n\n{_md_table(tab)}")
 
 
+def cycle_difference(ctx: _Context, spacing: float) -> pd.DataFrame:
+    """Cycle-to-cycle change of the velocity field: for every frame of the analysed cycle k at phase
+    phi, the frame at the same phase of cycle k - 1, both interpolated onto one grid (masked to the
+    fluid); ``rel_rms = sqrt(mean |u_k - u_{k-1}|^2) / sqrt(mean |u_k|^2)`` over the grid points valid in
+    both.  A periodic flow has rel_rms -> 0 as the cycles go on."""
+    a, b = ctx.window
+    T = ctx.period
+    ft = ctx.frames["t"].to_numpy(float)
+    rows = []
+    for t in ctx.frames_in(a, b)["t"].to_numpy(float):
+        j = int(np.argmin(np.abs(ft - (t - T))))
+        if abs(ft[j] - (t - T)) > 1e-6 * max(1.0, T):
+            continue
+        _, _, U1, V1 = _vector_grid(ctx, ctx.snapshot(t), spacing, ctx.bbox())
+        _, _, U0, V0 = _vector_grid(ctx, ctx.snapshot(ft[j]), spacing, ctx.bbox())
+        ok = np.isfinite(U1) & np.isfinite(V1) & np.isfinite(U0) & np.isfinite(V0)
+        num = np.mean((U1[ok] - U0[ok]) ** 2 + (V1[ok] - V0[ok]) ** 2)
+        den = np.mean(U1[ok] ** 2 + V1[ok] ** 2)
+        rows.append({"phase_s": t - a, "t": t, "t_previous": ft[j], "rms_diff_m_s": float(np.sqrt(num)),
+                     "rms_speed_m_s": float(np.sqrt(den)), "rel_rms": float(np.sqrt(num / den)) if den > 0 else np.nan})
+    return pd.DataFrame(rows)
+
+
+def _piece_periodicity(ctx: _Context, piece: Piece) -> None:
+    ctx.require_cycles()
+    if ctx.window is None or ctx.cycle_index < 1:
+        raise Skip("needs the analysed cycle and the one before it (cycle index >= 1)")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    df = cycle_difference(ctx, 2 * ctx.dx)
+    if df.empty:
+        raise Skip("no frames at equal phases of two consecutive cycles (frame interval not a divisor of T?)")
+    df.to_csv(ctx.out / "periodicity.csv", index=False)
+    piece.files.append("periodicity.csv")
+    k = ctx.cycle_index
+    piece.markdown = (f"Velocity field of cycle {k} against cycle {k - 1} at equal phases (grid 2 dx, fluid "
+                      f"only): RMS difference / RMS speed, mean {df['rel_rms'].mean():.3g}, largest "
+                      f"{df['rel_rms'].max():.3g} (at phase {df.loc[df['rel_rms'].idxmax(), 'phase_s']:.3g} s). "
+                      f"Data: [periodicity.csv](periodicity.csv).\n\n{_md_table(df)}")
+
+
 def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:
     """Prescribed inflow volume int U(t) W dt over [t0, t1] [m^2] from the scene's inlet (NaN if unknown)."""
     inl = ctx.scene.get("inlet")
@@ -716,6 +757,7 @@ _PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
     ("components", "Four components per cycle", _piece_components),
     ("vortex", "Vortex-centre track", _piece_vortex),
     ("shear", "Shear exposure", _piece_shear),
+    ("periodicity", "Cycle-to-cycle periodicity", _piece_periodicity),
 ]
 
 

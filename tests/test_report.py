@@ -61,7 +61,7 @@ def test_report_writes_summary_and_every_file_it_lists(full, duct):
 
 
 def test_plug_flow_has_no_vortex_and_says_so(full):
-    assert set(full.skipped) == {"vortex"}
+    assert set(full.skipped) == {"vortex", "periodicity"}  # one complete cycle: nothing to compare it with
     assert "no vortex core" in full.skipped["vortex"]
     md = full.summary.read_text()
     skipped = md.split("## Skipped", 1)[1]
@@ -144,3 +144,18 @@ def test_cli_imports_analysis_lazily():
                 up = parents[up]
             found.append(isinstance(up, ast.FunctionDef))
     assert found and all(found)
+
+
+def test_periodicity_of_a_steady_flow_is_zero(duct, tmp_path):
+    """Plug flow is the same at every phase: the cycle-to-cycle difference is round-off."""
+    rep = R.make_report(duct, tmp_path / "rep", cycle_period=0.05, cycle=2, pieces=["periodicity"], progress=False)
+    (piece,) = rep.pieces
+    assert piece.status == "done", piece.reason
+    df = pd.read_csv(rep.out / "periodicity.csv")
+    assert len(df) >= 2 and np.allclose(df["t"] - df["t_previous"], 0.05)
+    assert df["rel_rms"].max() < 1e-9
+
+
+def test_periodicity_needs_a_previous_cycle(duct, tmp_path):
+    rep = R.make_report(duct, tmp_path / "rep", cycle_period=0.05, cycle=0, pieces=["periodicity"], progress=False)
+    assert rep.pieces[0].status == "skipped" and "cycle index >= 1" in rep.pieces[0].reason
