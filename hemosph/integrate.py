@@ -4,9 +4,10 @@ Contract: the solver calls, each step,
   1. ``time_step(...)``: dt = min(cfl h / c, force_factor sqrt(h / max|a|), visc_factor h^2 / nu);
   2. ``predict(...)``: half-step state from the rates at t^n;
   3. ``correct(...)``: the new state at t^{n+1} from the rates at t^{n+1/2}.
-Fluid particles (kind 0) follow the scheme below; inlet/outlet buffer particles (kinds 3, 4) move
-with the velocity the open boundary prescribes (x^{n+1} = x^n + dt v^{n+1/2}); wall and ghost
-particles keep their positions and velocities.  Every density is integrated by the same scheme.
+Fluid particles (kind 0) and outlet buffer particles (kind 4, whose acceleration the outlet sets,
+see :mod:`hemosph.openbc`) follow the scheme below; inlet buffer particles (kind 3) move with the
+velocity the inlet prescribes (x^{n+1} = x^n + dt v^{n+1/2}); wall and ghost particles keep their
+positions and velocities.  Every density is integrated by the same scheme.
 
 Scheme (Monaghan 1989; Morris et al. 1997, the paper's "predictor-corrector"):
     predictor:  phi^{n+1/2} = phi^n + dt/2 (dphi/dt)^n                    for phi in (rho, v)
@@ -50,12 +51,12 @@ def predict(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
     for i in prange(x0.shape[0]):
         rho[i] = rho0[i] + hdt * drho[i]
         k = kind[i]
-        if k == 0:
+        if k == 0 or k == 4:
             u[i] = u0[i] + hdt * ax[i]
             v[i] = v0[i] + hdt * ay[i]
             x[i] = x0[i] + hdt * u0[i]
             y[i] = y0[i] + hdt * v0[i]
-        elif k >= 3:  # open-boundary buffers: prescribed velocity, kinematic motion
+        elif k == 3:  # inlet buffers: prescribed velocity, kinematic motion
             x[i] = x0[i] + hdt * u0[i]
             y[i] = y0[i] + hdt * v0[i]
 
@@ -68,10 +69,10 @@ def correct(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
         rc = rho0[i] + hdt * drho[i]
         rho[i] = 2.0 * rc - rho0[i]
         k = kind[i]
-        if k >= 3:  # buffers: x^{n+1} = x^n + dt v(t^{n+1/2}) (v set by the open boundary)
+        if k == 3:  # inlet buffers: x^{n+1} = x^n + dt v(t^{n+1/2}) (v set by the inlet)
             x[i] = x0[i] + dt * u[i]
             y[i] = y0[i] + dt * v[i]
-        elif k == 0:
+        elif k == 0 or k == 4:
             uc = u0[i] + hdt * ax[i]
             vc = v0[i] + hdt * ay[i]
             xc = x0[i] + hdt * uc

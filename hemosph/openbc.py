@@ -16,13 +16,26 @@ Velocity inlet (kind ``inlet``):
   with a fresh id is created one buffer depth D behind it in the same column.  Buffer densities
   follow the continuity equation, so the pressure at the inlet is free.
 
-Pressure outlet (kind ``outlet``):
-  a fluid particle that crosses the opening (d < 0) becomes outlet buffer: its pressure is held at
-  the outlet pressure and its velocity is the zero-normal-gradient extrapolation of the fluid's
-  velocity just inside the opening (averaged in bins of 2 dx along s).  Past the buffer (d < -D) it is
+Pressure outlet (kind ``outlet``): the buffer is a set of fluid plugs driven by the pressure
+difference across them.
+  A fluid particle that crosses the opening (d < 0) becomes outlet buffer.  Buffer densities are held
+  at rho0 + p_out / c^2, so their pressure is the outlet pressure (plus the background p_b).  Buffer
+  particles are grouped in columns (bins of 2 dx along s); every particle of a column moves along the
+  normal n with the column's mean normal velocity and mean normal acceleration (a plug in a straight
+  tract), where each particle's acceleration is the difference-form SPH pressure gradient
+  (:func:`make_outlet_acceleration`)
+
+      a_i = - sum_j m_j (P_j - P_i) / (rho_i rho_j) grad_i W_ij + g.
+
+  Inside the buffer P_j = P_i, so only the fluid next to the buffer pushes (or, where its pressure is
+  below the outlet's, pulls) a column: the column mean is the momentum balance of a plug of depth D,
+  rho D du/dt = P_fluid - P_out, the inertance of a short outflow tract.  The buffer therefore opens
+  as the ventricle's pressure rises and lets fluid back in when it falls; with a velocity merely
+  extrapolated from the fluid it stays closed from rest (the fluid, repelled by the buffer through
+  the symmetric pressure term, never starts to move out).  Past the buffer (d < -D) a particle is
   deleted.  In reverse flow buffer particles move inwards and become fluid again when d > 0; the
   inflow through the back of the buffer is accumulated per column and a buffer particle with a fresh
-  id is created there once a column has advanced one spacing.
+  id and the column's velocity is created there once a column has advanced one spacing.
 
 Mass ledger: fluid mass changes only when a particle changes kind, so the solver counts
 ``mass_in`` (buffer -> fluid) and ``mass_out`` (fluid -> buffer or deleted) and the identity
@@ -36,6 +49,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
+from ._numba import pjit, prange
 from .particles import Particles
 
 
@@ -158,3 +173,61 @@ class Ledger:
 
     def error(self, mass_now: float) -> float:
         return mass_now - self.mass0 - (self.mass_in - self.mass_out)
+
+
+_OUTLET_CACHE: dict = {}
+
+
+def make_outlet_acceleration(kernel_name: str):
+    """Compile (once per kernel) ``outlet_acceleration(sel, x, y, rho, p, m, offset, index, h, period_x,
+    gx, gy, ax, ay)``, which writes for every particle i in ``sel`` the difference-form pressure
+    acceleration
+
+        a_i = - sum_j m_j (P_j - P_i) / (rho_i rho_j) grad_i W_ij + g
+
+    (the SPH gradient with the particle's own pressure subtracted; Monaghan 2005, eq. 2.13), over all
+    of its neighbours.  It vanishes where the pressure is uniform, also where the kernel support is
+    cut off (the back of the buffer), which is why the outlet uses it instead of the symmetric form."""
+    if kernel_name in _OUTLET_CACHE:
+        return _OUTLET_CACHE[kernel_name]
+    kern = kernels.get(kernel_name)
+    dw = kern.dw_s
+    q_max = kern.q_max
+
+    @pjit(cache=False)
+    def outlet_acceleration(sel, x, y, rho, p, m, offset, index, h, period_x, gx, gy, ax, ay):
+        s2 = (q_max * h) ** 2
+        for a in prange(sel.shape[0]):
+            i = sel[a]
+            fx = 0.0
+            fy = 0.0
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                ddx = x[i] - x[j]
+                if period_x > 0.0:
+                    ddx -= period_x * np.rint(ddx / period_x)
+                ddy = y[i] - y[j]
+                r2 = ddx * ddx + ddy * ddy
+                if r2 >= s2 or r2 == 0.0:
+                    continue
+                r = np.sqrt(r2)
+                f = m[j] * (p[j] - p[i]) / (rho[i] * rho[j]) * dw(r, h) / r
+                fx -= f * ddx
+                fy -= f * ddy
+            ax[i] = fx + gx
+            ay[i] = fy + gy
+
+    _OUTLET_CACHE[kernel_name] = outlet_acceleration
+    return outlet_acceleration
+
+
+def column_bins(op: Opening, s: np.ndarray) -> tuple[np.ndarray, int]:
+    """Column index (bins of about 2 dx along the opening) of points with tangential coordinate s."""
+    nb = max(int(op.width / (2.0 * op.dx)), 1)
+    return np.clip((s / op.width * nb).astype(np.int64), 0, nb - 1), nb
+
+
+def column_mean(b: np.ndarray, nb: int, values: np.ndarray) -> np.ndarray:
+    """Per-column mean of ``values`` (0 for an empty column), length nb."""
+    cnt = np.bincount(b, minlength=nb)
+    return np.bincount(b, values, minlength=nb) / np.maximum(cnt, 1)
