@@ -32,16 +32,27 @@ class Layout:
     x0: float  # start of the periodic interval
 
 
+def _dummy_offset(s: Scene) -> float:
+    """How far outside the wall surface the first wall-particle layer lies: 0 for Morris' walls (the
+    paper's Fig. 1: a particle on the wall, fluid from one dx inside), dx/2 for Adami's dummies (Adami,
+    Hu & Adams 2012: the surface lies half-way between the last fluid and the first dummy layer, the
+    fluid fills the domain from dx/2 inside; with the wall particles on the surface the no-slip plane
+    would sit dx/2 inside the fluid).  Dummy normals and distances are then relative to the dummy
+    layer, not the surface (Adami needs neither)."""
+    return 0.5 * s.numerics.dx if s.numerics.wall == "adami" else 0.0
+
+
 def _cavity(s: Scene) -> Layout:
     L = s.geometry.length
     dx = s.numerics.dx
     rho0 = s.fluid.rho0
     m = rho0 * dx * dx
-    fx, fy = fill_box(0.0, 0.0, L, L, dx)
+    off = _dummy_offset(s)
+    fx, fy = fill_box(-off, -off, L + off, L + off, dx)
     fluid = Particles.make(fx, fy, Kind.fluid, rho0, m)
-    wx, wy, ghost, nx, ny, d = box_walls(0.0, 0.0, L, L, dx, s.numerics.wall_layers)
+    wx, wy, ghost, nx, ny, d = box_walls(-off, -off, L + off, L + off, dx, s.numerics.wall_layers)
     eps = 1e-9 * dx
-    lid = (wy >= L - eps) & (wx > eps) & (wx < L - eps)
+    lid = (wy >= L + off - eps) & (wx > -off + eps) & (wx < L + off - eps)
     kind = np.where(ghost, int(Kind.ghost), int(Kind.wall))
     wall = Particles.make(wx, wy, Kind.wall, rho0, m, nx=nx, ny=ny, dwall=d)
     wall.kind[:] = kind
@@ -55,16 +66,17 @@ def _channel(s: Scene) -> Layout:
     dx = s.numerics.dx
     rho0 = s.fluid.rho0
     m = rho0 * dx * dx
-    fx, fy = fill_box(0.0, 0.0, Lx, H, dx, nodes_x=False)
+    off = _dummy_offset(s)
+    fx, fy = fill_box(0.0, -off, Lx, H + off, dx, nodes_x=False)
     fluid = Particles.make(fx, fy, Kind.fluid, rho0, m)
     nx_ = int(round(Lx / dx))
     xs = (np.arange(nx_) + 0.5) * dx
     pieces = [fluid]
     for k in range(s.numerics.wall_layers + 1):
         kind = Kind.wall if k == 0 else Kind.ghost
-        bot = Particles.make(xs, np.full(nx_, -k * dx), kind, rho0, m, ny=-1.0, dwall=k * dx,
+        bot = Particles.make(xs, np.full(nx_, -k * dx - off), kind, rho0, m, ny=-1.0, dwall=k * dx,
                              uw=s.walls.bottom_u)
-        top = Particles.make(xs, np.full(nx_, H + k * dx), kind, rho0, m, ny=1.0, dwall=k * dx,
+        top = Particles.make(xs, np.full(nx_, H + k * dx + off), kind, rho0, m, ny=1.0, dwall=k * dx,
                              uw=s.walls.top_u)
         pieces += [bot, top]
     return Layout(Particles.concat(pieces), (-np.inf, np.inf, 0.0, H), Lx, 0.0)

@@ -1,8 +1,11 @@
-"""Diagnostics and guards: energies, density variation, penetration, non-finite values.
+"""Diagnostics and guards: energies, density variation, penetration, non-finite values, clumping.
 
 Contract: :func:`guard_scan` returns in one pass over the fluid particles the quantities every guard
-needs (non-finite index, max |rho - rho0|/rho0 and where, penetration index, kinetic energy); the
-solver turns a tripped guard into :class:`Unstable` with step, time, particle id, guard and a hint.
+needs (non-finite index, max |rho - rho0|/rho0 and where, penetration index, kinetic energy);
+:func:`closest_fluid_pair` the closest two fluid particles from the neighbour list (the clumping
+guard, ``guards.min_pair_distance`` in units of dx); the solver turns a tripped guard into
+:class:`Unstable` with step, time, particle id, guard and a hint (:data:`HINTS`).  Guards run every
+``guards.check_every`` steps; their cost is measured in benchmarks/results/guards_cost.md.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ HINTS = {
                   "or numerics.force_factor, or raise numerics.c_factor less aggressively",
     "density": "the flow is too compressible: raise numerics.c_factor (c / U_max) or lower numerics.cfl",
     "penetration": "particles crossed a wall: refine numerics.dx, lower numerics.cfl, or raise c_factor",
+    "clumping": "particles pair up or clump (tensile instability where the pressure is negative, or a too "
+                "large time step): raise numerics.background_pressure so that the pressure stays positive, "
+                "add numerics.density_diffusion = molteni, use numerics.kernel = wendland_c2 (no pairing), "
+                "or lower numerics.cfl",
 }
 
 
@@ -65,25 +72,48 @@ def guard_scan(x, y, u, v, rho, m, kind, rho0, xlo, xhi, ylo, yhi, check_box):
     return bad, dmax, imax, out, ke
 
 
-@jit
+@pjit
+def _closest_neighbour(x, y, kind, offset, index, period_x, d2min, jmin):
+    """Gather form: for each fluid i, the squared distance to its closest fluid neighbour j > i."""
+    for i in prange(x.shape[0]):
+        best = np.inf
+        bj = -1
+        if kind[i] == 0:
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                if j <= i or kind[j] != 0:
+                    continue
+                ddx = x[i] - x[j]
+                if period_x > 0.0:
+                    ddx -= period_x * np.rint(ddx / period_x)
+                ddy = y[i] - y[j]
+                r2 = ddx * ddx + ddy * ddy
+                if r2 < best:
+                    best = r2
+                    bj = j
+        d2min[i] = best
+        jmin[i] = bj
+
+
+def closest_fluid_pair(x, y, kind, offset, index, period_x):
+    """(d, i, j): the smallest distance min_{i != j fluid} |r_i - r_j| over the (symmetric) neighbour
+    lists, and the two slots; (inf, -1, -1) without a fluid pair.  The clumping measure: a regular
+    lattice gives d = dx, pairing/tensile instability d -> 0.  Parallel, same result for any thread count."""
+    n = x.shape[0]
+    d2 = np.empty(n)
+    jm = np.empty(n, np.int64)
+    _closest_neighbour(x, y, kind, offset, index, period_x, d2, jm)
+    if n == 0:
+        return np.inf, -1, -1
+    i = int(np.argmin(d2))
+    if not np.isfinite(d2[i]):
+        return np.inf, -1, -1
+    return float(np.sqrt(d2[i])), i, int(jm[i])
+
+
 def min_pair_distance(x, y, kind, offset, index, period_x):
     """Smallest distance between two fluid particles in the neighbour lists (clumping measure)."""
-    best = np.inf
-    for i in range(x.shape[0]):
-        if kind[i] != 0:
-            continue
-        for k in range(offset[i], offset[i + 1]):
-            j = index[k]
-            if kind[j] != 0:
-                continue
-            ddx = x[i] - x[j]
-            if period_x > 0.0:
-                ddx -= period_x * np.rint(ddx / period_x)
-            ddy = y[i] - y[j]
-            r = np.sqrt(ddx * ddx + ddy * ddy)
-            if r < best:
-                best = r
-    return best
+    return closest_fluid_pair(x, y, kind, offset, index, period_x)[0]
 
 
 @jit

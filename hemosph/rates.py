@@ -1,30 +1,49 @@
-"""Time derivatives of density and velocity: continuity + momentum in gather form.
+"""Time derivatives of density and velocity: continuity (+ optional density diffusion) and momentum
+in gather form.
 
-Contract: :func:`make_rates(kernel_name, wall_name)` returns a compiled function
+Contract: :func:`make_rates(kernel_name, wall_name, diffusion)` returns a compiled function
 
     rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-          h, nu, beta_max, gx, gy, period_x, drho, ax, ay)
+          h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay)
 
 that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no
 scatter), so the result is the same for any thread count.  Fluid particles (kind 0) get the full
 equations; wall, ghost and open-boundary buffer particles (kinds 1-4) only the continuity rate.
 The continuity equation uses kinematic velocities (u, v): wall and ghost particles never move, so
-they enter it at rest; their prescribed wall velocity (uw, vw) enters only the viscous term
-(no-slip).  Using the lid velocity in the continuity term would compress the fluid at the lid
-corners, where the kernel sums are one-sided.
+they enter it at rest; the velocity ``uw, vw`` of a wall or ghost neighbour enters only the viscous
+term (no-slip): the prescribed wall velocity for ``morris`` (times Morris' beta), the dummy velocity
+2 v_w - v~ for ``adami`` (see :mod:`hemosph.walls`; the solver passes the right arrays).  Using the
+lid velocity in the continuity term would compress the fluid at the lid corners, where the kernel
+sums are one-sided.  ``rho0`` and ``delta`` are used only by the density-diffusion variants.
 
 Equations (Shahriari et al. 2010, eqs. 5 and 6; Monaghan 1992; Morris et al. 1997):
 
-    drho_a/dt = sum_b m_b (v_a - v_b) . grad_a W_ab
+    drho_a/dt = sum_b m_b (v_a - v_b) . grad_a W_ab  [+ D_a]
     dv_a/dt   = - sum_b m_b (P_a/rho_a^2 + P_b/rho_b^2) grad_a W_ab
                 + sum_b m_b (mu_a + mu_b) (r_ab . grad_a W_ab) / (rho_a rho_b (r_ab^2 + 0.01 h^2)) v_ab
                 + g
 
 and, when ``numerics.alpha`` > 0 (not in the paper), Monaghan's (1992) artificial viscosity
 Pi_ab = -alpha c h (v_ab . r_ab) / (rho_ab (r_ab^2 + 0.01 h^2)) for approaching pairs added to the
-pressure bracket; with mu = rho nu, and for a wall/ghost neighbour b, v_ab = beta (v_a - v_wall) in the viscous term
-(the wall treatment, see :mod:`hemosph.walls`) and v_b = 0 in the continuity term.  Inlet and
-outlet buffer particles enter both terms with their prescribed velocities.
+pressure bracket; with mu = rho nu, and for a wall/ghost neighbour b, v_ab = beta (v_a - v_b^visc) in
+the viscous term (the wall treatment) and v_b = 0 in the continuity term.  Inlet and outlet buffer
+particles enter both terms with their prescribed velocities.
+
+Density diffusion (``numerics.density_diffusion``, a compile-time variant; delta-SPH), with
+r_ab = r_a - r_b, V_b = m_b / rho_b and F_ab = r_ab . grad_a W_ab / (r_ab^2 + 0.01 h^2) (<= 0):
+
+    D_a = 2 delta h c sum_b (rho_a - rho_b - rho^H_ab) F_ab V_b          over fluid neighbours b only
+
+``molteni`` (Molteni & Colagrossi 2009): rho^H_ab = 0.  ``fourtakas`` (Fourtakas et al. 2019): only the
+dynamic part of the density is diffused, rho^H_ab = rho0 g . r_ab / c^2 being the hydrostatic density
+difference of the linear EOS (grad p_H = rho0 g); without a body force the two are identical.  This is
+Molteni's psi_ba . grad_a W_ab with psi_ba = 2 (rho_b - rho_a) (r_b - r_a) / (r^2 + 0.01 h^2): a particle
+denser than its neighbours gets D_a < 0 (diffusion, not anti-diffusion).  The pair sum is antisymmetric
+under a <-> b, so sum_a V_a D_a = 0 to round-off (the diffusion moves density between particles and
+changes no volume integral of rho).  Walls, ghosts and buffers are left out on purpose: with Morris
+walls their density follows its own continuity equation and is no estimate of the fluid's, with Adami
+walls it is the fluid's own extrapolated density (adding nothing), and buffers hold prescribed states;
+fluid-fluid pairs keep the exact conservation above.  Wall and buffer particles get no diffusion.
 """
 
 from __future__ import annotations
@@ -36,26 +55,38 @@ from ._numba import pjit, prange
 
 _CACHE: dict = {}
 
+DIFFUSION = {"none": 0, "molteni": 1, "fourtakas": 2}
 
-def make_rates(kernel_name: str, wall_name: str = "morris"):
-    """Compile (once per process and combination) the rates function for a kernel and wall treatment."""
-    key = (kernel_name, wall_name)
+
+def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none"):
+    """Compile (once per process and combination) the rates function for a kernel, wall treatment and
+    density-diffusion variant (``none`` compiles no diffusion code at all)."""
+    key = (kernel_name, wall_name, diffusion)
     if key in _CACHE:
         return _CACHE[key]
     kern = kernels.get(kernel_name)
     dw = kern.dw_s
     q_max = kern.q_max
     beta_fn = walls.treatment(wall_name)
+    try:
+        diff = DIFFUSION[diffusion]
+    except KeyError:
+        raise ValueError(f"unknown density diffusion {diffusion!r}; known: {', '.join(DIFFUSION)}") from None
+    # compile-time constants of the closure: numba folds the branches below and drops the dead code
+    with_diff = diff > 0
+    hydrostatic = diff == 2
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
     # would add a cache entry each time; it compiles in a few seconds instead (once per process).
     @pjit(cache=False)
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-              h, nu, beta_max, gx, gy, period_x, alpha, c, drho, ax, ay):
+              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay):
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         eta2 = 0.01 * h * h
         dmin = 0.1 * h
+        dcoef = 2.0 * delta * h * c
+        hcoef = rho0 / (c * c)
         for i in prange(n):
             xi = x[i]
             yi = y[i]
@@ -65,6 +96,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris"):
                 rhoi = rho[i]
                 pri = p[i] / (rhoi * rhoi)
                 dr = 0.0
+                dd = 0.0
                 fx = 0.0
                 fy = 0.0
                 for k in range(offset[i], offset[i + 1]):
@@ -85,7 +117,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris"):
                     kj = kind[j]
                     dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
                     duy = vi - v[j]
-                    if kj == 1 or kj == 2:  # viscosity: Morris' extrapolated ghost velocity
+                    if kj == 1 or kj == 2:  # viscosity: the wall treatment's velocity and factor
                         beta = beta_fn(xi, yi, x[j], y[j], nx[j], ny[j], dwall[j], beta_max, dmin)
                         bx = beta * (ui - uw[j])
                         by = beta * (vi - vw[j])
@@ -93,6 +125,12 @@ def make_rates(kernel_name: str, wall_name: str = "morris"):
                         bx = dux
                         by = duy
                     dr += mj * (dux * gxk + duy * gyk)
+                    if with_diff:
+                        if kj == 0:  # delta-SPH, fluid-fluid pairs only
+                            drh = rhoi - rhoj
+                            if hydrostatic:
+                                drh -= hcoef * (gx * ddx + gy * ddy)
+                            dd += drh * (dwr * r2) / (r2 + eta2) * (mj / rhoj)
                     pf = mj * (pri + p[j] / (rhoj * rhoj))
                     if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
                         vr = bx * ddx + by * ddy
@@ -101,7 +139,10 @@ def make_rates(kernel_name: str, wall_name: str = "morris"):
                     vf = mj * (rhoi + rhoj) * nu * (dwr * r2) / (rhoi * rhoj * (r2 + eta2))
                     fx += -pf * gxk + vf * bx
                     fy += -pf * gyk + vf * by
-                drho[i] = dr
+                if with_diff:
+                    drho[i] = dr + dcoef * dd
+                else:
+                    drho[i] = dr
                 ax[i] = fx + gx
                 ay[i] = fy + gy
             else:

@@ -1,25 +1,52 @@
-"""No-slip wall treatments, chosen by name (``numerics.wall``).
+"""No-slip wall treatments, chosen by name (``numerics.wall``), and the extrapolation of the fluid state
+onto the wall and ghost (dummy) particles.
 
-Contract: each treatment provides a compiled ``visc_factor(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max)``
-giving the factor beta that multiplies the relative velocity (v_i - v_wall) of a fluid particle i and a
-wall or ghost particle j in the viscous term.  Wall and ghost particles sit still at their lattice
-positions (a moving wall, like the cavity lid, only has a prescribed velocity), their density follows
-the continuity equation with the wall velocity, and their pressure follows the EOS.
+Contract
+--------
+Wall and ghost particles sit still at their lattice positions (a moving wall, like the cavity lid, only
+has a prescribed velocity ``uw, vw``).  Each treatment provides a compiled
+``visc_factor(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin)`` giving the factor beta that multiplies
+the relative velocity ``v_i - v_j^visc`` of a fluid particle i and a wall or ghost particle j in the
+viscous term, where ``v_j^visc`` is the velocity array the solver hands to the rates function for that
+treatment (:func:`visc_velocity_source`):
 
-``morris``: Morris, Fox & Zhu (1997), the paper's treatment.  The ghost velocity is extrapolated
-across the wall so that the velocity vanishes (relative to the wall) on the wall surface:
+``morris``: Morris, Fox & Zhu (1997), the paper's treatment.  ``v_j^visc`` = the prescribed wall velocity
+v_w.  The ghost velocity is extrapolated across the wall so that the velocity vanishes (relative to the
+wall) on the wall surface:
     v_j = -(d_j / d_i) (v_i - v_w) + v_w,   so   v_i - v_j = beta (v_i - v_w),
     beta = min(beta_max, 1 + d_j / d_i),
 where d_i is the distance of the fluid particle to the wall (along j's wall normal) and d_j >= 0 the
 distance of the ghost outside it; beta_max = 1.5 as in Morris et al.  Wall particles (d_j = 0) give
-beta = 1.
+beta = 1.  Wall densities follow the continuity equation (``numerics.wall_pressure = "continuity"``,
+the default with Morris) or the extrapolation below (``"extrapolated"``).
+
+``adami``: Adami, Hu & Adams (2012).  beta = 1 and ``v_j^visc`` = the dummy velocity
+    v_j^visc = 2 v_w,j - v~_j,   v~_j = sum_f v_f W_jf / sum_f W_jf          (eqs. 22-23)
+computed every time the pressure is (``make_wall_extrapolation(..., velocity=True)``), together with the
+extrapolated pressure and density of eqs. 27-28 below.  No wall normals or distances are needed, so it
+works for curved and moving walls alike.  The mirror is about the plane half-way between the last fluid
+and the first dummy layer, so the builders place Adami's dummies dx/2 outside the wall surface (cavity
+and channel: ``hemosph.builders._dummy_offset``; the fluid then fills the domain from dx/2 inside).  With
+the dummies on the surface (Morris' layout, still the case for vessel outlines) the no-slip plane sits
+dx/2 inside the fluid: Poiseuille's steady peak comes out 9 % low on 20 particles across.
+
+The extrapolation (:func:`make_wall_extrapolation`) writes, for every wall and ghost particle w with
+fluid neighbours f (kind 0),
+
+    p_w   = ( sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf ) / sum_f W_wf     (eq. 27)
+    rho_w = rho0 + (p_w - p_ref) / c^2                                                     (eq. 28)
+
+with p_ref = P(rho0) of the scene's equation of state (p_b for the relative EOS, c^2 rho0 for the
+absolute one: both EOS are linear with slope c^2, so this is their exact inverse).  A dummy without fluid
+neighbours gets p_w = p_ref, rho_w = rho0 and v~ = v_w.  Gather form: the loop over dummies writes only
+slot w, so the result is the same for any thread count.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit
+from ._numba import jit, pjit, prange
 
 
 @jit(inline="always")
@@ -34,46 +61,79 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
     return b if b < beta_max else beta_max
 
 
-REGISTRY = {"morris": morris_beta}
+@jit(inline="always")
+def adami_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
+    """beta = 1: the viscous term sees v_i - (2 v_w - v~_j) directly (Adami, Hu & Adams 2012, eq. 23)."""
+    return 1.0
+
+
+REGISTRY = {"morris": morris_beta, "adami": adami_beta}
+
+# which velocity the rates function must see for a wall/ghost neighbour in the viscous term
+_VISC_VELOCITY = {"morris": "wall", "adami": "dummy"}
 
 
 def treatment(name: str):
+    """The compiled visc_factor of the wall treatment ``name`` (ValueError listing the known ones)."""
     try:
         return REGISTRY[name]
     except KeyError:
         raise ValueError(f"unknown wall treatment {name!r}; known: {', '.join(REGISTRY)}") from None
 
 
-def make_pressure_extrapolation(kernel_name: str):
-    """Compiled wall-pressure extrapolation for a kernel (``numerics.wall_pressure = "extrapolated"``).
+def visc_velocity_source(name: str) -> str:
+    """``"wall"``: pass the prescribed (uw, vw) to the rates; ``"dummy"``: pass 2 v_w - v~ (Adami 2012)."""
+    treatment(name)
+    return _VISC_VELOCITY[name]
 
-    For every wall and ghost particle w with fluid neighbours f (Adami, Hu & Adams 2012, eq. 27, with
-    the wall at rest):
 
-        p_w = ( sum_f p_f W_wf + g . sum_f rho_f (r_w - r_f) W_wf ) / sum_f W_wf,
+_EXTRAP_CACHE: dict = {}
 
-    and rho_w from the inverse of the relative EOS, rho_w = rho0 + (p_w - p_b) / c^2, so that the
-    symmetric pressure term sees the wall at the pressure of the fluid next to it.  A wall particle
-    without fluid neighbours keeps p_w = p_b.  With ``continuity`` (the default, Morris et al. 1997)
-    wall densities follow the continuity equation instead.
+
+def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
+    """Compiled Shepard extrapolation of the fluid onto the dummies (Adami, Hu & Adams 2012, eqs. 22-28).
+
+    Returns ``extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c,
+    p_ref, period_x, ug, vg)`` which, for every wall and ghost particle w (kinds 1, 2), writes
+
+        p[w]   = ( sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf ) / sum_f W_wf
+        rho[w] = rho0 + (p[w] - p_ref) / c^2
+
+    and, when ``velocity`` (a compile-time choice: the Adami treatment), the dummy velocity of the
+    viscous term
+
+        ug[w], vg[w] = 2 v_w - sum_f v_f W_wf / sum_f W_wf.
+
+    The sums run over fluid neighbours f (kind 0) only; a_w = (awx, awy) is the wall's acceleration
+    (zero for walls at rest or moving at a constant velocity).  Without fluid neighbours: p = p_ref,
+    rho = rho0, (ug, vg) = v_w.
     """
+    key = (kernel_name, bool(velocity))
+    if key in _EXTRAP_CACHE:
+        return _EXTRAP_CACHE[key]
     from . import kernels
-    from ._numba import pjit, prange
 
     kern = kernels.get(kernel_name)
     w = kern.w_s
     q_max = kern.q_max
+    with_velocity = bool(velocity)
 
+    # cache=False: a closure over the kernel is recompiled once per process (see hemosph.rates)
     @pjit(cache=False)
-    def extrapolate(x, y, rho, p, kind, offset, index, h, gx, gy, rho0, c, p_b, period_x):
+    def extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c, p_ref,
+                    period_x, ug, vg):
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         c2 = c * c
         for i in prange(n):
             if kind[i] != 1 and kind[i] != 2:
                 continue
+            ex = gx - awx[i]
+            ey = gy - awy[i]
             sw = 0.0
             sp = 0.0
+            su = 0.0
+            sv = 0.0
             for k in range(offset[i], offset[i + 1]):
                 j = index[k]
                 if kind[j] != 0:
@@ -87,9 +147,23 @@ def make_pressure_extrapolation(kernel_name: str):
                     continue
                 wij = w(np.sqrt(r2), h)
                 sw += wij
-                sp += (p[j] + rho[j] * (gx * ddx + gy * ddy)) * wij
-            pw = sp / sw if sw > 0.0 else p_b
+                sp += (p[j] + rho[j] * (ex * ddx + ey * ddy)) * wij
+                if with_velocity:
+                    su += u[j] * wij
+                    sv += v[j] * wij
+            if sw > 0.0:
+                pw = sp / sw
+            else:
+                pw = p_ref
             p[i] = pw
-            rho[i] = rho0 + (pw - p_b) / c2
+            rho[i] = rho0 + (pw - p_ref) / c2
+            if with_velocity:
+                if sw > 0.0:
+                    ug[i] = 2.0 * uw[i] - su / sw
+                    vg[i] = 2.0 * vw[i] - sv / sw
+                else:
+                    ug[i] = uw[i]
+                    vg[i] = vw[i]
 
+    _EXTRAP_CACHE[key] = extrapolate
     return extrapolate

@@ -38,10 +38,19 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dj, beta_max, dmin):
     return min(beta_max, 1.0 + dj / di)
 
 
-def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0)):
-    """drho, ax, ay from the paper's eqs. (5) and (6) with Morris walls, by double loop over all pairs.
+def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris", diffusion="none", delta=0.1,
+          c=1.0, rho0=1.0):
+    """drho, ax, ay from the paper's eqs. (5) and (6) by double loop over all pairs, with the wall
+    treatment ``wall`` and the density diffusion ``diffusion`` (hemosph.rates' module docstring).
 
-    P: dict of lists/arrays (x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall).
+    P: dict of lists/arrays (x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall; for ``adami`` also
+    ug, vg: the dummy velocity 2 v_w - v~ of the viscous term).
+
+    Morris: a wall/ghost neighbour j enters the viscous term with beta (v_i - v_w,j); Adami with
+    v_i - (ug_j, vg_j).  Diffusion, fluid-fluid pairs only (Molteni & Colagrossi 2009; Fourtakas et al.
+    2019 with the hydrostatic density difference rho0 g . r_ij / c^2 removed):
+        D_i = delta h c sum_j psi_ji . grad_i W_ij m_j/rho_j,
+        psi_ji = 2 (rho_j - rho_i)^dyn (r_j - r_i)/(r^2 + 0.01 h^2)
     """
     k = kernels.get(kernel)
     dw = k.dw_s.py_func
@@ -64,15 +73,26 @@ def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0)):
             wall_j = P["kind"][j] in (1, 2)
             vx, vy = P["u"][i] - P["u"][j], P["v"][i] - P["v"][j]  # walls have u = v = 0
             if not fluid_i:  # walls, ghosts, buffers: continuity only
+                if P["kind"][i] in (1, 2) and wall_j:
+                    continue
                 drho[i] += P["m"][j] * (vx * gwx + vy * gwy)
                 continue
             if not wall_j:
                 bx, by = vx, vy
+            elif wall == "adami":
+                bx, by = P["u"][i] - P["ug"][j], P["v"][i] - P["vg"][j]
             else:
                 beta = morris_beta(P["x"][i], P["y"][i], P["x"][j], P["y"][j], P["nx"][j], P["ny"][j],
                                    P["dwall"][j], beta_max, 0.1 * h)
                 bx, by = beta * (P["u"][i] - P["uw"][j]), beta * (P["v"][i] - P["vw"][j])
             drho[i] += P["m"][j] * (vx * gwx + vy * gwy)
+            if diffusion != "none" and P["kind"][j] == 0:
+                drho_ji = P["rho"][j] - P["rho"][i]
+                if diffusion == "fourtakas":  # hydrostatic part: rho_H,j - rho_H,i = rho0 g . (r_j - r_i) / c^2
+                    drho_ji -= rho0 * (g[0] * (-rx) + g[1] * (-ry)) / c**2
+                psix = 2.0 * drho_ji * (-rx) / (r * r + 0.01 * h * h)
+                psiy = 2.0 * drho_ji * (-ry) / (r * r + 0.01 * h * h)
+                drho[i] += delta * h * c * (psix * gwx + psiy * gwy) * P["m"][j] / P["rho"][j]
             pterm = P["p"][i] / P["rho"][i] ** 2 + P["p"][j] / P["rho"][j] ** 2
             mu_i, mu_j = P["rho"][i] * nu, P["rho"][j] * nu
             visc = (mu_i + mu_j) * (rx * gwx + ry * gwy) / (P["rho"][i] * P["rho"][j] * (r * r + 0.01 * h * h))
@@ -82,3 +102,42 @@ def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0)):
             ax[i] += g[0]
             ay[i] += g[1]
     return drho, ax, ay
+
+
+def wall_extrapolation(P, h, kernel="quartic", g=(0.0, 0.0), aw=None, rho0=1.0, c=1.0, p_ref=0.0):
+    """Adami, Hu & Adams (2012) eqs. 22-28 for every wall/ghost particle w, by loops over all particles:
+
+        p_w   = (sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf) / sum_f W_wf
+        rho_w = rho0 + (p_w - p_ref) / c^2
+        (ug, vg)_w = 2 v_w - sum_f v_f W_wf / sum_f W_wf
+
+    over fluid particles f; without fluid neighbours p_ref, rho0 and v_w.  Returns {w: (p, rho, ug, vg)}.
+    aw: {w: (awx, awy)} wall accelerations (default zero).
+    """
+    k = kernels.get(kernel)
+    w = k.w_s.py_func
+    out = {}
+    for i in range(len(P["x"])):
+        if P["kind"][i] not in (1, 2):
+            continue
+        a = (aw or {}).get(i, (0.0, 0.0))
+        sw = sp = su = sv = 0.0
+        for j in range(len(P["x"])):
+            if P["kind"][j] != 0:
+                continue
+            rx = P["x"][i] - P["x"][j]
+            ry = P["y"][i] - P["y"][j]
+            r = math.hypot(rx, ry)
+            if r >= k.q_max * h:
+                continue
+            wij = w(r, h)
+            sw += wij
+            sp += P["p"][j] * wij + ((g[0] - a[0]) * rx + (g[1] - a[1]) * ry) * P["rho"][j] * wij
+            su += P["u"][j] * wij
+            sv += P["v"][j] * wij
+        if sw > 0:
+            pw = sp / sw
+            out[i] = (pw, rho0 + (pw - p_ref) / c**2, 2 * P["uw"][i] - su / sw, 2 * P["vw"][i] - sv / sw)
+        else:
+            out[i] = (p_ref, rho0, P["uw"][i], P["vw"][i])
+    return out

@@ -1,5 +1,6 @@
 """Tier 3, physics against analytic and published solutions: Poiseuille start-up (Morris et al.
-1997), Couette flow, and the lid-driven cavity at Re = 100 against Ghia et al. (1982)."""
+1997), Couette flow (both with Morris' and with Adami's walls, same bounds), and the lid-driven cavity at
+Re = 100 against Ghia et al. (1982)."""
 
 import numpy as np
 import pandas as pd
@@ -31,9 +32,12 @@ def test_poiseuille_series_sign_and_limits():
     assert poiseuille_series(np.array([5e-4]), 100.0, 1e-4, 1e-6, 1e-3)[0] == pytest.approx(1.25e-5, rel=1e-9)
 
 
-@pytest.fixture(scope="module")
-def poiseuille(compiled):
-    scene = hemosph.load_scene("channel")
+WALLS = ["morris", "adami"]
+
+
+@pytest.fixture(scope="module", params=WALLS)
+def poiseuille(compiled, request):
+    scene = hemosph.load_scene("channel", {"numerics.wall": request.param})
     sim = hemosph.Simulation(scene)
     F, nu, H = scene.fluid.body_force[0], scene.fluid.nu, scene.channel_height
     umax = F * H**2 / (8 * nu)
@@ -54,9 +58,10 @@ def test_poiseuille_startup_against_series(poiseuille, t):
     assert np.max(np.abs(v)) < 1e-3 * umax
 
 
-def test_couette_linear_profile(compiled):
+@pytest.mark.parametrize("wall", WALLS)
+def test_couette_linear_profile(compiled, wall):
     U = 1.25e-5
-    scene = hemosph.load_scene("channel", {"fluid.body_force": [0.0, 0.0], "walls.top_u": U})
+    scene = hemosph.load_scene("channel", {"fluid.body_force": [0.0, 0.0], "walls.top_u": U, "numerics.wall": wall})
     sim = hemosph.Simulation(scene)
     sim.advance(3.0)  # ~3 viscous times H^2/nu
     f = sim.fluid()

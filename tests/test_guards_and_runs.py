@@ -75,3 +75,48 @@ def test_density_guard_trips_on_low_sound_speed(compiled):
     sim = hemosph.Simulation(scene)
     with pytest.raises(Unstable, match="guard 'density'"):
         sim.advance(3.0)
+
+
+def test_clumping_guard_trips_on_tensile_instability(tmp_path, compiled):
+    """A strongly negative background pressure (p_b = -20 Pa against c^2 rho0 = 100 Pa) puts the whole
+    fluid in tension: particles pair up (tensile instability) within a few hundred steps.  The clumping
+    guard stops the run with both particle ids, the distance in dx and a hint; the store stays readable."""
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "numerics.background_pressure": -20.0,
+                                          "guards.min_pair_distance": 0.5, "guards.max_density_variation": 0.9,
+                                          "output.frame_interval": 0.05})
+    with pytest.raises(Unstable) as e:
+        hemosph.simulate(scene, out=tmp_path / "clump", t_end=5.0, progress=False)
+    assert e.value.guard == "clumping"
+    msg = str(e.value)
+    assert "run stopped by guard 'clumping'" in msg and f"step {e.value.step}" in msg
+    assert f"fluid particles {e.value.pid} and " in msg
+    assert "dx apart, below guards.min_pair_distance = 0.5 dx" in msg
+    assert "Hint: particles pair up or clump" in msg and "numerics.background_pressure" in msg
+    st = hemosph.open_store(tmp_path / "clump")
+    assert st.status == "failed" and "clumping" in st.manifest["message"]
+    assert len(st.frames()) >= 2
+
+
+def test_clumping_guard_names_the_closest_pair(compiled):
+    """Two fluid particles placed 0.2 dx apart: the first check after the neighbour list exists trips
+    with exactly that pair and distance; with the guard off (0) the same state passes."""
+    from hemosph import builders
+
+    for limit in (0.5, 0.0):
+        scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01,
+                                              "guards.min_pair_distance": limit})
+        lay = builders.build(scene)
+        P = lay.particles
+        f = np.flatnonzero(P.kind == 0)
+        a, b = f[40], f[41]  # lattice neighbours along x
+        P.x[b] = P.x[a] + 0.02
+        ids = {int(P.id[a]), int(P.id[b])}
+        sim = hemosph.Simulation(scene, lay)
+        sim._neighbors(force=True)
+        if limit == 0:
+            sim.check_guards()
+            continue
+        with pytest.raises(Unstable, match="guard 'clumping'") as e:
+            sim.check_guards()
+        assert e.value.pid in ids and "0.2 dx apart" in str(e.value)
+        assert sim.min_pair_distance == pytest.approx(0.2)

@@ -36,7 +36,8 @@ def test_compiled_rates_match_naive_reference(kernel):
     nl = neighbors.build("cell_list", P.x, P.y, support * 1.1)
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
     make_rates(kernel, "morris")(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall,
-                                 nl.offset, nl.index, h, 0.01, 1.5, 0.1, -0.2, 0.0, 0.0, 1.0, drho, ax, ay)
+                                 nl.offset, nl.index, h, 0.01, 1.5, 0.1, -0.2, 0.0, 0.0, 1.0, 1.0, 0.1,
+                                 drho, ax, ay)
     ref = naive_rates(P.arrays(), h, 0.01, kernel, 1.5, (0.1, -0.2))
     for got, want in zip((drho, ax, ay), ref):
         want = np.asarray(want)
@@ -75,20 +76,29 @@ def test_linear_momentum_conserved_without_walls(compiled):
     assert np.max(np.abs(P.u[np.argsort(P.id)] - u_start)) > 1e-3
 
 
-def _run_steps(threads, nsteps=40):
+def _run_steps(threads, nsteps=40, overrides=None):
     set_threads(threads)
-    sim = hemosph.Simulation(hemosph.load_scene("cavity", {"numerics.dx": 0.05, "fluid.nu": 0.01}))
+    sim = hemosph.Simulation(hemosph.load_scene("cavity", {"numerics.dx": 0.05, "fluid.nu": 0.01,
+                                                           "guards.min_pair_distance": 0.1, **(overrides or {})}))
     for _ in range(nsteps):
         sim.step()
+        if sim.step_count % 10 == 0:
+            sim.check_guards()  # the guards (closest pair included) run in parallel too
     return sim.P.arrays()
 
 
 @pytest.mark.skipif(get_threads() < 2, reason="needs numba with at least 2 threads")
-def test_result_bit_identical_for_any_thread_count(compiled):
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"numerics.density_diffusion": "molteni"},
+    {"numerics.wall": "adami", "numerics.density_diffusion": "fourtakas", "fluid.body_force": [0.0, -0.5]},
+    {"numerics.wall_pressure": "extrapolated"},
+], ids=["morris", "molteni", "adami-fourtakas", "morris-extrapolated"])
+def test_result_bit_identical_for_any_thread_count(compiled, overrides):
     n0 = get_threads()
     try:
-        a = _run_steps(1)
-        b = _run_steps(2)
+        a = _run_steps(1, overrides=overrides)
+        b = _run_steps(2, overrides=overrides)
     finally:
         set_threads(n0)
     for k in a:
