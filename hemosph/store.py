@@ -18,7 +18,8 @@ A run directory ``RUN`` holds::
   ``hemosph_version``, ``created`` (ISO time), ``parts`` ({table: [part file names]}), ``frames``
   ([[step, t], ...] of committed frames, increasing step), ``last_committed_step`` (highest step held
   by any committed part, or null), ``last_checkpoint`` (file name or null), ``status`` ("running",
-  "finished" or "failed"), ``message`` (str or null) and ``meta`` (the caller's free dict).
+  "finished", "failed" or "interrupted"; a killed run stays "running"), ``message`` (str or null) and
+  ``meta`` (the caller's free dict).
 * Only what the manifest lists exists.  A part is written to a hidden temp file in its table folder,
   fsync'd and renamed to its final name; the manifest is then replaced atomically (hidden temp file,
   fsync, ``os.replace``, fsync of the directory).  A crash therefore leaves at worst orphan parts or
@@ -68,7 +69,7 @@ ROW_GROUP_ROWS = 65_536  # rows per Parquet row group in the long tables (select
 COMPACT_PART_ROWS = 2_000_000  # rows per samples part written by compact()
 
 TABLES = ("frames", "samples", "particles", "events", "globals")
-STATUSES = ("running", "finished", "failed")
+STATUSES = ("running", "finished", "failed", "interrupted")
 FRAME_COLUMNS = ("id", "kind", "x", "y", "u", "v", "rho", "p", "m")
 DEFAULT_UNITS = {
     "t": "s",
@@ -466,12 +467,14 @@ class Recorder:
                 old.unlink(missing_ok=True)
         return path
 
-    def rewind(self, step: int) -> None:
-        """Forget everything recorded after ``step`` (call after resuming from a checkpoint at ``step``).
+    def rewind(self, step: int, drop=()) -> None:
+        """Forget everything recorded after ``step`` (call after resuming from a checkpoint at ``step``;
+        ``step = -1`` forgets every row with a step).
 
         Parts wholly after ``step`` are dropped from the manifest, parts straddling it are rewritten
         without the later rows, frames after it are forgotten and later checkpoints deleted.  Tables
-        without a ``step`` column are kept as they are.
+        without a ``step`` column are kept as they are, except those named in ``drop``, which lose every
+        part (the solver's particles table, written again at the end of the run).
         """
         self.flush()
         step = int(step)
@@ -481,7 +484,7 @@ class Recorder:
             kept = []
             for name in names:
                 rng = _part_range(name)
-                if rng is not None and rng[0] > step:
+                if table in drop or (rng is not None and rng[0] > step):
                     dropped.append(self.path / table / name)
                     continue
                 if rng is not None and rng[1] > step:
@@ -497,9 +500,9 @@ class Recorder:
         frames = self.manifest["frames"]
         self._last_frame_step = frames[-1][0] if frames else None
         later = [p for s, p in _checkpoints(self.path) if s > step]
-        if self.manifest["last_checkpoint"] in {p.name for p in later}:
-            earlier = [p for s, p in _checkpoints(self.path) if s <= step]
-            self.manifest["last_checkpoint"] = earlier[-1].name if earlier else None
+        earlier = [p for s, p in _checkpoints(self.path) if s <= step]
+        # the newest checkpoint kept (also when a kill came between its rename and the manifest)
+        self.manifest["last_checkpoint"] = earlier[-1].name if earlier else None
         self._write_manifest()
         for p in dropped + later:
             p.unlink(missing_ok=True)

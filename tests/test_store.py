@@ -207,3 +207,21 @@ def test_samples_history(tmp_path):
     assert st.history(99).empty
     assert st.events()["kind"].tolist() == ["exit"]
     assert st.particles()["kind"].astype(str).tolist() == ["fluid"] * 5
+
+
+def test_rewind_drops_named_tables_and_keeps_the_newest_earlier_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    with Recorder(run, SCENE) as rec:
+        for s in (0, 1, 2):
+            rec.add_rows("samples", {"id": np.arange(3, dtype=np.int64), "step": np.full(3, s), "x": np.zeros(3)})
+            rec.write_checkpoint(s, float(s), {"x": np.zeros(1)}, {})
+        rec.add_rows("particles", {"id": np.arange(3, dtype=np.int64), "m": np.ones(3)})
+    with Recorder(run, SCENE, resume=True) as rec:
+        rec.rewind(1, drop=("particles",))
+        assert rec.manifest["last_checkpoint"] == "ckpt-0000000001.npz"
+        assert rec.manifest["parts"]["particles"] == [] and rec.manifest["last_committed_step"] == 1
+    st = Store(run)
+    assert sorted(st.samples().step.unique()) == [0, 1] and st.particles().empty
+    with Recorder(tmp_path / "other", SCENE) as rec:
+        rec.close(status="interrupted", message="interrupted at step 3")
+    assert Store(tmp_path / "other").status == "interrupted"

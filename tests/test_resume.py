@@ -1,0 +1,173 @@
+"""Checkpoints and ``hemosph run ... --resume``: a run killed with SIGKILL at a random moment and resumed
+from its last checkpoint ends with the rows of an uninterrupted run, bit for bit; the killed store opens
+and holds every part committed before the kill."""
+
+import json
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import hemosph
+from hemosph import cli
+from hemosph._numba import get_threads, set_threads
+from hemosph.store import read_checkpoint
+
+# the duct of the hemosph_store fixture, all fluid tracked, a checkpoint every 32 steps (dt = 6.25e-5 s)
+SET = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.select": "all", "tracking.interval": 0.0005,
+       "output.checkpoint_interval": 0.002, "output.frame_interval": 0.005, "output.globals_interval": 0.001,
+       "tracking.regions": "{mid = [0.004, 0.005, 0.0, 0.002]}"}
+T_END = 0.04
+ARGS = ["duct", *[a for k, v in SET.items() for a in ("--set", f"{k}={v}")], "--t-end", str(T_END), "--no-progress"]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _keep_threads():
+    n = get_threads()
+    yield
+    set_threads(n)
+
+
+def _sorted(df, keys):
+    if df.empty:
+        return df
+    return df.sort_values(keys, kind="stable", ignore_index=True)
+
+
+def _tables(st):
+    """Every table of a store, in a canonical row order (globals without the wall-clock column)."""
+    ev = st.events()
+    return {"samples": _sorted(st.samples(), ["id", "step"]),
+            "events": _sorted(ev, ["id", "step", "event", *(["region"] if "region" in ev else [])]),
+            "frames": pd.concat([st.frame(s) for s in st.frames().step], ignore_index=True),
+            "globals": st.globals().drop(columns=["wall_s"]),
+            "particles": _sorted(st.particles(), ["id"])}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("resume") / "reference"
+    scene = hemosph.load_scene("duct", SET)
+    hemosph.simulate(scene, out=out, t_end=T_END, progress=False)
+    return _tables(hemosph.open_store(out))
+
+
+def _last_checkpoint(run):
+    try:
+        return json.loads((run / "manifest.json").read_text()).get("last_checkpoint")
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory):
+    """A CLI run killed with SIGKILL at a random moment after two checkpoints: (run dir, a copy of it as
+    the kill left it, the delay).  The wall time between two checkpoints sets the range of the delay, so
+    the kill lands inside the run on a fast or a slow machine."""
+    base = tmp_path_factory.mktemp("killed")
+    run = base / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hemosph.cli", "run", *ARGS, "--out", str(run)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    hemosph.Simulation(hemosph.load_scene("duct", SET)).step()  # compile here meanwhile, for the reference
+    seen = []
+    deadline = time.time() + 600
+    try:
+        while time.time() < deadline and proc.poll() is None and len(seen) < 2:
+            c = _last_checkpoint(run)
+            if c and (not seen or c != seen[-1][0]):
+                seen.append((c, time.time()))
+            time.sleep(0.005)
+        steps = [int(c[5:15]) for c, _ in seen]  # ckpt-{step:010d}.npz
+        per_step = (seen[1][1] - seen[0][1]) / (steps[1] - steps[0]) if len(seen) == 2 else 0.0
+        delay = random.uniform(0.0, 0.7 * per_step * (round(T_END / 6.25e-5) - steps[-1])) if per_step else 0.0
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        out = proc.communicate()[0].decode()
+    if proc.returncode != -signal.SIGKILL or len(seen) < 2:
+        pytest.fail(f"the run was not killed mid-run (rc {proc.returncode}, checkpoints {seen}):\n{out}")
+    snapshot = base / "as-killed"
+    shutil.copytree(run, snapshot)
+    return run, snapshot, delay
+
+
+def test_killed_store_opens_and_holds_every_committed_part(killed, reference):
+    _, snap, delay = killed
+    st = hemosph.open_store(snap)
+    assert st.status == "running"  # killed: never closed
+    last = st.manifest["last_committed_step"]
+    assert last is not None, f"nothing committed before the kill ({delay:.2f} s after the first checkpoint)"
+    for table, names in st.manifest["parts"].items():
+        for name in names:  # every listed part is there, whole
+            assert (snap / table / name).is_file()
+    tabs = _tables(st)
+    for name in ("samples", "events", "frames", "globals"):
+        ref = reference[name]
+        ref = ref[ref.step <= last].reset_index(drop=True)
+        got = tabs[name]
+        if name == "globals":  # columns a killed part may lack read as missing: compare those it has
+            ref = ref[got.columns]
+        pd.testing.assert_frame_equal(got, ref, check_exact=True, check_categorical=False)
+    assert read_checkpoint(snap) is not None
+
+
+def test_resume_gives_the_rows_of_an_uninterrupted_run(killed, reference, capsys):
+    run, _, delay = killed
+    assert cli.main(["run", *ARGS, "--out", str(run), "--resume"]) == 0
+    assert "resumed from" in capsys.readouterr().out
+    st = hemosph.open_store(run)
+    assert st.status == "finished"
+    got = _tables(st)
+    assert not got["samples"].duplicated(["id", "step"]).any()
+    for name, ref in reference.items():
+        pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False,
+                                      obj=f"{name} (killed {delay:.2f} s after the first checkpoint)")
+
+
+def test_resume_refuses_another_scene(killed, capsys):
+    run, _, _ = killed
+    assert cli.main(["run", *ARGS, "--out", str(run), "--resume", "--set", "fluid.nu=2e-5"]) == 2
+    assert "fluid.nu" in capsys.readouterr().err
+
+
+def test_checkpoint_state_restores_the_simulation_bit_for_bit():
+    scene = hemosph.load_scene("duct", {**SET, "numerics.reorder_every": 3})
+    a = hemosph.Simulation(scene)
+    a.advance(0.004)
+    arrays, state = a.checkpoint_state()
+    arrays = {k: np.array(v) for k, v in arrays.items()}
+    state = json.loads(json.dumps(state))
+    a.rebuild_neighbors()
+    b = hemosph.Simulation(scene)
+    b.restore(arrays, state)
+    for sim in (a, b):
+        sim.events = []
+        sim.advance(0.008)
+    assert a.step_count == b.step_count and a.t == b.t and a.next_id == b.next_id
+    for k, v in a.P.arrays().items():
+        np.testing.assert_array_equal(getattr(b.P, k), v, err_msg=k)
+    assert a.events == b.events and a.particles_table().keys() == b.particles_table().keys()
+    for k, v in a.particles_table().items():
+        np.testing.assert_array_equal(b.particles_table()[k], v, err_msg=k)
+    assert a.ledger == b.ledger
+
+
+def test_resume_without_a_store_or_checkpoint_starts_afresh(tmp_path):
+    scene = hemosph.load_scene("duct", {**SET, "output.checkpoint_interval": 0.0})
+    out = tmp_path / "run"
+    r = hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True)  # no store yet
+    assert r.resumed_from is None and r.status == "finished"
+    rows = len(hemosph.open_store(out).samples())
+    r = hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True)  # no checkpoint: from 0
+    assert r.resumed_from is None
+    st = hemosph.open_store(out)
+    assert len(st.samples()) == rows and not st.samples().duplicated(["id", "step"]).any()
+    assert st.particles().id.is_unique
+    assert isinstance(Path(out), Path)
