@@ -1,14 +1,17 @@
 """The ``hemosph`` command line.
 
     hemosph run SCENE [--set KEY=VALUE ...] [--t-end SECONDS] [--out DIR] [--threads N] [--no-progress]
+                [--resume]     continue a killed run in DIR (default runs/NAME) from its last checkpoint
     hemosph keys                    every scene key with its default, range and meaning
     hemosph scenes                  the built-in scenes
     hemosph show SCENE [--set ...]  the resolved scene as TOML
     hemosph store compact RUN | store info RUN
     hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
+    hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
 
 Exit codes: 0 success, 2 bad input (scene, overrides, arguments), 3 the run went unstable (a guard
-stopped it; the store and its last checkpoint stay readable), 130 interrupted.
+stopped it; the store and its last checkpoint stay readable), 130 interrupted; ``sweep``: 1 when some
+task did not finish (its row in the results table says why).
 """
 
 from __future__ import annotations
@@ -55,12 +58,15 @@ def cmd_run(a) -> int:
         scene = load_scene(a.scene, ov)
     except SceneError as e:
         return _fail(str(e))
-    out = Path(a.out) if a.out else _default_out(scene.scene.name)
+    if a.out:
+        out = Path(a.out)
+    else:
+        out = Path("runs") / scene.scene.name if a.resume else _default_out(scene.scene.name)
     if a.t_end is not None and not a.t_end > 0:
         return _fail(f"--t-end must be > 0, got {a.t_end}")
     try:
-        res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress)
-    except FileExistsError as e:
+        res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume)
+    except (FileExistsError, SceneError) as e:
         return _fail(str(e))
     except Unstable as e:
         print(f"hemosph: {e}\nThe store at {out} holds everything recorded before the stop.", file=sys.stderr)
@@ -68,6 +74,9 @@ def cmd_run(a) -> int:
     except KeyboardInterrupt:
         print(f"hemosph: interrupted; the store at {out} holds what was committed.", file=sys.stderr)
         return 130
+    if a.resume:
+        print("resumed from " + (f"the checkpoint at step {res.resumed_from}" if res.resumed_from is not None
+                                 else "the start (no checkpoint)"))
     print(f"finished: {res.steps} steps to t = {res.t:.6g} s in {res.wall_s:.1f} s wall "
           f"({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s, {res.n_fluid} fluid of "
           f"{res.n_particles} particles); store: {out}")
@@ -84,6 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--out", help="run directory (default: runs/NAME)")
     r.add_argument("--threads", type=int, help="worker threads")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its newest checkpoint (same scene and --set); what it "
+                        "recorded after the checkpoint is recorded again")
     sub.add_parser("keys", help="list every scene key")
     sub.add_parser("scenes", help="list the built-in scenes")
     sh = sub.add_parser("show", help="print the resolved scene")
@@ -91,9 +103,23 @@ def main(argv: list[str] | None = None) -> int:
     sh.add_argument("--set", action="append", metavar="KEY=VALUE")
     from .export import add_cli as add_export_cli
     from .store import add_store_cli
+    from .sweep import add_cli as add_sweep_cli
 
     add_store_cli(sub)
     add_export_cli(sub)
+    add_sweep_cli(sub)
+    rep = sub.add_parser("report", help="write the analysis report of a run (figures, tables, summary.md)")
+    rep.add_argument("run", help="run directory (store)")
+    rep.add_argument("--out", help="report directory (default: RUN/report)")
+    rep.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period)")
+    rep.add_argument("--cycle", type=int, help="cycle k analysed, [k T, (k+1) T] (default: the last complete one)")
+
+    def cmd_report(args) -> int:
+        from analysis.report import cli_main  # lazy: the analysis package loads only for this command
+
+        return cli_main(args)
+
+    rep.set_defaults(func=cmd_report)
     a = p.parse_args(argv)
     if a.cmd == "run":
         return cmd_run(a)

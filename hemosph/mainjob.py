@@ -1,11 +1,19 @@
 """The main job behind ``make run``: the default scene at a resolution that finishes in minutes.
 
-Until the left-ventricle scenes exist, the default scene is the lid-driven cavity at Re = 1000
-(the paper's validation case) at dx = L/60, run to t = 30 L/U; the job writes the run directory
-``runs/main/cavity`` and a report ``runs/main/report/`` with the centreline comparison against
-Ghia et al. (1982), the velocity vector map and a summary.md.
+Default (``--scene cavity``): the lid-driven cavity at Re = 1000 (the paper's validation case) at
+dx = L/60 to t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
+It stays the default until the realistic LV runs through its three cycles within the main job's
+15-minute budget on 2 cores (issue 5): at dx = 1 mm that is 77,000 steps of 7,700 particles.
 
-    python -m hemosph.mainjob [--out runs/main] [--t-end 30] [--dx 0.016667]
+``--scene lv_realistic``: the realistic left ventricle (geometries/lv_realistic.toml) at its
+default dx = 1 mm for three cardiac cycles, every fluid particle tracked (shear history, residence
+time), written to ``runs/main/lv_realistic``; then the analysis report of the last cycle
+(:func:`analysis.report.make_report`) in ``runs/main/report/``: velocity vector maps at t = 0.2, 0.4,
+0.5, 0.6 s of the cycle (the paper's Fig. 7), pathlines (Fig. 8), the residence-time map and
+distribution, the washout curve, the four-component table, the vortex-centre track, shear-exposure
+distributions, the cycle-to-cycle periodicity and a summary.md linking them with the run's parameters.
+
+    python -m hemosph.mainjob [--scene cavity|lv_realistic] [--out runs/main] [--cycles 3] [--dx 0.001]
 """
 
 from __future__ import annotations
@@ -19,26 +27,60 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hemosph.mainjob", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", choices=("cavity", "lv_realistic"), default="cavity")
     ap.add_argument("--out", default="runs/main")
-    ap.add_argument("--t-end", type=float, default=30.0)
-    ap.add_argument("--dx", type=float, default=1 / 60)
+    ap.add_argument("--cycles", type=int, default=3, help="cardiac cycles (lv_realistic)")
+    ap.add_argument("--t-end", type=float, default=30.0, help="end time (cavity), s")
+    ap.add_argument("--dx", type=float, help="particle spacing, m (default: 1 mm for the LV, L/60 for the cavity)")
     a = ap.parse_args(argv)
+    if a.scene == "lv_realistic":
+        return lv_job(Path(a.out), a.cycles, a.dx)
+    return cavity_job(Path(a.out), a.t_end, a.dx or 1 / 60)
 
+
+def lv_job(out: Path, cycles: int, dx: float | None) -> int:
+    """Run the realistic LV for ``cycles`` cycles and write the report of the last one."""
+    import hemosph
+    from analysis.report import make_report
+
+    if cycles < 2:
+        raise SystemExit("--cycles must be >= 2 (the periodicity check compares the last two cycles)")
+    ov = {"tracking.select": "all", "tracking.interval": 0.01}
+    if dx:
+        ov["numerics.dx"] = dx
+    scene = hemosph.load_scene("lv_realistic", ov)
+    T = scene.inlet.period
+    run_dir = out / "lv_realistic"
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"main job: realistic LV, dx = {scene.numerics.dx * 1e3:g} mm, {cycles} cycles of T = {T:g} s "
+          f"-> {run_dir}")
+    t0 = time.time()
+    res = hemosph.simulate(scene, out=run_dir, t_end=cycles * T)
+    print(f"run: {res.steps} steps, {res.n_fluid} fluid of {res.n_particles} particles, {res.wall_s:.0f} s wall "
+          f"({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s)")
+    rep = make_report(run_dir, out / "report", cycle=cycles - 1)
+    print(f"report: {rep.summary} ({time.time() - t0:.0f} s in all)")
+    return 0
+
+
+def cavity_job(out: Path, t_end: float, dx: float) -> int:
+    """The lid-driven cavity at Re = 1000 with the Ghia comparison (the earlier main job)."""
     import hemosph
     from analysis import cavity as C
     from analysis import plots
 
-    out = Path(a.out)
     run_dir = out / "cavity"
     if run_dir.exists():
         shutil.rmtree(run_dir)
     rep = out / "report"
     rep.mkdir(parents=True, exist_ok=True)
-    scene = hemosph.load_scene("cavity", {"numerics.dx": a.dx, "output.frame_interval": 1.0})
+    scene = hemosph.load_scene("cavity", {"numerics.dx": dx, "output.frame_interval": 1.0})
     print(f"main job: lid-driven cavity, Re = {scene.lid.u * scene.geometry.length / scene.fluid.nu:.0f}, "
-          f"dx = {scene.numerics.dx:.4g} m, to t = {a.t_end:g} s -> {run_dir}")
+          f"dx = {scene.numerics.dx:.4g} m, to t = {t_end:g} s -> {run_dir}")
     t0 = time.time()
-    res = hemosph.simulate(scene, out=run_dir, t_end=a.t_end)
+    res = hemosph.simulate(scene, out=run_dir, t_end=t_end)
     st = hemosph.open_store(run_dir)
     snap = st.snapshot(res.t)
     L, U = scene.geometry.length, scene.lid.u

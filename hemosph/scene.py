@@ -29,8 +29,10 @@ class SceneError(ValueError):
     """A scene that cannot be run; the message lists every offending dotted key."""
 
 
-def _f(default, *, gt=None, ge=None, le=None, lt=None, choices=None, doc="", length=None, points=False):
-    meta = dict(gt=gt, ge=ge, le=le, lt=lt, choices=choices, doc=doc, length=length, points=points)
+def _f(default, *, gt=None, ge=None, le=None, lt=None, choices=None, doc="", length=None, points=False,
+       shape=False, shapes=False):
+    meta = dict(gt=gt, ge=ge, le=le, lt=lt, choices=choices, doc=doc, length=length, points=points, shape=shape,
+                shapes=shapes)
     if isinstance(default, list | tuple):
         return field(default_factory=lambda d=tuple(default): d, metadata=meta)
     return field(default=default, metadata=meta)
@@ -104,10 +106,20 @@ class Numerics:
                   doc="absolute: P = c^2 rho (the paper); relative: P = c^2 (rho - rho0) + p_b")
     background_pressure: float = _f(0.0, doc="p_b of the relative EOS, Pa")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
-    wall: str = _f("morris", choices=("morris",), doc="wall treatment")
-    wall_pressure: str = _f("continuity", choices=("continuity", "extrapolated"),
+    wall: str = _f("morris", choices=("morris", "adami"),
+                   doc="wall treatment: morris (the paper: extrapolated ghost velocity along the wall normal, "
+                       "Morris et al. 1997) or adami (dummy particles with Shepard-extrapolated pressure and "
+                       "velocity 2 v_w - v~, Adami, Hu & Adams 2012; no normals needed)")
+    wall_pressure: str = _f("auto", choices=("auto", "continuity", "extrapolated"),
                             doc="wall/ghost pressure: continuity equation (Morris 1997) or extrapolated "
-                                "from the fluid (Adami et al. 2012)")
+                                "from the fluid (Adami et al. 2012); auto: continuity for morris, "
+                                "extrapolated for adami (which requires it)")
+    density_diffusion: str = _f("none", choices=("none", "molteni", "fourtakas"),
+                                doc="delta-SPH density diffusion in the continuity equation: none (the paper), "
+                                    "molteni (Molteni & Colagrossi 2009) or fourtakas (Fourtakas et al. 2019: "
+                                    "dynamic density only; equal to molteni without a body force)")
+    delta: float = _f(0.1, ge=0, le=1, doc="delta of the density diffusion (used only when density_diffusion "
+                                           "is not none)")
     wall_layers: int = _f(3, ge=1, le=8, doc="ghost layers outside each wall")
     beta_max: float = _f(1.5, ge=1, doc="cap of Morris' extrapolation factor beta")
     neighbors: str = _f("cell_list", choices=("cell_list", "all_pairs"), doc="neighbour search")
@@ -135,14 +147,59 @@ class Guards:
     check_every: int = _f(10, ge=1, doc="steps between guard checks")
     max_density_variation: float = _f(0.2, gt=0, doc="stop when max |rho - rho0|/rho0 exceeds this")
     penetration: bool = _f(True, doc="stop when a fluid particle leaves the fluid region")
+    min_pair_distance: float = _f(0.0, ge=0, lt=1,
+                                  doc="stop when two fluid particles come closer than this many numerics.dx "
+                                      "(clumping; 0: off, the default, since accurate cavity runs at Re = 1000 "
+                                      "already bring pairs to 0.01-0.04 dx, validation/cavity); checked from "
+                                      "the neighbour list every check_every steps")
 
 
 @dataclass(frozen=True)
 class Tracking:
-    select: str = _f("none", choices=("none", "all"),
-                     doc="which particles the samples table follows: none, or all fluid particles")
+    """Which particles the samples table follows (a cohort), how often, and the regions whose crossings
+    become events.
+
+    ``select``:
+
+    * ``none``: nothing tracked -- no samples, and the solver skips the shear history altogether;
+    * ``all``: every fluid particle;
+    * ``entered``: the particles that enter the fluid through an inlet at a time t0 <= t <= t1 of
+      ``window = [t0, t1]`` (no window: at any time), each followed from its entry on (re-entry through
+      an outlet in reverse flow does not enrol a particle);
+    * ``region``: the particles seeded in ``region``: with ``region_at = "start"`` the fluid particles
+      inside it at t = 0, with ``region_at = "entry"`` those that enter through an inlet at a point inside
+      it (at a time within ``window``, if one is given);
+    * ``random``: ``n`` of the fluid particles present at t = 0 (only those inside ``region``, if one is
+      given), drawn without replacement by ``numpy.random.default_rng(seed)`` from their sorted ids.
+
+    A tracked particle stays tracked for the rest of the run (ids are never reused); it is sampled, every
+    ``interval`` of simulated time (independent of the step), while it is fluid.  A shape -- ``region``
+    and each of ``regions`` -- is a box ``[xmin, xmax, ymin, ymax]`` (inside: xmin <= x <= xmax and
+    ymin <= y <= ymax) or a polygon ``[[x, y], ...]`` of at least 3 points (the even-odd test of
+    :func:`hemosph.polygons.points_in_polygon`).  ``regions = {name = shape, ...}``: for every tracked
+    particle, the step at which it comes to lie inside a named region (or is inside it when first tracked,
+    e.g. at t = 0) gives an event ``region_entered``, and the step at which it no longer does (or leaves
+    the fluid while inside) ``region_left``, with id, t, x, y, step and ``region`` (the name) in the events
+    table.
+    """
+
+    select: str = _f("none", choices=("none", "all", "entered", "region", "random"),
+                     doc="which particles the samples table follows: none, all fluid particles, or a cohort "
+                         "(entered: entering through an inlet within window; region: seeded in region; "
+                         "random: n particles present at t = 0)")
     interval: float = _f(0.01, gt=0, doc="simulated time between samples of tracked particles, s")
     thresholds: tuple = _f((10.0, 150.0), length=2, doc="shear-stress thresholds for time-above, Pa")
+    window: tuple = _f((), doc="[t0, t1]: entry times that enrol a particle (select = entered, or region with "
+                              "region_at = entry), s; empty: any time")
+    region: tuple = _f((), shape=True, doc="the seeding region of select = region (or the pool of select = "
+                                           "random): a box [xmin, xmax, ymin, ymax] or a polygon [[x, y], ...], m")
+    region_at: str = _f("start", choices=("start", "entry"),
+                        doc="select = region: particles inside the region at t = 0 (start), or entering "
+                            "through an inlet at a point inside it (entry)")
+    n: int = _f(0, ge=0, doc="select = random: how many fluid particles present at t = 0 to follow")
+    seed: int = _f(0, ge=0, doc="select = random: seed of numpy's default_rng for the draw")
+    regions: tuple = _f((), shapes=True, doc="named regions {name = box or polygon, ...}: crossings by tracked "
+                                             "particles become region_entered / region_left events")
 
 
 @dataclass(frozen=True)
@@ -231,6 +288,10 @@ def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) ->
         if not isinstance(val, str):
             errors.append(f"{key} must be a string, got {val!r}")
             return val
+    elif meta.get("shape"):
+        return _check_shape(key, val, errors)
+    elif meta.get("shapes"):
+        return _check_shapes(key, val, errors)
     elif meta.get("points"):
         try:
             val = tuple(tuple(float(c) for c in pt) for pt in val)
@@ -258,6 +319,80 @@ def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) ->
     if meta["choices"] and val not in meta["choices"]:
         errors.append(f"{key} must be one of {', '.join(meta['choices'])}; got {val!r}")
     return val
+
+
+def _check_shape(key: str, val: Any, errors: list[str]) -> Any:
+    """A box [xmin, xmax, ymin, ymax] -> 4 floats, a polygon [[x, y], ...] -> points; [] -> () (none)."""
+    bad = f"{key} must be a box [xmin, xmax, ymin, ymax] or a polygon [[x, y], ...] of at least 3 points, got {val!r}"
+    if not isinstance(val, list | tuple):
+        errors.append(bad)
+        return val
+    if not val:
+        return ()
+    if all(isinstance(c, int | float) and not isinstance(c, bool) for c in val):
+        box = tuple(float(c) for c in val)
+        if len(box) != 4 or not all(map(math.isfinite, box)):
+            errors.append(bad)
+        elif box[1] <= box[0] or box[3] <= box[2]:
+            errors.append(f"{key} = {list(box)}: a box [xmin, xmax, ymin, ymax] needs xmin < xmax and ymin < ymax")
+        return box
+    try:
+        pts = tuple(tuple(float(c) for c in pt) for pt in val)
+        if len(pts) < 3 or any(len(pt) != 2 or not all(map(math.isfinite, pt)) for pt in pts):
+            raise ValueError
+    except (TypeError, ValueError):
+        errors.append(bad)
+        return val
+    return pts
+
+
+def _check_shapes(key: str, val: Any, errors: list[str]) -> Any:
+    """{name: shape} (or ((name, shape), ...)) -> ((name, shape), ...) in the given order."""
+    items = val.items() if isinstance(val, dict) else val
+    try:
+        items = [(k, s) for k, s in items]
+    except (TypeError, ValueError):
+        errors.append(f"{key} must be a table {{name = [xmin, xmax, ymin, ymax] or [[x, y], ...], ...}}, got {val!r}")
+        return val
+    out = []
+    for name, shape in items:
+        if not isinstance(name, str) or not name:
+            errors.append(f"{key}: region names must be non-empty strings, got {name!r}")
+            continue
+        shape = _check_shape(f"{key}.{name}", shape, errors)
+        if shape == ():
+            errors.append(f"{key}.{name} is empty; give a box [xmin, xmax, ymin, ymax] or a polygon")
+        out.append((name, shape))
+    if len({k for k, _ in out}) != len(out):
+        errors.append(f"{key}: region names must be unique, got {[k for k, _ in out]}")
+    return tuple(out)
+
+
+def _check_tracking(s: Scene, errors: list[str]) -> None:
+    """Cohort keys that contradict tracking.select, or that it lacks."""
+    tr = s.tracking
+    entry = tr.select == "entered" or (tr.select == "region" and tr.region_at == "entry")
+    if tr.window:
+        if len(tr.window) != 2:
+            errors.append(f"tracking.window must be [t0, t1] (s), got {list(tr.window)}")
+        elif not 0 <= tr.window[0] < tr.window[1]:
+            errors.append(f"tracking.window = {list(tr.window)} needs 0 <= t0 < t1")
+        if not entry:
+            errors.append("tracking.window applies only to tracking.select = entered, or region with "
+                          f"tracking.region_at = entry; got tracking.select = {tr.select}")
+    if tr.select == "region" and not tr.region:
+        errors.append("tracking.select = region needs tracking.region: a box [xmin, xmax, ymin, ymax] or a "
+                      "polygon [[x, y], ...]")
+    if tr.region and tr.select not in ("region", "random"):
+        errors.append(f"tracking.region applies only to tracking.select = region or random; got {tr.select}")
+    if tr.region_at != "start" and tr.select != "region":
+        errors.append(f"tracking.region_at applies only to tracking.select = region; got {tr.select}")
+    if tr.select == "random" and tr.n < 1:
+        errors.append("tracking.select = random needs tracking.n >= 1 (how many particles to follow)")
+    if tr.n and tr.select != "random":
+        errors.append(f"tracking.n applies only to tracking.select = random; got {tr.select}")
+    if tr.regions and tr.select == "none":
+        errors.append("tracking.regions reports crossings by tracked particles; set tracking.select (e.g. all)")
 
 
 def from_dict(data: dict) -> Scene:
@@ -292,6 +427,10 @@ def from_dict(data: dict) -> Scene:
 def _check_scene(s: Scene) -> None:
     """Cross-field checks: the domain must hold the kernel support, the step must be positive, ..."""
     errors = []
+    _check_tracking(s, errors)
+    if s.numerics.wall == "adami" and s.numerics.wall_pressure == "continuity":
+        errors.append("numerics.wall_pressure = continuity contradicts numerics.wall = adami, whose dummy "
+                      "particles take the extrapolated fluid pressure; use auto or extrapolated")
     support = 2.5 * s.h if s.numerics.kernel == "quartic" else 2.0 * s.h
     if s.scene.type == "vessel":
         _check_vessel(s, support, errors)
@@ -353,11 +492,13 @@ def to_dict(scene: Scene) -> dict:
     out = {}
     for f in fields(scene):
         table = getattr(scene, f.name)
-        out[f.name] = {g.name: _plain(getattr(table, g.name)) for g in fields(table)}
+        out[f.name] = {g.name: _plain(getattr(table, g.name), g.metadata.get("shapes")) for g in fields(table)}
     return out
 
 
-def _plain(v):
+def _plain(v, named=False):
+    if named:  # tracking.regions: ((name, shape), ...) -> {name: shape}
+        return {k: _plain(shape) for k, shape in v}
     if isinstance(v, tuple):
         return [_plain(x) for x in v]
     return v
@@ -435,6 +576,8 @@ def _toml_value(v: Any) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_value(str(k))} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} to TOML")
 
 
@@ -460,5 +603,5 @@ def describe() -> str:
                            if m.get(k) is not None)
             if m.get("choices"):
                 rng = "one of " + ", ".join(m["choices"])
-            out.append(f"  {tname}.{f.name} = {_toml_value(d)}   {rng}  {m.get('doc', '')}")
+            out.append(f"  {tname}.{f.name} = {_toml_value(_plain(d, m.get('shapes')))}   {rng}  {m.get('doc', '')}")
     return "\n".join(out)

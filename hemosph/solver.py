@@ -7,7 +7,12 @@ Contract
   It needs no store: tests drive it directly.
 * :func:`simulate` runs a scene to ``t_end``, writing a store (``hemosph.store``) when ``out`` is
   given: the resolved scene, a frame every ``output.frame_interval`` (t = 0 included), a globals
-  row every ``output.globals_interval``, and checkpoints.  It returns a :class:`RunResult`.
+  row every ``output.globals_interval``, the tracked particles (``tracking.select``, cohorts chosen by
+  :mod:`hemosph.tracking`) every ``tracking.interval``, events, and a checkpoint every
+  ``output.checkpoint_interval``.  It returns a :class:`RunResult`.
+* A checkpoint (:meth:`Simulation.checkpoint_state`) holds everything the continuation needs; with
+  ``simulate(..., resume=True)`` (``hemosph run ... --resume``) a killed run continues from its newest
+  checkpoint into the same store and ends with the rows of an uninterrupted run, bit for bit.
 * A tripped guard raises :class:`hemosph.diagnostics.Unstable`; the store is closed with status
   ``failed`` and the guard's message, and the state that tripped it is not written.
 
@@ -31,20 +36,30 @@ from .diagnostics import (
     HINTS,
     Unstable,
     accumulate_shear,
+    closest_fluid_pair,
     guard_scan,
     make_velocity_gradient,
     outside_region,
 )
 from .integrate import accumulate_age, correct, predict, time_step, wrap_x
 from .kernels import get as get_kernel
-from .openbc import Ledger, inlet_speed
+from .openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
 from .particles import Kind, Particles
 from .rates import make_rates
-from .scene import Scene, dump_scene
-from .walls import make_pressure_extrapolation
+from .scene import Scene, SceneError, dump_scene
+from .tracking import Tracker
+from .walls import make_wall_extrapolation, visc_velocity_source
 
 _STATE = ("x", "y", "u", "v", "rho")
 FLUSH_WALL_S = 20.0  # commit buffered output at least this often (wall-clock seconds)
+_GRADIENTS: dict = {}  # kernel name -> compiled velocity gradient (a closure numba cannot cache on disk)
+
+
+def _velocity_gradient(kernel_name: str):
+    """:func:`make_velocity_gradient`, compiled once per process and kernel (not once per Simulation)."""
+    if kernel_name not in _GRADIENTS:
+        _GRADIENTS[kernel_name] = make_velocity_gradient(kernel_name)
+    return _GRADIENTS[kernel_name]
 
 
 class Simulation:
@@ -67,10 +82,19 @@ class Simulation:
         self.nu = scene.fluid.nu
         self.rho0 = scene.fluid.rho0
         self.gx, self.gy = (float(g) for g in scene.fluid.body_force)
-        self._rates = make_rates(scene.numerics.kernel, scene.numerics.wall)
-        self._eos = eos.pressure(scene.numerics.eos)
-        self._wall_p = (make_pressure_extrapolation(scene.numerics.kernel)
-                        if scene.numerics.wall_pressure == "extrapolated" else None)
+        num = scene.numerics
+        # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
+        self._rates = make_rates(num.kernel, num.wall, num.density_diffusion)
+        self._eos = eos.pressure(num.eos)
+        # p_ref = P(rho0) of the EOS: the wall extrapolation inverts the (linear) EOS around it
+        self._p_ref = float(self._eos_at(self.rho0))
+        # Adami dummies: extrapolated pressure and the dummy velocity 2 v_w - v~ of the viscous term
+        self._dummy_velocity = visc_velocity_source(num.wall) == "dummy"
+        extrapolated = num.wall_pressure == "extrapolated" or (num.wall_pressure == "auto" and num.wall == "adami")
+        self._wall_p = (make_wall_extrapolation(num.kernel, velocity=self._dummy_velocity)
+                        if extrapolated else None)
+        self._ug = self._vg = self._aw = None  # dummy velocities, wall accelerations (allocated when used)
+        self._extrap_nl = None  # the neighbour list the last extrapolation used
         self.t = 0.0
         self.step_count = 0
         self.n_builds = 0
@@ -81,9 +105,11 @@ class Simulation:
         self.timers = {"neighbors": 0.0, "rates": 0.0, "integrate": 0.0, "guards": 0.0, "openbc": 0.0,
                        "shear": 0.0}
         # shear history: only assembled when particles are tracked
-        self._grad = (make_velocity_gradient(scene.numerics.kernel) if scene.tracking.select != "none" else None)
+        self._grad = (_velocity_gradient(scene.numerics.kernel) if scene.tracking.select != "none" else None)
         # open boundaries: only assembled when the scene has openings
         self.openings = list(getattr(lay, "openings", []) or [])
+        self._outlets = [op for op in self.openings if op.kind == Kind.outlet]
+        self._outlet_acc = make_outlet_acceleration(scene.numerics.kernel) if self._outlets else None
         self.region = getattr(lay, "region", None)
         self.ledger = Ledger(mass0=self.fluid_mass())
         self.next_id = int(self.P.id.max()) + 1 if self.P.n else 0
@@ -93,21 +119,40 @@ class Simulation:
         self._lives = {int(i): ["initial", 0.0, float(a), float(b), float(mm), math.nan, -1]
                        for i, a, b, mm, k in zip(P0.id, P0.x, P0.y, P0.m, P0.kind) if k in (0, 3, 4)}
         self._finals: dict[int, tuple] = {}  # id -> (age, sacc, dose) when it left the fluid
+        # which particles are tracked (cohorts) and their region crossings (hemosph.tracking)
+        self.tracker = Tracker(scene.tracking, self.openings) if scene.tracking.select != "none" else None
         if self.openings:
             self._set_buffer_velocities(0.0)
             self._outlet_density()
         self._resize()  # work arrays for n particles, and the pressure
+        if self.tracker is not None:
+            self.tracker.start(self)
 
     # --- pieces -------------------------------------------------------------------------------
+    def _eos_at(self, rho: float) -> float:
+        r, p = np.array([rho], float), np.zeros(1)
+        self._eos(r, p, self.c, self.rho0, self.scene.numerics.background_pressure, 1)
+        return p[0]
+
     def _pressure(self, t: float | None = None):
         """EOS for every particle, then (if chosen) the wall pressure extrapolated from the fluid."""
         P = self.P
         p_b = self.scene.numerics.background_pressure
         self._eos(P.rho, P.p, self.c, self.rho0, p_b, P.n)
         if self._wall_p is not None and self.nl is not None:
-            gx, gy = self.body_force(self.t if t is None else t)
-            self._wall_p(P.x, P.y, P.rho, P.p, P.kind, self.nl.offset, self.nl.index, self.h, gx, gy,
-                         self.rho0, self.c, p_b, self.period_x)
+            self._extrapolate(self.t if t is None else t)
+
+    def _extrapolate(self, t: float):
+        """Wall/ghost pressure, density and (Adami) dummy velocity from the fluid (hemosph.walls)."""
+        P, nl = self.P, self.nl
+        if self._aw is None or self._aw.shape[0] != P.n:
+            self._aw = np.zeros(P.n)  # wall accelerations: every wall hemosph builds is at rest or steady
+            self._ug = P.uw.copy()
+            self._vg = P.vw.copy()
+        gx, gy = self.body_force(t)
+        self._wall_p(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, self._aw, self._aw, nl.offset, nl.index,
+                     self.h, gx, gy, self.rho0, self.c, self._p_ref, self.period_x, self._ug, self._vg)
+        self._extrap_nl = nl
 
     def _neighbors(self, force=False):
         P = self.P
@@ -142,45 +187,48 @@ class Simulation:
     def fluid_mass(self) -> float:
         return float(np.sum(self.P.m[self.P.kind == Kind.fluid]))
 
-    def _set_buffer_velocities(self, t: float, outlets: bool = True):
-        """Inlet buffers: U(t) f(s) n.  Outlets: zero-gradient extrapolation of the fluid velocity."""
+    def _set_buffer_velocities(self, t: float):
+        """Inlet buffers: U(t) f(s) n.  Outlet buffers: each column moves along n with its mean normal velocity."""
         t0 = time.perf_counter()
         P = self.P
         for op in self.openings:
             sel = np.flatnonzero(P.tag == op.index)
+            s, _ = op.frame(P.x[sel], P.y[sel])
             if op.kind == Kind.inlet:
-                s, _ = op.frame(P.x[sel], P.y[sel])
                 U = inlet_speed(self.scene.inlet, t) * op.profile_weights(s)
                 P.u[sel] = U * op.n[0]
                 P.v[sel] = U * op.n[1]
-            elif outlets:
-                ub, vb, centres = self._outlet_profile(op)
-                s, _ = op.frame(P.x[sel], P.y[sel])
-                P.u[sel] = np.interp(s, centres, ub)
-                P.v[sel] = np.interp(s, centres, vb)
+            elif sel.size:  # a plug moves along the opening's axis: only the normal component is kept
+                b, nb = column_bins(op, s)
+                un = column_mean(b, nb, P.u[sel] * op.n[0] + P.v[sel] * op.n[1])[b]
+                P.u[sel] = un * op.n[0]
+                P.v[sel] = un * op.n[1]
         self.timers["openbc"] += time.perf_counter() - t0
 
-    def _outlet_profile(self, op):
-        """Mean fluid velocity in bins of 2 dx along the opening, from fluid within 3 dx inside it."""
+    def _outlet_acceleration(self, gx: float, gy: float):
+        """Outlet buffers: difference-form pressure acceleration, its normal component averaged per column
+        (hemosph.openbc)."""
+        P, nl = self.P, self.nl
+        for op in self._outlets:
+            sel = np.flatnonzero(P.tag == op.index)
+            if not sel.size:
+                continue
+            self._outlet_acc(sel, P.x, P.y, P.rho, P.p, P.m, nl.offset, nl.index, self.h, self.period_x, gx, gy,
+                             self.ax, self.ay)
+            s, _ = op.frame(P.x[sel], P.y[sel])
+            b, nb = column_bins(op, s)
+            an = column_mean(b, nb, self.ax[sel] * op.n[0] + self.ay[sel] * op.n[1])[b]
+            self.ax[sel] = an * op.n[0]
+            self.ay[sel] = an * op.n[1]
+
+    def _column_velocity(self, op):
+        """Normal velocity (inward positive) of the outlet buffer at each lattice column, m/s."""
         P = self.P
-        nb = max(int(op.width / (2 * op.dx)), 1)
-        centres = (np.arange(nb) + 0.5) * op.width / nb
-        f = P.kind == Kind.fluid
-        s, d = op.frame(P.x[f], P.y[f])
-        near = (d > 0) & (d <= 3 * op.dx) & (s >= 0) & (s <= op.width)
-        s, u, v = s[near], P.u[f][near], P.v[f][near]
-        b = np.minimum((s / op.width * nb).astype(np.int64), nb - 1)
-        cnt = np.bincount(b, minlength=nb).astype(float)
-        ub = np.bincount(b, u, minlength=nb)
-        vb = np.bincount(b, v, minlength=nb)
-        ok = cnt > 0
-        if not ok.any():
-            return np.zeros(nb), np.zeros(nb), centres
-        ub[ok] /= cnt[ok]
-        vb[ok] /= cnt[ok]
-        ub = np.interp(centres, centres[ok], ub[ok])
-        vb = np.interp(centres, centres[ok], vb[ok])
-        return ub, vb, centres
+        sel = np.flatnonzero(P.tag == op.index)
+        s, _ = op.frame(P.x[sel], P.y[sel])
+        b, nb = column_bins(op, s)
+        un = column_mean(b, nb, P.u[sel] * op.n[0] + P.v[sel] * op.n[1])
+        return un[column_bins(op, op.columns)[0]]
 
     def _outlet_density(self):
         """Outlet buffers hold the outlet pressure: rho = rho0 + p_out / c^2 (then the EOS)."""
@@ -233,8 +281,7 @@ class Simulation:
                     delete.append(gone)
                     L.deleted += gone.size
                 # reverse flow: fill the back of the buffer column by column
-                ub, vb, centres = self._outlet_profile(op)
-                un = np.interp(op.columns, centres, ub) * op.n[0] + np.interp(op.columns, centres, vb) * op.n[1]
+                un = self._column_velocity(op)
                 op.acc = np.where(un > 0, op.acc + np.maximum(un, 0.0) * dt, 0.0)
                 k = np.flatnonzero(op.acc >= op.dx)
                 if k.size:
@@ -342,9 +389,18 @@ class Simulation:
         t0 = time.perf_counter()
         P, nl = self.P, self.nl
         gx, gy = self.body_force(t)
-        self._rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall,
-                    nl.offset, nl.index, self.h, self.nu, self.scene.numerics.beta_max,
-                    gx, gy, self.period_x, self.scene.numerics.alpha, self.c, self.drho, self.ax, self.ay)
+        num = self.scene.numerics
+        if self._dummy_velocity:
+            if self._extrap_nl is not nl:  # rebuilt (maybe reordered) or resized since: extrapolate again
+                self._extrapolate(t)
+            uw, vw = self._ug, self._vg  # Adami: the viscous term sees the dummy velocity 2 v_w - v~
+        else:
+            uw, vw = P.uw, P.vw
+        self._rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
+                    nl.offset, nl.index, self.h, self.nu, num.beta_max,
+                    gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay)
+        if self._outlets:
+            self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
 
     # --- one step -----------------------------------------------------------------------------
@@ -367,7 +423,7 @@ class Simulation:
         predict(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
         if self.openings:
-            self._set_buffer_velocities(self.t + 0.5 * dt, outlets=False)
+            self._set_buffer_velocities(self.t + 0.5 * dt)
             self._outlet_density()
         self._pressure(self.t + 0.5 * dt)
         self.timers["integrate"] += time.perf_counter() - t0
@@ -386,7 +442,10 @@ class Simulation:
         self.last_dt = dt
         accumulate_age(P.age, P.kind, dt)
         if self.openings:
+            n_ev = len(self.events)
             self._open_boundaries(dt)
+        if self.tracker is not None:
+            self.tracker.after_step(self, self.events[n_ev:] if self.openings else [])
         return dt
 
     def check_guards(self) -> float:
@@ -401,6 +460,12 @@ class Simulation:
         if g.penetration and self.region is not None and bad < 0:
             out = outside_region(P.x, P.y, P.kind, *self.region)
         self.max_density_variation = dmax
+        pair = None
+        if g.min_pair_distance > 0 and self.nl is not None and bad < 0:
+            d, ia, ib = closest_fluid_pair(P.x, P.y, P.kind, self.nl.offset, self.nl.index, self.period_x)
+            self.min_pair_distance = d / self.scene.numerics.dx  # in units of dx
+            if self.min_pair_distance < g.min_pair_distance:
+                pair = (ia, ib)
         self.timers["guards"] += time.perf_counter() - t0
         if bad >= 0:
             raise Unstable("non_finite", self.step_count, self.t, int(P.id[bad]),
@@ -413,6 +478,12 @@ class Simulation:
             raise Unstable("penetration", self.step_count, self.t, int(P.id[out]),
                            f"fluid particle at ({P.x[out]:.4g}, {P.y[out]:.4g}) m left the fluid region",
                            HINTS["penetration"])
+        if pair is not None:
+            ia, ib = pair
+            raise Unstable("clumping", self.step_count, self.t, int(P.id[ia]),
+                           f"fluid particles {int(P.id[ia])} and {int(P.id[ib])} at ({P.x[ia]:.4g}, {P.y[ia]:.4g}) m "
+                           f"are {self.min_pair_distance:.3g} dx apart, below guards.min_pair_distance = "
+                           f"{g.min_pair_distance:g} dx", HINTS["clumping"])
         return ke
 
     def advance(self, t_target: float, *, max_steps: int = 0, on_step=None) -> None:
@@ -456,18 +527,20 @@ class Simulation:
             return
         ev = self.events
         self.events = []
-        rec.add_rows("events", {"id": np.array([e[0] for e in ev], np.int64), "t": np.array([e[1] for e in ev]),
-                                "event": np.array([e[2] for e in ev]), "x": np.array([e[3] for e in ev]),
-                                "y": np.array([e[4] for e in ev]), "opening": np.array([e[5] for e in ev], np.int16),
-                                "step": np.array([e[6] for e in ev], np.int64)})
+        cols = {"id": np.array([e[0] for e in ev], np.int64), "t": np.array([e[1] for e in ev]),
+                "event": np.array([e[2] for e in ev]), "x": np.array([e[3] for e in ev]),
+                "y": np.array([e[4] for e in ev]), "opening": np.array([e[5] for e in ev], np.int16),
+                "step": np.array([e[6] for e in ev], np.int64)}
+        if self.tracker is not None and self.tracker.regions:  # tracking.regions: the region's name, else ""
+            cols["region"] = np.array([e[7] if len(e) > 7 else "" for e in ev], dtype=str)
+        rec.add_rows("events", cols)
 
     def sample_arrays(self) -> dict[str, np.ndarray] | None:
         """Rows of the tracked particles for the samples table (None when nothing is tracked)."""
-        sel = self.scene.tracking.select
-        if sel == "none":
+        if self.tracker is None:
             return None
         P = self.P
-        idx = np.flatnonzero(P.kind == Kind.fluid)
+        idx = self.tracker.tracked_index(P)
         n = idx.size
         return {"id": P.id[idx], "step": np.full(n, self.step_count, np.int64), "t": np.full(n, self.t),
                 "x": P.x[idx], "y": P.y[idx], "u": P.u[idx], "v": P.v[idx], "p": P.p[idx], "rho": P.rho[idx],
@@ -477,6 +550,71 @@ class Simulation:
     def kinetic_energy(self) -> float:
         f = self.P.kind == 0
         return float(0.5 * np.sum(self.P.m[f] * (self.P.u[f] ** 2 + self.P.v[f] ** 2)))
+
+    # --- checkpoints --------------------------------------------------------------------------
+    def checkpoint_state(self) -> tuple[dict[str, np.ndarray], dict]:
+        """(arrays, state) from which :meth:`restore` continues this run bit for bit.
+
+        Arrays: the particle arrays in their slot order, the particles-table bookkeeping (``sim_lives_*``,
+        ``sim_finals_*``), every array of every opening (``sim_op{index}_{name}``, e.g. the outlet's
+        reverse-flow accumulators) and the tracker's (``trk_*``).  State (JSON): t, step, next_id, the
+        neighbour-build count, last dt, the mass ledger.  Pending events must have been handed to the
+        store before (they are not part of a checkpoint), and :meth:`rebuild_neighbors` must follow.
+        """
+        arrays = dict(self.P.arrays())
+        origins = sorted({r[0] for r in self._lives.values()})
+        lid = np.array(sorted(self._lives), np.int64)
+        rows = [self._lives[int(i)] for i in lid]
+        arrays.update({"sim_lives_id": lid,
+                       "sim_lives_origin": np.array([origins.index(r[0]) for r in rows], np.int8),
+                       "sim_lives_f": np.array([r[1:6] for r in rows], np.float64).reshape(-1, 5),
+                       "sim_lives_opening": np.array([r[6] for r in rows], np.int64)})
+        fid = np.array(sorted(self._finals), np.int64)
+        arrays["sim_finals_id"] = fid
+        arrays["sim_finals_f"] = np.array([self._finals[int(i)] for i in fid], np.float64).reshape(-1, 3)
+        for op in self.openings:
+            for name, val in vars(op).items():
+                if isinstance(val, np.ndarray):
+                    arrays[f"sim_op{op.index}_{name}"] = val
+        if self.tracker is not None:
+            arrays.update({f"trk_{k}": v for k, v in self.tracker.state().items()})
+        L = self.ledger
+        state = {"t": self.t, "step": self.step_count, "next_id": self.next_id, "n_builds": self.n_builds,
+                 "last_dt": self.last_dt, "max_density_variation": float(getattr(self, "max_density_variation", 0.0)),
+                 "ledger": {k: getattr(L, k) for k in vars(L)}, "origins": origins}
+        return arrays, state
+
+    def restore(self, arrays: dict[str, np.ndarray], state: dict) -> None:
+        """Continue from ``checkpoint_state()`` output (a freshly built Simulation of the same scene)."""
+        names = [f for f in self.P.arrays()]
+        self.P = Particles(**{k: np.array(arrays[k]) for k in names})
+        self.t, self.step_count = float(state["t"]), int(state["step"])
+        self.next_id, self.n_builds = int(state["next_id"]), int(state["n_builds"])
+        self.last_dt = float(state["last_dt"])
+        self.max_density_variation = float(state["max_density_variation"])
+        self.ledger = Ledger(**state["ledger"])
+        for op in self.openings:
+            for name in list(vars(op)):
+                key = f"sim_op{op.index}_{name}"
+                if key in arrays:
+                    setattr(op, name, np.array(arrays[key]))
+        origins = state["origins"]
+        self._lives = {int(i): [origins[o], *map(float, f), int(k)] for i, o, f, k in
+                       zip(arrays["sim_lives_id"], arrays["sim_lives_origin"], arrays["sim_lives_f"],
+                           arrays["sim_lives_opening"])}
+        self._finals = {int(i): tuple(map(float, f)) for i, f in zip(arrays["sim_finals_id"], arrays["sim_finals_f"])}
+        self.events = []
+        if self.tracker is not None:
+            self.tracker.restore({k[4:]: v for k, v in arrays.items() if k.startswith("trk_")})
+        self._resize()  # work arrays; recomputes p from the EOS without the wall extrapolation...
+        self.P.p[:] = arrays["p"]  # ...so take the pressure as it was
+        self.rebuild_neighbors()
+
+    def rebuild_neighbors(self) -> None:
+        """Build the neighbour list now, as :meth:`step` would (reorder included when due).  Done right after
+        each checkpoint and on resuming from it, so that both runs continue from the same list: a reused
+        Verlet list and a fresh one order the neighbour sums differently."""
+        self._neighbors(force=True)
 
 
 @dataclass
@@ -489,28 +627,68 @@ class RunResult:
     n_fluid: int
     status: str
     message: str | None = None
+    resumed_from: int | None = None  # the checkpoint step a resumed run continued from
 
     @property
     def particle_steps_per_s(self) -> float:
         return self.n_particles * self.steps / self.wall_s if self.wall_s > 0 else float("nan")
 
 
+# scene keys that may differ when resuming: they do not change the results
+_RESUME_FREE = {("numerics", "threads"), ("output", "progress"), ("run", "t_end")}
+
+
+def _stored_scene_text(scene: Scene, out: Path) -> str:
+    """The store's scene.toml, checked against ``scene`` (equal up to :data:`_RESUME_FREE`)."""
+    from .scene import load_scene, to_dict
+
+    path = out / "scene.toml"
+    if not path.exists():
+        return dump_scene(scene)
+    stored, given = to_dict(load_scene(path)), to_dict(scene)
+    diff = [f"{t}.{k}" for t, tab in given.items() for k, v in tab.items()
+            if (t, k) not in _RESUME_FREE and stored.get(t, {}).get(k) != v]
+    if diff:
+        raise SceneError(f"cannot resume {out}: the scene differs from its scene.toml in {', '.join(diff)}")
+    return path.read_text(encoding="utf-8")
+
+
 def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = None, *,
-             progress: bool | None = None, meta: dict | None = None) -> RunResult:
-    """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given."""
-    from .store import Recorder
+             progress: bool | None = None, meta: dict | None = None, resume: bool = False) -> RunResult:
+    """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given.
+
+    ``resume=True`` continues the store at ``out`` from its newest checkpoint (from the start when it has
+    none; a fresh run when ``out`` holds no store): what was recorded after that checkpoint is dropped
+    (:meth:`hemosph.store.Recorder.rewind`, the particles table too) and recorded again, so the store ends
+    holding the rows of an uninterrupted run, bit for bit.  The scene must equal the store's scene.toml up
+    to numerics.threads, output.progress and run.t_end (else :class:`SceneError`).  Every checkpoint hands
+    the pending events to the store and is followed by a neighbour-list rebuild, which the resumed run
+    repeats (:meth:`Simulation.rebuild_neighbors`).
+    """
+    from .store import Recorder, read_checkpoint
 
     t_end = scene.run.t_end if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end must be > 0, got {t_end!r}")
+    if resume and out is None:
+        raise ValueError("resume needs the run directory (out)")
     show = scene.output.progress if progress is None else progress
     sim = Simulation(scene)
     rec = None
+    ckpt = None
     if out is not None:
         info = {"threads": get_threads(), "n_particles": sim.P.n,
                 "n_fluid": int(np.count_nonzero(sim.P.kind == 0)), "c": sim.c, "h": sim.h}
         info.update(meta or {})
-        rec = Recorder(Path(out), dump_scene(scene), meta=info)
+        resume = resume and (Path(out) / "manifest.json").exists()
+        text = _stored_scene_text(scene, Path(out)) if resume else dump_scene(scene)
+        rec = Recorder(Path(out), text, meta=info, resume=resume)
+        if resume:
+            ckpt = read_checkpoint(out)
+            if ckpt is not None:
+                sim.restore(ckpt[2], ckpt[3])
+            # forget what the killed run recorded after the checkpoint; the particles table is rewritten
+            rec.rewind(ckpt[0] if ckpt is not None else -1, drop=("particles",))
     fi, gi = scene.output.frame_interval, scene.output.globals_interval
     ci = scene.output.checkpoint_interval
     next_frame, next_glob = 0.0, 0.0
@@ -528,6 +706,12 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     last = {"frame": -1, "glob": -1, "sample": -1}
     si = scene.tracking.interval
     next_sample = 0.0 if scene.tracking.select != "none" else math.inf
+    if ckpt is not None:  # the output schedule as it was at the checkpoint
+        sched = ckpt[3]["schedule"]
+        next_frame, next_glob, next_ckpt, next_sample = (sched[k] for k in ("frame", "glob", "ckpt", "sample"))
+        last.update(sched["last"])
+    if rec is None:  # nothing to record: no output times to stop at (they would never move on)
+        next_frame = next_glob = next_ckpt = next_sample = math.inf
 
     def record(force=False):
         nonlocal next_frame, next_glob, next_sample
@@ -573,9 +757,14 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                 rec.flush()  # commit what is buffered: a killed run loses at most this much
                 last_flush[0] = time.perf_counter()
             if rec is not None and sim.t >= next_ckpt - 1e-12:
-                rec.write_checkpoint(sim.step_count, sim.t, sim.P.arrays(), {"t": sim.t})
                 while next_ckpt <= sim.t + 1e-12:
                     next_ckpt += ci
+                sim.flush_events(rec)  # every row up to this step is committed before the checkpoint
+                arrays, state = sim.checkpoint_state()
+                state["schedule"] = {"frame": next_frame, "glob": next_glob, "ckpt": next_ckpt,
+                                     "sample": next_sample, "last": dict(last)}
+                rec.write_checkpoint(sim.step_count, sim.t, arrays, state)
+                sim.rebuild_neighbors()  # as the run resumed from this checkpoint does
             if bar is not None:
                 bar.update(min(sim.t, t_end) - last_bar)
                 last_bar = min(sim.t, t_end)
@@ -600,4 +789,4 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         if rec is not None:
             rec.close(status=status, message=message)
     return RunResult(Path(out) if out is not None else None, sim.step_count, sim.t, wall, sim.P.n, n_fluid,
-                     status, message)
+                     status, message, ckpt[0] if ckpt is not None else None)

@@ -102,10 +102,6 @@ def test_no_fluid_particle_crosses_a_wall(duct):
     assert np.all(P.x[f] > -0.5 * dx) and np.all(P.x[f] < 0.01 + 0.5 * dx)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (issue 3): at dx = 2.5 mm (8 particles across the inlet) the "
-                   "simplified LV does not reach t = 0.6 s - in the deceleration a spurious wall jet along the "
-                   "bottom reaches 1.2 m/s (3x the inflow peak) and compresses 24 % in the corner at t = 0.44 s "
-                   "(density guard); the pressure outlet itself now keeps the mass (M/M0 within 1 %)")
 def test_reverse_flow_at_the_outlet_keeps_the_ledger(compiled):
     """The simplified LV at a coarse spacing through the deceleration: fluid comes back in through the
     outlet; nothing crashes, leaks or is invented."""

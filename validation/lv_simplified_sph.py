@@ -1,0 +1,174 @@
+"""SPH against the finite-volume reference for the simplified left ventricle (geometries/lv_simplified.toml).
+
+Usage::
+
+    python validation/lv_simplified_sph.py                         # dx = 0.5 mm, to t = 0.6 s
+    python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6
+    python validation/lv_simplified_sph.py --skip-run --dx 0.0005  # compare finished runs only
+    python validation/lv_simplified_sph.py --set numerics.kernel=quartic --tag quartic   # a variant
+
+For each dx it runs the scene (``hemosph.simulate`` into ``runs/lv_simplified_sph/<tag>dx<dx>``, frames
+every 0.05 s), interpolates the fluid particles' velocity onto the lines of
+:data:`analysis.fv_compare.LINES` at t = 0.3 and 0.6 s (Shepard-normalised SPH sum,
+:func:`analysis.fields.interpolate`, the frame at that instant), and compares with the FV profiles of
+the finest committed mesh (``validation/lv_simplified/fv_N200_t*.csv``, made by
+``validation/lv_simplified_fv.py``): RMS and max of SPH - FV per line, in units of the inlet peak
+velocity 0.4 m/s.  At t = 0.6 s only the lower lines are compared (y = -0.05 and -0.08 m, and the part
+of x = 0.025 below y = -0.05 m): there the FV solution is mesh-independent, above it depends on the
+outlet condition and the mesh (validation/lv_simplified/fv_summary.md).  Output in
+validation/lv_simplified/: ``sph_profiles.csv``, ``sph_vs_fv.csv``, ``sph_vs_fv.md`` and overlay figures
+``sph_vs_fv_<tag>dx<dx>_t<t>.png``.  The target (issue 3): RMS <= 10 % of the peak at dx = 0.5 mm, t = 0.3 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import hemosph  # noqa: E402
+from analysis import fields, fv_compare  # noqa: E402
+from hemosph.store import open_store  # noqa: E402
+
+RESULTS = ROOT / "validation" / "lv_simplified"
+RUNS = ROOT / "runs" / "lv_simplified_sph"
+FV_N = 200
+LOWER_Y = -0.05  # m: at t = 0.6 s only the flow below this line is compared
+
+
+def _overrides(pairs) -> dict:
+    out = {}
+    for p in pairs or []:
+        k, v = p.split("=", 1)
+        try:  # TOML values (numbers, booleans, lists); bare words are strings
+            out[k] = tomllib.loads(f"v = {v}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[k] = v
+    return out
+
+
+def run_dir(tag: str, dx: float) -> Path:
+    return RUNS / f"{tag}dx{dx * 1e3:g}mm"
+
+
+def run(dx: float, t_end: float, tag: str, extra: dict) -> dict:
+    """Run the scene at dx (a fresh store); returns wall time and size."""
+    ov = {"numerics.dx": dx, "output.frame_interval": 0.05, "output.globals_interval": 0.005, **extra}
+    scene = hemosph.load_scene("lv_simplified", ov)
+    out = run_dir(tag, dx)
+    if out.exists():
+        import shutil
+
+        shutil.rmtree(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = hemosph.simulate(scene, out=out, t_end=t_end)
+    return {"wall_s": time.perf_counter() - t0, "steps": res.steps, "n_fluid": res.n_fluid}
+
+
+def profiles(store, times=fv_compare.TIMES) -> pd.DataFrame:
+    """u, v of the fluid along every line at each time (the frame nearest to it)."""
+    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
+    h = sc["numerics"]["dx"] * sc["numerics"].get("h_factor", 1.25)
+    kernel = sc["numerics"].get("kernel", "quartic")
+    rows = []
+    frames = store.frames()
+    for t in times:
+        if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+            continue
+        snap = store.snapshot(t)
+        for line in fv_compare.LINES:
+            pts = fv_compare.line_points(line)
+            val = fields.interpolate(snap, pts[["x", "y"]].to_numpy(), ["u", "v"], h, kernel=kernel)
+            rows.append(pd.DataFrame({"line": line, "time": t, "s": pts["s"], "x": pts["x"], "y": pts["y"],
+                                      "u": val["u"], "v": val["v"]}))
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def compared(prof: pd.DataFrame) -> pd.DataFrame:
+    """The points compared: every line at t = 0.3 s, the lower half only at t = 0.6 s."""
+    late = np.isclose(prof["time"], 0.6)
+    keep = ~late | (prof["y"] <= LOWER_Y + 1e-9)
+    return prof[keep & np.isfinite(prof["u"]) & np.isfinite(prof["v"])]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dx", type=float, nargs="+", default=[0.0005])
+    ap.add_argument("--t-end", type=float, default=0.6)
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene override for every run")
+    ap.add_argument("--tag", default="", help="prefix of the run names (for variants)")
+    ap.add_argument("--skip-run", action="store_true", help="compare finished runs only")
+    a = ap.parse_args(argv)
+    extra = _overrides(a.set)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    all_prof, all_cmp, info = [], [], []
+    for dx in a.dx:
+        meta = {} if a.skip_run else run(dx, a.t_end, a.tag, extra)
+        store = open_store(run_dir(a.tag, dx))
+        prof = profiles(store)
+        if prof.empty:
+            print(f"dx = {dx}: no frames at the compared times", file=sys.stderr)
+            continue
+        prof.insert(0, "dx", dx)
+        prof.insert(0, "variant", a.tag or "default")
+        all_prof.append(prof)
+        cmp = fv_compare.compare(compared(prof), RESULTS, FV_N)
+        cmp.insert(0, "dx", dx)
+        cmp.insert(0, "variant", a.tag or "default")
+        all_cmp.append(cmp)
+        g = store.globals()
+        info.append({"variant": a.tag or "default", "dx": dx, "status": store.status, **meta,
+                     "max_ledger_error": float(np.max(np.abs(g["ledger_error"]))) if "ledger_error" in g else np.nan,
+                     "t_reached": float(g["t"].max()) if len(g) else 0.0})
+        for t in fv_compare.TIMES:
+            if np.any(np.isclose(prof["time"], t)):
+                fig = fv_compare.overlay_figure(prof, RESULTS, FV_N, t, sph_label=f"SPH dx = {dx * 1e3:g} mm")
+                fig.savefig(RESULTS / f"sph_vs_fv_{a.tag}dx{dx * 1e3:g}mm_t{t:g}.png", dpi=110)
+    if not all_cmp:
+        return 1
+    _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
+    table = _merge(RESULTS / "sph_vs_fv.csv", pd.concat(all_cmp), ["variant", "dx"])
+    runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
+    _write_md(table, runs, " ".join(sys.argv))
+    print(table.to_string(index=False))
+    return 0
+
+
+def _merge(path: Path, new: pd.DataFrame, keys) -> pd.DataFrame:
+    """Replace the rows of ``new``'s (variant, dx) in the CSV at ``path`` (other variants are kept)."""
+    if path.exists():
+        old = pd.read_csv(path)
+        drop = old.set_index(keys).index.isin(new.set_index(keys).index)
+        new = pd.concat([old[~drop], new], ignore_index=True)
+    new = new.sort_values(keys).reset_index(drop=True)
+    new.to_csv(path, index=False)
+    return new
+
+
+def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str) -> None:
+    lines = ["# Simplified LV: SPH against finite volume (OpenFOAM pimpleFoam, N = 200)", "",
+             f"Made by `{cmd}` (the latest call; rows of other variants/dx are kept from earlier calls).", "",
+             "Differences SPH - FV in units of the inlet peak velocity 0.4 m/s. t = 0.3 s: every line; "
+             "t = 0.6 s: only y <= -0.05 m (where the FV solution is mesh-independent).", "",
+             "| variant | dx mm | t s | line | n | RMS u | max u | RMS v | max v |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in table.itertuples():
+        lines.append(f"| {r.variant} | {r.dx * 1e3:g} | {r.time:g} | {r.line} | {r.n} | {r.rms_u_frac:.3f} | "
+                     f"{r.max_u_frac:.3f} | {r.rms_v_frac:.3f} | {r.max_v_frac:.3f} |")
+    lines += ["", "## Runs", "", "| " + " | ".join(runs.columns) + " |", "|" + "---|" * len(runs.columns)]
+    lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |"
+              for r in runs.itertuples(index=False)]
+    (RESULTS / "sph_vs_fv.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
