@@ -23,8 +23,6 @@ This module reads stores only and never imports the solver.
 
 from __future__ import annotations
 
-import importlib
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -61,34 +59,10 @@ _EXIT_EVENTS = ("exited", "deleted")
 
 
 # ---------------------------------------------------------------------------------------- geometry
-def _scene(store) -> dict:
-    text = getattr(store, "scene_text", "") or ""
-    try:
-        return tomllib.loads(text) if text else {}
-    except tomllib.TOMLDecodeError:
-        return {}
-
-
 def outline(store) -> np.ndarray | None:
-    """The fluid-region polygon ((M, 2), m) of the store's scene, or None when the scene does not say.
-
-    ``geometry.outline`` of a vessel scene, else ``geometries.<geometry.builder>.build_outline()``, else
-    the box ``[0, L] x [0, H]`` of a cavity or channel (``geometry.length``/``height``; a cavity is square),
-    as :func:`hemosph.testing.fluid_region` builds it.
-    """
-    sc = _scene(store)
-    geo = sc.get("geometry", {})
-    kind = sc.get("scene", {}).get("type", "")
-    if geo.get("outline"):
-        return np.asarray(geo["outline"], dtype=np.float64)
-    if geo.get("builder"):
-        mod = importlib.import_module(f"geometries.{geo['builder']}")
-        return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
-    if kind in ("cavity", "channel") and "length" in geo:
-        L = float(geo["length"])
-        H = L if kind == "cavity" else (float(geo.get("height", 0.0)) or L)
-        return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
-    return None
+    """The fluid-region polygon ((M, 2), m) of the store's scene, or None when the scene does not say
+    (:meth:`hemosph.store.Store.outline`)."""
+    return store.outline()
 
 
 # ------------------------------------------------------------------------------------ inside / out

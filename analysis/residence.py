@@ -31,9 +31,7 @@ Contract
 
 from __future__ import annotations
 
-import importlib
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,8 +75,7 @@ def as_store(store) -> Store:
 
 def scene_dict(store) -> dict:
     """The store's resolved scene (``scene.toml``) as a dict; empty when there is none."""
-    text = as_store(store).scene_text
-    return tomllib.loads(text) if text else {}
+    return as_store(store).scene()
 
 
 def store_rho0(store, rho0: float | None = None) -> float:
@@ -129,27 +126,12 @@ def _max_statistic(path, column: str) -> float | None:
 
 
 def store_outline(store) -> np.ndarray | None:
-    """The fluid region's outline ((M, 2) array [m]) from the scene, or None where it cannot be told.
-
-    ``geometry.outline``, else ``geometry.builder``'s ``build_outline()["outline"]``, else the box
-    ``[0, L] x [0, H]`` of a cavity or channel.
-    """
-    sc = scene_dict(store)
-    geo = sc.get("geometry", {})
-    kind = sc.get("scene", {}).get("type", "")
-    if geo.get("outline"):
-        return np.asarray(geo["outline"], dtype=np.float64)
-    if geo.get("builder"):
-        try:
-            mod = importlib.import_module(f"geometries.{geo['builder']}")
-            return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
-        except Exception:
-            return None
-    if kind in ("cavity", "channel") and "length" in geo:
-        L = float(geo["length"])
-        H = L if kind == "cavity" else float(geo.get("height", 0.0)) or L
-        return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
-    return None
+    """The fluid region's outline ((M, 2) array [m]) from the scene, or None where it cannot be told
+    (:meth:`hemosph.store.Store.outline`; also None when the geometry builder fails)."""
+    try:
+        return as_store(store).outline()
+    except Exception:
+        return None
 
 
 def _first_frame(st: Store) -> tuple[pd.DataFrame, float] | None:

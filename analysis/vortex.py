@@ -34,7 +34,6 @@ This module reads stores only through :mod:`hemosph.store` (via its caller) and 
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -353,10 +352,9 @@ def track_cores(cores: pd.DataFrame, max_jump: float, *, max_gap: int = 1) -> pd
 
 # -------------------------------------------------------------------------------------------- stores
 def _scene(store) -> dict:
-    text = getattr(store, "scene_text", "") or ""
     try:
-        return tomllib.loads(text) if text else {}
-    except tomllib.TOMLDecodeError:
+        return store.scene()
+    except ValueError:  # not valid TOML
         return {}
 
 

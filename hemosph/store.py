@@ -597,6 +597,33 @@ class Store:
         scene = self.path / _SCENE
         self.scene_text = scene.read_text(encoding="utf-8") if scene.exists() else ""
 
+    def scene(self) -> dict:
+        """The resolved scene (``scene.toml``) as a dict; empty when the store has none.  Raises
+        ``tomllib.TOMLDecodeError`` if the file is not valid TOML."""
+        import tomllib
+
+        return tomllib.loads(self.scene_text) if self.scene_text else {}
+
+    def outline(self) -> np.ndarray | None:
+        """The fluid-region polygon ((M, 2) array, m) of the scene, or None when the scene does not say:
+        ``geometry.outline``, else ``geometries.<geometry.builder>.build_outline()["outline"]``, else the box
+        ``[0, L] x [0, H]`` of a cavity (square) or channel."""
+        import importlib
+
+        sc = self.scene()
+        geo = sc.get("geometry", {})
+        kind = sc.get("scene", {}).get("type", "")
+        if geo.get("outline"):
+            return np.asarray(geo["outline"], dtype=np.float64)
+        if geo.get("builder"):
+            mod = importlib.import_module(f"geometries.{geo['builder']}")
+            return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
+        if kind in ("cavity", "channel") and "length" in geo:
+            L = float(geo["length"])
+            H = L if kind == "cavity" else (float(geo.get("height", 0.0)) or L)
+            return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
+        return None
+
     def refresh(self) -> None:
         """Re-read the manifest (to follow a run still in progress)."""
         manifest_path = self.path / _MANIFEST

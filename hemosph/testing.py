@@ -38,7 +38,6 @@ only when ``hemosph_store`` runs.
 
 from __future__ import annotations
 
-import importlib
 import math
 import tomllib
 from pathlib import Path
@@ -130,22 +129,13 @@ def _scene_dict(store: Store) -> dict:
 
 
 def fluid_region(store: Store) -> np.ndarray:
-    """The fluid polygon ((M, 2) array, m) of the store's scene, from its scene.toml."""
-    sc = _scene_dict(store)
-    geo = sc.get("geometry", {})
-    kind = sc.get("scene", {}).get("type", "cavity")
-    if geo.get("outline"):
-        return np.asarray(geo["outline"], dtype=np.float64)
-    if geo.get("builder"):
-        mod = importlib.import_module(f"geometries.{geo['builder']}")
-        return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
-    if kind == "vessel":
-        raise AssertionError(f"store {store.path}: a vessel scene without geometry.outline or geometry.builder")
-    L = float(geo.get("length", 1.0))
-    H = float(geo.get("height", 0.0)) or L
-    if kind == "cavity":
-        H = L
-    return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
+    """The fluid polygon ((M, 2) array, m) of the store's scene, from its scene.toml (:meth:`Store.outline`)."""
+    _scene_dict(store)  # a clear AssertionError for a scene.toml that is not TOML
+    poly = store.outline()
+    if poly is None:
+        raise AssertionError(f"store {store.path}: the scene has no outline (geometry.outline, geometry.builder "
+                             "or a cavity/channel box)")
+    return poly
 
 
 def _first_frame_kinds(store: Store) -> pd.Series:
