@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 
-.PHONY: install run test validate bench lint clean
+.PHONY: install run test validate validate-lv bench bench-pysph lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,12 @@ test: install
 
 validate: install
 	$(BIN)/python validation/cavity_ghia.py
+
+validate-lv: install
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0007 0.0005 --t-end 0.6 --tag molteni-
+
+bench-pysph: install
+	$(BIN)/python benchmarks/pysph_cavity.py --nx 40 60 --tf 30
 
 bench: install
 	$(BIN)/python benchmarks/throughput.py
