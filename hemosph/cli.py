@@ -8,6 +8,7 @@
     hemosph store compact RUN | store info RUN
     hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
     hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
+    hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K]   the analysis report of a run
 
 Exit codes: 0 success, 2 bad input (scene, overrides, arguments), 3 the run went unstable (a guard
 stopped it; the store and its last checkpoint stay readable), 130 interrupted; ``sweep``: 1 when some
