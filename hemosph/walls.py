@@ -104,7 +104,8 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
 
         ug[w], vg[w] = 2 v_w - sum_f v_f W_wf / sum_f W_wf.
 
-    The sums run over fluid neighbours f (kind 0) only; a_w = (awx, awy) is the wall's acceleration
+    The sums run over fluid neighbours f: fluid and inlet/outlet buffer particles (kinds 0, 3, 4; the
+    buffers carry the opening's pressure, so the walls that flank a buffer take it too); a_w = (awx, awy) is the wall's acceleration
     (zero for walls at rest or moving at a constant velocity).  Without fluid neighbours: p = p_ref,
     rho = rho0, (ug, vg) = v_w.
     """
@@ -136,7 +137,7 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
             sv = 0.0
             for k in range(offset[i], offset[i + 1]):
                 j = index[k]
-                if kind[j] != 0:
+                if kind[j] == 1 or kind[j] == 2:  # fluid and open-boundary buffers contribute
                     continue
                 ddx = x[i] - x[j]
                 if period_x > 0.0:

@@ -123,7 +123,7 @@ def wall_extrapolation(P, h, kernel="quartic", g=(0.0, 0.0), aw=None, rho0=1.0, 
         a = (aw or {}).get(i, (0.0, 0.0))
         sw = sp = su = sv = 0.0
         for j in range(len(P["x"])):
-            if P["kind"][j] != 0:
+            if P["kind"][j] in (1, 2):  # fluid and open-boundary buffers contribute
                 continue
             rx = P["x"][i] - P["x"][j]
             ry = P["y"][i] - P["y"][j]
