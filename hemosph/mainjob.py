@@ -1,19 +1,18 @@
 """The main job behind ``make run``: the default scene at a resolution that finishes in minutes.
 
-Default (``--scene cavity``): the lid-driven cavity at Re = 1000 (the paper's validation case) at
-dx = L/60 to t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
-It stays the default until the realistic LV runs through its three cycles within the main job's
-15-minute budget on 2 cores (issue 5): at dx = 1 mm that is 77,000 steps of 7,700 particles.
-
-``--scene lv_realistic``: the realistic left ventricle (geometries/lv_realistic.toml) at its
+Default (``--scene lv_realistic``): the realistic left ventricle (geometries/lv_realistic.toml) at its
 default dx = 1 mm for three cardiac cycles, every fluid particle tracked (shear history, residence
 time), written to ``runs/main/lv_realistic``; then the analysis report of the last cycle
 (:func:`analysis.report.make_report`) in ``runs/main/report/``: velocity vector maps at t = 0.2, 0.4,
 0.5, 0.6 s of the cycle (the paper's Fig. 7), pathlines (Fig. 8), the residence-time map and
 distribution, the washout curve, the four-component table, the vortex-centre track, shear-exposure
 distributions, the cycle-to-cycle periodicity and a summary.md linking them with the run's parameters.
+About 9 minutes on 2 cores (76,800 steps of 7,768 particles; 2026-12-16, 529 s with the report).
 
-    python -m hemosph.mainjob [--scene cavity|lv_realistic] [--out runs/main] [--cycles 3] [--dx 0.001]
+``--scene cavity``: the lid-driven cavity at Re = 1000 (the paper's validation case) at dx = L/60 to
+t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
+
+    python -m hemosph.mainjob [--scene lv_realistic|cavity] [--out runs/main] [--cycles 3] [--dx 0.001]
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hemosph.mainjob", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scene", choices=("cavity", "lv_realistic"), default="cavity")
+    ap.add_argument("--scene", choices=("lv_realistic", "cavity"), default="lv_realistic")
     ap.add_argument("--out", default="runs/main")
     ap.add_argument("--cycles", type=int, default=3, help="cardiac cycles (lv_realistic)")
     ap.add_argument("--t-end", type=float, default=30.0, help="end time (cavity), s")
