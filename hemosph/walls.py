@@ -105,9 +105,9 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
         ug[w], vg[w] = 2 v_w - sum_f v_f W_wf / sum_f W_wf.
 
     The sums run over fluid neighbours f: fluid and inlet/outlet buffer particles (kinds 0, 3, 4; the
-    buffers carry the opening's pressure, so the walls that flank a buffer take it too); a_w = (awx, awy) is the wall's acceleration
-    (zero for walls at rest or moving at a constant velocity).  Without fluid neighbours: p = p_ref,
-    rho = rho0, (ug, vg) = v_w.
+    buffers carry the opening's pressure, so the walls that flank a buffer take it too); a_w = (awx, awy)
+    is the wall's acceleration (zero for walls at rest or moving at a constant velocity).  Without fluid
+    neighbours: p = p_ref, rho = rho0, (ug, vg) = v_w.
     """
     key = (kernel_name, bool(velocity))
     if key in _EXTRAP_CACHE:
