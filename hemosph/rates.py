@@ -1,14 +1,18 @@
 """Time derivatives of density and velocity: continuity (+ optional density diffusion) and momentum
 in gather form.
 
-Contract: :func:`make_rates(kernel_name, wall_name, diffusion)` returns a compiled function
+Contract: :func:`make_rates(kernel_name, wall_name, diffusion, gradient)` returns a compiled function
 
     rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-          h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay)
+          h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
+          dudx, dudy, dvdx, dvdy)
 
 that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no
-scatter), so the result is the same for any thread count.  Fluid particles (kind 0) get the full
-equations; wall, ghost and open-boundary buffer particles (kinds 1-4) only the continuity rate.
+scatter), so the result is the same for any thread count.  The ``gradient=True`` variant also writes
+the corrected velocity gradient of every fluid particle into ``dudx .. dvdy`` in the same neighbour
+pass (see below); the ``gradient=False`` variant never touches those four arrays (pass any arrays).
+Fluid particles (kind 0) get the full equations; wall, ghost and open-boundary buffer particles
+(kinds 1-4) only the continuity rate.
 The continuity equation uses kinematic velocities (u, v): wall and ghost particles never move, so
 they enter it at rest; the velocity ``uw, vw`` of a wall or ghost neighbour enters only the viscous
 term (no-slip): the prescribed wall velocity for ``morris`` (times Morris' beta), the dummy velocity
@@ -44,6 +48,17 @@ changes no volume integral of rho).  Walls, ghosts and buffers are left out on p
 walls their density follows its own continuity equation and is no estimate of the fluid's, with Adami
 walls it is the fluid's own extrapolated density (adding nothing), and buffers hold prescribed states;
 fluid-fluid pairs keep the exact conservation above.  Wall and buffer particles get no diffusion.
+
+Velocity gradient (``gradient=True``; the shear history of tracked particles, issue 4), kernel-gradient
+corrected (Bonet & Lok 1999; Randles & Libersky 1996), exact for linear velocity fields:
+
+    L_a = [ sum_b V_b (v_b - v_a) (x) grad_a W_ab ] M_a^{-1},   M_a = sum_b V_b (r_b - r_a) (x) grad_a W_ab
+
+with the viscous term's neighbour velocity: for a wall or ghost neighbour v_b - v_a = -beta (v_a - v_b^visc),
+i.e. Morris' extrapolated velocity for ``morris`` and Adami's dummy velocity 2 v_w - v~ for ``adami``, so the
+shear at a no-slip wall is that of the scene's wall condition.  Fused into the rates pass it costs a few
+multiply-adds per pair instead of a second neighbour pass.  Zero for non-fluid particles and where M is
+singular (|det M| < 1e-12).
 """
 
 from __future__ import annotations
@@ -58,10 +73,11 @@ _CACHE: dict = {}
 DIFFUSION = {"none": 0, "molteni": 1, "fourtakas": 2}
 
 
-def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none"):
-    """Compile (once per process and combination) the rates function for a kernel, wall treatment and
-    density-diffusion variant (``none`` compiles no diffusion code at all)."""
-    key = (kernel_name, wall_name, diffusion)
+def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False):
+    """Compile (once per process and combination) the rates function for a kernel, wall treatment,
+    density-diffusion variant (``none`` compiles no diffusion code at all) and with or without the fused
+    velocity gradient (compiled only for scenes that track particles)."""
+    key = (kernel_name, wall_name, diffusion, bool(gradient))
     if key in _CACHE:
         return _CACHE[key]
     kern = kernels.get(kernel_name)
@@ -75,12 +91,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     # compile-time constants of the closure: numba folds the branches below and drops the dead code
     with_diff = diff > 0
     hydrostatic = diff == 2
+    with_grad = bool(gradient)
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
     # would add a cache entry each time; it compiles in a few seconds instead (once per process).
     @pjit(cache=False)
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay):
+              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
+              dudx, dudy, dvdx, dvdy):
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         eta2 = 0.01 * h * h
@@ -99,6 +117,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 dd = 0.0
                 fx = 0.0
                 fy = 0.0
+                m11 = 0.0
+                m12 = 0.0
+                m21 = 0.0
+                m22 = 0.0
+                l11 = 0.0
+                l12 = 0.0
+                l21 = 0.0
+                l22 = 0.0
                 for k in range(offset[i], offset[i + 1]):
                     j = index[k]
                     ddx = xi - x[j]
@@ -139,12 +165,37 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     vf = mj * (rhoi + rhoj) * nu * (dwr * r2) / (rhoi * rhoj * (r2 + eta2))
                     fx += -pf * gxk + vf * bx
                     fy += -pf * gyk + vf * by
+                    if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy)
+                        vol = mj / rhoj
+                        m11 -= vol * ddx * gxk
+                        m12 -= vol * ddx * gyk
+                        m21 -= vol * ddy * gxk
+                        m22 -= vol * ddy * gyk
+                        l11 += vol * -bx * gxk
+                        l12 += vol * -bx * gyk
+                        l21 += vol * -by * gxk
+                        l22 += vol * -by * gyk
                 if with_diff:
                     drho[i] = dr + dcoef * dd
                 else:
                     drho[i] = dr
                 ax[i] = fx + gx
                 ay[i] = fy + gy
+                if with_grad:
+                    dudx[i] = 0.0
+                    dudy[i] = 0.0
+                    dvdx[i] = 0.0
+                    dvdy[i] = 0.0
+                    det = m11 * m22 - m12 * m21
+                    if abs(det) >= 1e-12:
+                        i11 = m22 / det
+                        i12 = -m12 / det
+                        i21 = -m21 / det
+                        i22 = m11 / det
+                        dudx[i] = l11 * i11 + l12 * i21
+                        dudy[i] = l11 * i12 + l12 * i22
+                        dvdx[i] = l21 * i11 + l22 * i21
+                        dvdy[i] = l21 * i12 + l22 * i22
             else:
                 # walls, ghosts, inlet and outlet buffers: density from the continuity equation with
                 # kinematic velocities; their velocity is prescribed, so no momentum equation
@@ -169,6 +220,11 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 drho[i] = dr
                 ax[i] = 0.0
                 ay[i] = 0.0
+                if with_grad:
+                    dudx[i] = 0.0
+                    dudy[i] = 0.0
+                    dvdx[i] = 0.0
+                    dvdy[i] = 0.0
 
     _CACHE[key] = rates
     return rates

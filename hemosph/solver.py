@@ -38,7 +38,6 @@ from .diagnostics import (
     accumulate_shear,
     closest_fluid_pair,
     guard_scan,
-    make_velocity_gradient,
     outside_region,
 )
 from .integrate import accumulate_age, correct, predict, time_step, wrap_x
@@ -52,14 +51,6 @@ from .walls import make_wall_extrapolation, visc_velocity_source
 
 _STATE = ("x", "y", "u", "v", "rho")
 FLUSH_WALL_S = 20.0  # commit buffered output at least this often (wall-clock seconds)
-_GRADIENTS: dict = {}  # kernel name -> compiled velocity gradient (a closure numba cannot cache on disk)
-
-
-def _velocity_gradient(kernel_name: str):
-    """:func:`make_velocity_gradient`, compiled once per process and kernel (not once per Simulation)."""
-    if kernel_name not in _GRADIENTS:
-        _GRADIENTS[kernel_name] = make_velocity_gradient(kernel_name)
-    return _GRADIENTS[kernel_name]
 
 
 class Simulation:
@@ -104,8 +95,10 @@ class Simulation:
         self._y_built = None
         self.timers = {"neighbors": 0.0, "rates": 0.0, "integrate": 0.0, "guards": 0.0, "openbc": 0.0,
                        "shear": 0.0}
-        # shear history: only assembled when particles are tracked
-        self._grad = (_velocity_gradient(scene.numerics.kernel) if scene.tracking.select != "none" else None)
+        # shear history: only assembled when particles are tracked; the velocity gradient at t^n comes
+        # out of the predictor's rates pass (a variant compiled for tracked scenes only)
+        self._rates_grad = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=True)
+                            if scene.tracking.select != "none" else None)
         # open boundaries: only assembled when the scene has openings
         self.openings = list(getattr(lay, "openings", []) or [])
         self._outlets = [op for op in self.openings if op.kind == Kind.outlet]
@@ -368,11 +361,10 @@ class Simulation:
         self._pressure()
 
     def _shear(self, dt: float):
-        """Velocity gradient at t^n and the shear integrals over [t^n, t^n + dt] (rectangle rule)."""
+        """The shear integrals over [t^n, t^n + dt] (rectangle rule) from the velocity gradient at t^n
+        (written into ``self._L`` by the predictor's rates pass)."""
         t0 = time.perf_counter()
-        P, nl = self.P, self.nl
-        self._grad(P.x, P.y, P.u, P.v, P.rho, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-                   self.h, self.scene.numerics.beta_max, self.period_x, *self._L)
+        P = self.P
         thr = self.scene.tracking.thresholds
         accumulate_shear(P.kind, *self._L, self.rho0 * self.nu, dt, GIERSIEPEN_EXPONENT, thr[0], thr[1],
                          P.tau, P.omega, P.sacc, P.dose, P.above1, P.above2)
@@ -385,7 +377,9 @@ class Simulation:
             return self.gx + fl.force_amplitude * math.cos(2 * math.pi * fl.force_frequency * t), self.gy
         return self.gx, self.gy
 
-    def _eval_rates(self, t: float):
+    def _eval_rates(self, t: float, gradient: bool = False):
+        """drho, ax, ay at time t from the current state; with ``gradient`` also the velocity gradient
+        (into ``self._L``, tracked scenes only)."""
         t0 = time.perf_counter()
         P, nl = self.P, self.nl
         gx, gy = self.body_force(t)
@@ -396,9 +390,11 @@ class Simulation:
             uw, vw = self._ug, self._vg  # Adami: the viscous term sees the dummy velocity 2 v_w - v~
         else:
             uw, vw = P.uw, P.vw
-        self._rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
-                    nl.offset, nl.index, self.h, self.nu, num.beta_max,
-                    gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay)
+        rates = self._rates_grad if gradient else self._rates
+        rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
+              nl.offset, nl.index, self.h, self.nu, num.beta_max,
+              gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
+              *self._L)
         if self._outlets:
             self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
@@ -411,10 +407,11 @@ class Simulation:
         if self.openings:
             self._set_buffer_velocities(self.t)
         P = self.P
-        self._eval_rates(self.t)
+        tracked = self._rates_grad is not None
+        self._eval_rates(self.t, gradient=tracked)
         dt = time_step(self.ax, self.ay, P.kind, self.h, self.c, self.nu, num.cfl, num.force_factor,
                        num.visc_factor)
-        if self._grad is not None:
+        if tracked:
             self._shear(dt)
         t0 = time.perf_counter()
         old = self._old

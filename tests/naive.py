@@ -141,3 +141,52 @@ def wall_extrapolation(P, h, kernel="quartic", g=(0.0, 0.0), aw=None, rho0=1.0, 
         else:
             out[i] = (p_ref, rho0, P["uw"][i], P["vw"][i])
     return out
+
+
+def velocity_gradient(P, h, kernel="quartic", beta_max=1.5, wall="morris"):
+    """Kernel-gradient-corrected velocity gradient of each fluid particle (hemosph.rates' docstring;
+    Bonet & Lok 1999) by double loop:
+
+        L_i = [sum_j V_j (v_j - v_i) (x) grad_i W_ij] M_i^-1,   M_i = sum_j V_j (r_j - r_i) (x) grad_i W_ij
+
+    with a wall/ghost neighbour's v_j - v_i = -beta (v_i - v_w,j) (Morris) or (ug_j, vg_j) - v_i (Adami).
+    Returns four lists dudx, dudy, dvdx, dvdy (zero for non-fluid particles)."""
+    k = kernels.get(kernel)
+    dw = k.dw_s.py_func
+    n = len(P["x"])
+    out = [[0.0] * n for _ in range(4)]
+    for i in range(n):
+        if P["kind"][i] != 0:
+            continue
+        M = [[0.0, 0.0], [0.0, 0.0]]
+        L = [[0.0, 0.0], [0.0, 0.0]]
+        for j in range(n):
+            if i == j:
+                continue
+            rx = P["x"][j] - P["x"][i]  # r_j - r_i
+            ry = P["y"][j] - P["y"][i]
+            r = math.hypot(rx, ry)
+            if r >= k.q_max * h:
+                continue
+            gw = (-dw(r, h) * rx / r, -dw(r, h) * ry / r)  # grad_i W_ij
+            vol = P["m"][j] / P["rho"][j]
+            if P["kind"][j] not in (1, 2):
+                dv = (P["u"][j] - P["u"][i], P["v"][j] - P["v"][i])
+            elif wall == "adami":
+                dv = (P["ug"][j] - P["u"][i], P["vg"][j] - P["v"][i])
+            else:
+                beta = morris_beta(P["x"][i], P["y"][i], P["x"][j], P["y"][j], P["nx"][j], P["ny"][j],
+                                   P["dwall"][j], beta_max, 0.1 * h)
+                dv = (-beta * (P["u"][i] - P["uw"][j]), -beta * (P["v"][i] - P["vw"][j]))
+            for a in range(2):
+                for b in range(2):
+                    M[a][b] += vol * (rx, ry)[a] * gw[b]
+                    L[a][b] += vol * dv[a] * gw[b]
+        det = M[0][0] * M[1][1] - M[0][1] * M[1][0]
+        if abs(det) < 1e-12:
+            continue
+        inv = [[M[1][1] / det, -M[0][1] / det], [-M[1][0] / det, M[0][0] / det]]
+        for a in range(2):
+            for b in range(2):
+                out[2 * a + b][i] = L[a][0] * inv[0][b] + L[a][1] * inv[1][b]
+    return out

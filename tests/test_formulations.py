@@ -5,6 +5,7 @@ plus their properties (sign, conservation, hydrostatic consistency) and the scen
 import numpy as np
 import pytest
 from naive import rates as naive_rates
+from naive import velocity_gradient as naive_gradient
 from naive import wall_extrapolation as naive_extrapolation
 
 import hemosph
@@ -40,12 +41,17 @@ def _nl(P, kernel, h, period_x=0.0):
     return neighbors.build("cell_list", P.x, P.y, kernels.get(kernel).support(h) * 1.1, period_x)
 
 
-def _rates(P, kernel, wall, diffusion, h, nl, uw=None, vw=None, g=G, delta=DELTA, c=C):
+def _rates(P, kernel, wall, diffusion, h, nl, uw=None, vw=None, g=G, delta=DELTA, c=C, gradient=False):
+    """drho, ax, ay (and with ``gradient`` the four velocity-gradient components) of the compiled rates."""
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
-    make_rates(kernel, wall, diffusion)(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind,
-                                        P.uw if uw is None else uw, P.vw if vw is None else vw,
-                                        P.nx, P.ny, P.dwall, nl.offset, nl.index, h, NU, BETA_MAX, g[0], g[1],
-                                        0.0, 0.0, c, RHO0, delta, drho, ax, ay)
+    grad = [np.full(P.n, np.nan) for _ in range(4)]
+    make_rates(kernel, wall, diffusion, gradient)(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind,
+                                                  P.uw if uw is None else uw, P.vw if vw is None else vw,
+                                                  P.nx, P.ny, P.dwall, nl.offset, nl.index, h, NU, BETA_MAX,
+                                                  g[0], g[1], 0.0, 0.0, c, RHO0, delta, drho, ax, ay, *grad)
+    if gradient:
+        return drho, ax, ay, grad
+    assert all(np.isnan(a).all() for a in grad)  # the variant without the gradient never writes it
     return drho, ax, ay
 
 
@@ -75,6 +81,12 @@ def test_compiled_variants_match_naive_reference(kernel, wall, diffusion):
     want = naive_rates(arr, h, NU, kernel, BETA_MAX, G, wall=wall, diffusion=diffusion, delta=DELTA, c=C, rho0=RHO0)
     for a, b in zip(got, want):
         _close(a, b)
+    if diffusion == "molteni":  # the fused velocity gradient (one diffusion variant is enough: it is independent)
+        *same, grad = _rates(P, kernel, wall, diffusion, h, nl, uw, vw, gradient=True)
+        for a, b in zip(same, got):  # the gradient code leaves drho, ax, ay bit for bit unchanged
+            assert np.array_equal(a, b)
+        for a, b in zip(grad, naive_gradient(arr, h, kernel, BETA_MAX, wall=wall)):
+            _close(a, b)
 
 
 def _cloud(n_side=12, seed=3, rho_noise=0.01, jitter=0.02):

@@ -6,8 +6,9 @@ import pytest
 
 import hemosph
 from hemosph import neighbors
-from hemosph.diagnostics import GIERSIEPEN_EXPONENT, make_velocity_gradient
+from hemosph.diagnostics import GIERSIEPEN_EXPONENT
 from hemosph.particles import Kind
+from hemosph.rates import make_rates
 
 
 def test_gradient_exact_for_a_linear_field_on_a_disturbed_cloud(compiled):
@@ -23,8 +24,10 @@ def test_gradient_exact_for_a_linear_field_on_a_disturbed_cloud(compiled):
     P.v[f] = A[1, 0] * P.x[f] + A[1, 1] * P.y[f]
     nl = neighbors.build("cell_list", P.x, P.y, sim.support * 1.05)
     out = [np.zeros(P.n) for _ in range(4)]
-    make_velocity_gradient("quartic")(P.x, P.y, P.u, P.v, P.rho, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall,
-                                      nl.offset, nl.index, sim.h, 1.5, 0.0, *out)
+    scratch = [np.zeros(P.n) for _ in range(3)]
+    make_rates("quartic", "morris", "none", gradient=True)(
+        P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
+        sim.h, 0.01, 1.5, 0.0, 0.0, 0.0, 0.0, sim.c, 1.0, 0.1, *scratch, *out)
     interior = f & (P.x > 0.25) & (P.x < 0.75) & (P.y > 0.25) & (P.y < 0.75)
     for k, (a, b) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
         assert np.max(np.abs(out[k][interior] - A[a, b])) < 1e-10
