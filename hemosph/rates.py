@@ -112,14 +112,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 ui = u[i]
                 vi = v[i]
                 rhoi = rho[i]
-                pri = p[i] / (rhoi * rhoi)
+                iri = 1.0 / rhoi
+                pri = p[i] * iri * iri
                 dr = 0.0
                 dd = 0.0
                 fx = 0.0
                 fy = 0.0
                 m11 = 0.0
                 m12 = 0.0
-                m21 = 0.0
                 m22 = 0.0
                 l11 = 0.0
                 l12 = 0.0
@@ -139,6 +139,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     gxk = dwr * ddx
                     gyk = dwr * ddy
                     rhoj = rho[j]
+                    irj = 1.0 / rhoj  # one division per pair, shared by every term below
                     mj = m[j]
                     kj = kind[j]
                     dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
@@ -151,30 +152,32 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                         bx = dux
                         by = duy
                     dr += mj * (dux * gxk + duy * gyk)
+                    fr = dwr * r2 / (r2 + eta2)  # r_ab . grad_a W_ab / (r_ab^2 + eta^2)  (dwr r^2 = r . grad W)
                     if with_diff:
                         if kj == 0:  # delta-SPH, fluid-fluid pairs only
                             drh = rhoi - rhoj
                             if hydrostatic:
                                 drh -= hcoef * (gx * ddx + gy * ddy)
-                            dd += drh * (dwr * r2) / (r2 + eta2) * (mj / rhoj)
-                    pf = mj * (pri + p[j] / (rhoj * rhoj))
+                            dd += drh * fr * (mj * irj)
+                    pf = mj * (pri + p[j] * irj * irj)
                     if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
                         vr = bx * ddx + by * ddy
                         if vr < 0.0:
                             pf -= mj * alpha * c * h * vr / (0.5 * (rhoi + rhoj) * (r2 + eta2))
-                    vf = mj * (rhoi + rhoj) * nu * (dwr * r2) / (rhoi * rhoj * (r2 + eta2))
+                    vf = mj * nu * (iri + irj) * fr  # m (mu_a + mu_b) / (rho_a rho_b) = m nu (1/rho_a + 1/rho_b)
                     fx += -pf * gxk + vf * bx
                     fy += -pf * gyk + vf * by
-                    if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy)
-                        vol = mj / rhoj
-                        m11 -= vol * ddx * gxk
-                        m12 -= vol * ddx * gyk
-                        m21 -= vol * ddy * gxk
-                        m22 -= vol * ddy * gyk
-                        l11 += vol * -bx * gxk
-                        l12 += vol * -bx * gyk
-                        l21 += vol * -by * gxk
-                        l22 += vol * -by * gyk
+                    if with_grad:  # V_b grad W; v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy); M symmetric
+                        vol = mj * irj
+                        gvx = vol * gxk
+                        gvy = vol * gyk
+                        m11 -= ddx * gvx
+                        m12 -= ddx * gvy
+                        m22 -= ddy * gvy
+                        l11 -= bx * gvx
+                        l12 -= bx * gvy
+                        l21 -= by * gvx
+                        l22 -= by * gvy
                 if with_diff:
                     drho[i] = dr + dcoef * dd
                 else:
@@ -186,12 +189,13 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     dudy[i] = 0.0
                     dvdx[i] = 0.0
                     dvdy[i] = 0.0
-                    det = m11 * m22 - m12 * m21
+                    det = m11 * m22 - m12 * m12
                     if abs(det) >= 1e-12:
-                        i11 = m22 / det
-                        i12 = -m12 / det
-                        i21 = -m21 / det
-                        i22 = m11 / det
+                        idet = 1.0 / det
+                        i11 = m22 * idet
+                        i12 = -m12 * idet
+                        i21 = i12
+                        i22 = m11 * idet
                         dudx[i] = l11 * i11 + l12 * i21
                         dudy[i] = l11 * i12 + l12 * i22
                         dvdx[i] = l21 * i11 + l22 * i21
