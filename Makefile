@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 
-.PHONY: install run test validate validate-lv bench bench-pysph lint clean
+.PHONY: install run test validate validate-lv bench bench-pysph notebooks lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -38,6 +38,10 @@ bench-pysph: install
 bench: install
 	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/neighbor_search.py --threads 1
+
+# every notebook in full mode (the two studies read the main job's store, running `make run`'s job if missing)
+notebooks: install
+	for nb in notebooks/*.py; do echo "== $$nb"; HEMOSPH_NOTEBOOK_SMALL=0 MPLBACKEND=Agg $(BIN)/python $$nb || exit 1; done
 
 lint: install
 	$(BIN)/ruff check .

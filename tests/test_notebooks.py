@@ -12,12 +12,14 @@ NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 EXPECTED = {
     "01_quickstart.py": ["01_quickstart/duct/manifest.json", "01_quickstart/snapshot_vectors.png",
                          "01_quickstart/particle_history.png"],
-    "02_residence_and_shear.py": ["02_residence_and_shear/synthetic-duct/manifest.json",
-                                  "02_residence_and_shear/residence_km.png", "02_residence_and_shear/washout.png",
-                                  "02_residence_and_shear/residence_map.png", "02_residence_and_shear/shear_sacc.png",
-                                  "02_residence_and_shear/shear_hi.png", "02_residence_and_shear/shear_joint.png"],
     "03_store_at_scale.py": ["03_store_at_scale/synthetic-duct/manifest.json",
                              "03_store_at_scale/synthetic-duct-compact/manifest.json"],
+    "residence_time_study.py": [f"residence_time_study/{f}" for f in (
+        "synthetic-duct/manifest.json", "residence_km.png", "residence_km_entry.png", "washout.png",
+        "components.png", "components.csv", "residence_map.png", "residence_maps_cycles.png", "numbers.csv")],
+    "shear_history_study.py": [f"shear_history_study/{f}" for f in (
+        "synthetic-duct/manifest.json", "shear_sacc.png", "shear_hi.png", "shear_mean_tau_entry.png",
+        "shear_joint.png", "pathlines_top_tau.png", "pathlines_top_sacc.png", "cohorts.csv", "numbers.csv")],
 }
 
 
