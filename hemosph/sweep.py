@@ -53,7 +53,8 @@ Contract
   after every finished task, so a killed sweep keeps the rows it has): one row per task, sorted by
   task number, with the task's varying keys as columns, ``overrides`` (JSON of all of them), the
   error figures, ``wall_s`` (simulate's wall time, compile excluded: each worker process compiles
-  or loads the numba cache once on a tiny cavity before its first task), ``steps``, ``t``,
+  or loads the numba cache once on a tiny cavity before its first task), ``cpu_s`` (the worker
+  process's CPU time over the same call: steadier than the wall time on a shared machine), ``steps``, ``t``,
   ``n_particles``, ``n_fluid``, ``particle_steps_per_s``, ``status`` and ``message``.
 * CLI exit codes: 0 every task finished, 1 the table was written but some task did not finish,
   2 a bad sweep file or arguments.
@@ -365,8 +366,9 @@ def _simulate(spec: dict, row: dict) -> None:
 
     scene = load_scene(spec["scene"], spec["overrides"])
     _warm(scene)
+    c0 = time.process_time()
     res = simulate(scene, out=spec["run_dir"], progress=False, meta={"sweep": spec["sweep"], "task": spec["task"]})
-    row.update(status="finished", message="", wall_s=res.wall_s, steps=res.steps, t=res.t,
+    row.update(status="finished", message="", wall_s=res.wall_s, cpu_s=time.process_time() - c0, steps=res.steps, t=res.t,
                n_particles=res.n_particles, n_fluid=res.n_fluid, particle_steps_per_s=res.particle_steps_per_s)
     if spec["errors"]:
         store = open_store(spec["run_dir"])
