@@ -14,7 +14,8 @@ Every finished case found under benchmarks/results/pysph/ goes into the report, 
 2. Each case runs PySPH's own example, ``pysph run cavity --re RE --nx N --tf T -d DIR`` (transport-velocity
    scheme, quintic spline, h = dx, c0 = 10 U, dt = 0.25 h / (c0 + U), an output file every 500 steps), serial,
    in benchmarks/results/pysph/re<RE>-nx<N>-tf<T>/ (gitignored bulk output), timed with time.perf_counter
-   around the subprocess (wall: start-up and PySPH's first-run compilation included); PySPH's own "Run took"
+   around the subprocess (wall: start-up and PySPH's first-run compilation included), with the subprocess's
+   CPU time (user + system, ``resource.getrusage(RUSAGE_CHILDREN)``) beside it; PySPH's own "Run took"
    (the solve alone) is read from its .info file.
 3. The output files are read with PySPH's ``pysph.solver.utils.load`` in the PySPH venv (a small helper
    subprocess, HELPER) and the fluid particles (x, y, u, v, m, rho) handed to analysis.cavity exactly as
@@ -35,6 +36,7 @@ import csv
 import datetime
 import json
 import os
+import resource
 import shlex
 import subprocess
 import sys
@@ -71,7 +73,7 @@ INSTALL = [
 ]
 
 FIELDS = ["date", "commit", "cpu", "pysph", "re", "nx", "dx", "tf", "t_end", "n_fluid", "n_solid", "n_particles",
-          "steps", "dt", "wall_s", "solve_s", "Mpps_solve", "Mpps_wall", "rms_u_strip", "rms_v_strip",
+          "steps", "dt", "wall_s", "cpu_s", "solve_s", "Mpps_solve", "Mpps_wall", "rms_u_strip", "rms_v_strip",
           "rms_u_interp", "rms_v_interp", "max_u_interp", "max_v_interp", "rms_u_last", "rms_v_last",
           "n_avg_files", "ke_rel_change_last_unit", "load_start", "load_end", "command"]
 
@@ -169,11 +171,15 @@ def run_case(re: float, nx: int, tf: float, version: str, force: bool = False) -
     load0 = os.getloadavg()
     start = datetime.datetime.now().isoformat(timespec="seconds")
     t0 = time.perf_counter()
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with (out / "run.log").open("w") as log:
         rc = subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the run's CPU time (user + system): steadier under load
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     load1 = os.getloadavg()
-    rec = {"command": shown, "rc": rc, "wall_s": wall, "date": start, "load_start": load0, "load_end": load1,
+    rec = {"command": shown, "rc": rc, "wall_s": wall, "cpu_s": cpu, "date": start, "load_start": load0,
+           "load_end": load1,
            "pysph": version, "commit": commit(), "cpu": cpu_name(), "nproc": os.cpu_count(), "re": re, "nx": nx,
            "tf": tf, "nice": os.nice(0)}
     info.write_text(json.dumps(rec, indent=1))
@@ -255,7 +261,8 @@ def analyse(out: Path) -> dict:
         "date": rec["date"], "commit": rec["commit"], "cpu": rec["cpu"], "pysph": rec["pysph"], "re": re, "nx": nx,
         "dx": f"1/{nx}", "tf": rec["tf"], "t_end": round(last["t"], 4), "n_fluid": n.get("fluid"),
         "n_solid": n.get("solid"), "n_particles": npart, "steps": steps, "dt": last["dt"],
-        "wall_s": round(rec["wall_s"], 1), "solve_s": round(solve, 1) if solve else None,
+        "wall_s": round(rec["wall_s"], 1), "cpu_s": round(rec["cpu_s"], 1) if rec.get("cpu_s") else None,
+        "solve_s": round(solve, 1) if solve else None,
         "Mpps_solve": round(npart * steps / solve / 1e6, 4) if solve else None,
         "Mpps_wall": round(npart * steps / rec["wall_s"] / 1e6, 4),
         "rms_u_strip": strip["rms_u"], "rms_v_strip": strip["rms_v"],

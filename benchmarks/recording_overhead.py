@@ -8,8 +8,11 @@ this one process: first a short warm-up of every configuration (numba compiles, 
 ``--repeat`` rounds that run the configurations one after the other, so a change in the machine's load
 hits them all alike.  The wall time of a configuration is the median over the rounds, measured around the
 whole ``simulate`` call (set-up and the store's final commit included), and its ratio is to the baseline
-``none`` (nothing tracked, the same store otherwise).  ``tracking.select = all`` also switches on the shear
-history (velocity gradient and integrals at every step), so "all, no store" shows that part alone.
+``none`` (nothing tracked, the same store otherwise).  The process's CPU time (``time.process_time``, all
+its threads) is measured around the same call and reported beside it: on a shared machine it is the steadier
+of the two, while the wall time also holds what the CPU waits for (the store's fsync).
+``tracking.select = all`` also switches on the shear history (velocity gradient, fused into the predictor's
+rates pass, and the integrals at every step), so "all, no store" shows that part alone.
 
 Writes benchmarks/results/recording_overhead.csv (rows appended with date, commit, CPU and threads) and
 benchmarks/results/recording_overhead.md (the latest run).
@@ -37,7 +40,7 @@ from hemosph._numba import get_threads, set_threads
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "config",
           "select", "sample_every", "store", "repeat", "wall_s", "ratio", "sample_rows", "sample_steps",
-          "bytes_per_sample"]
+          "bytes_per_sample", "cpu_s", "cpu_ratio"]
 
 
 def configs(n_fluid: int) -> list[dict]:
@@ -67,9 +70,9 @@ def scene_for(base: dict, cfg: dict, dt: float, steps: int):
 
 def run_once(scene_name, ov, t_end, out):
     scene = hemosph.load_scene(scene_name, ov)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     hemosph.simulate(scene, out=out, t_end=t_end, progress=False)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main(argv=None):
@@ -96,42 +99,50 @@ def main(argv=None):
         for i, c in enumerate(cfgs):  # warm-up: every configuration compiles what it needs
             run_once(a.scene, scene_for(base, c, dt, 5), 5 * dt, tmp / f"warm{i}" if c["store"] else None)
         walls = {c["config"]: [] for c in cfgs}
+        cpus = {c["config"]: [] for c in cfgs}
         rows_of, bytes_of, steps_of = {}, {}, {}
         for r in range(a.repeat):
             for i, c in enumerate(cfgs):
                 out = tmp / f"r{r}-{i}" if c["store"] else None
-                walls[c["config"]].append(run_once(a.scene, scene_for(base, c, dt, a.steps), t_end, out))
+                w, cp = run_once(a.scene, scene_for(base, c, dt, a.steps), t_end, out)
+                walls[c["config"]].append(w)
+                cpus[c["config"]].append(cp)
                 if out is not None:
                     st = hemosph.open_store(out)
                     info = st.info().get("samples", {"rows": 0, "bytes": 0})
                     rows_of[c["config"]], bytes_of[c["config"]] = info["rows"], info["bytes"]
                     steps_of[c["config"]] = st.samples(columns=["step"]).step.nunique() if info["rows"] else 0
                     shutil.rmtree(out)
-                print(f"round {r + 1}/{a.repeat} {c['config']}: {walls[c['config']][-1]:.3f} s", flush=True)
+                print(f"round {r + 1}/{a.repeat} {c['config']}: {w:.3f} s wall, {cp:.3f} s CPU", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
     stamp = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
              "threads": get_threads()}
     ref = statistics.median(walls[cfgs[0]["config"]])
+    ref_cpu = statistics.median(cpus[cfgs[0]["config"]])
     rows = []
     for c in cfgs:
         w = statistics.median(walls[c["config"]])
+        cp = statistics.median(cpus[c["config"]])
         n_rows = rows_of.get(c["config"], 0)
         rows.append({**stamp, "scene": a.scene, "dx": f"1/{a.dx:g}" if a.dx > 1 else f"{dx:g}", "n_particles": n_all,
                      "n_fluid": n_fluid, "steps": a.steps, "config": c["config"], "select": c["select"],
                      "sample_every": c["every"], "store": c["store"], "repeat": a.repeat, "wall_s": round(w, 4),
                      "ratio": round(w / ref, 4), "sample_rows": n_rows,
                      "sample_steps": steps_of.get(c["config"], 0),
-                     "bytes_per_sample": round(bytes_of[c["config"]] / n_rows, 1) if n_rows else ""})
+                     "bytes_per_sample": round(bytes_of[c["config"]] / n_rows, 1) if n_rows else "",
+                     "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4)})
     RESULTS.mkdir(parents=True, exist_ok=True)
     csv_path = RESULTS / "recording_overhead.csv"
-    new = not csv_path.exists()
-    with csv_path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        w.writerows(rows)
+    old = []
+    if csv_path.exists():  # keep the history; rows of older versions get the new columns empty
+        with csv_path.open(newline="") as fh:
+            old = list(csv.DictReader(fh))
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, restval="")
+        w.writeheader()
+        w.writerows(old + rows)
     cmd = "python benchmarks/recording_overhead.py" + (" " + " ".join(sys.argv[1:]) if argv is None and
                                                         sys.argv[1:] else "")
     lines = [f"# Recording overhead ({stamp['date']}, commit {stamp['commit']})", "",
@@ -142,14 +153,16 @@ def main(argv=None):
              f"Scene: {a.scene} at dx = {rows[0]['dx']} ({n_all} particles, {n_fluid} fluid), {a.steps} steps "
              f"(dt = {dt:.4g} s), {a.repeat} rounds; every run writes a store (frames at t = 0 and the end, "
              "globals every 10 steps) unless marked \"no store\".", "",
-             "| configuration | sample rows | steps sampled | wall (median) | ratio to none | bytes per sample |",
-             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+             "| configuration | sample rows | steps sampled | wall (median) | ratio to none | CPU (median) "
+             "| CPU ratio | bytes per sample |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['config']} | {r['sample_rows']:,} | {r['sample_steps']} | {r['wall_s']:.3f} s | "
-                     f"{r['ratio']:.3f} | {r['bytes_per_sample']} |")
+                     f"{r['ratio']:.3f} | {r['cpu_s']:.3f} s | {r['cpu_ratio']:.3f} | {r['bytes_per_sample']} |")
     every100 = next(r for r in rows if r["config"] == "all, every 100 steps")
     lines += ["", f"Recording every fluid particle every 100th step costs {100 * (every100['ratio'] - 1):.1f} % "
-              "extra run time (issue 4 asks for at most 10 % on the cavity at dx = 1/80), shear history included.",
+              f"extra wall time ({100 * (every100['cpu_ratio'] - 1):.1f} % extra CPU time; issue 4 asks for at "
+              "most 10 % on the cavity at dx = 1/80), shear history included.",
               "`all, no store` is the shear history alone (velocity gradient and integrals at every step, "
               "nothing written); the difference to the rows with a store is the sampling and writing.  "
               "Steps sampled: the distinct steps in the samples table (t = 0 and the last step included)."]
