@@ -18,11 +18,18 @@ directory or a :class:`hemosph.store.Store`; read only, never the solver) and wr
     pathlines_tau.png       analysed cycle, followed until they leave (the paper's Fig. 8), coloured by
     pathlines.csv           time since release and by shear stress
     residence_map.png       Eulerian residence-time map at the end of the analysed cycle (or of the run)
-    residence_km.png/.csv   residence-time distribution: Kaplan-Meier survival, inflow censored at t_end
-    washout.png/.csv        washout from t = 0 over the complete cycles, with the well-mixed (1 - EF)^n
-    components.csv/.md      four-component volumes per cycle (Eriksson et al. 2010), with the prescribed
-                            inflow of each cycle beside the measured one
-    vortex_tracks.png/.csv  vortex-centre tracks over the analysed cycle (Graftieaux Gamma1/Gamma2)
+    residence_km.png/.csv   residence-time distribution (first entry to final exit, one value per
+                            particle): Kaplan-Meier survival per cohort (inflow through the inlet,
+                            backflow through the outlet, initial), censored at t_end
+    washout.png/.csv        washout from t = 0 over the complete cycles, with the well-mixed (1 - EF)^n,
+                            EF = net stroke volume / volume
+    components.csv/.md      four-component volumes per cycle (Eriksson et al. 2010) by the inflow (inlet)
+                            and outflow (outlet) openings, the backflow through the outlet apart, with the
+                            prescribed inflow of each cycle beside the measured one
+    vortex_tracks.png/.csv  vortex-centre tracks over the analysed cycle (Graftieaux Gamma1/Gamma2), cores
+                            smaller than the kernel-support disc or weaker than 5 % of the strongest and
+                            tracks shorter than 3 frames dropped (analysis.vortex.cores_from_store); the
+                            summary says how many
     shear_sacc.png, shear_hi.png, shear_joint.png, shear_stats.csv
                             shear-exposure distributions (stress accumulation, hemolysis index) per
                             cohort (initial, inflow) and the joint residence time / stress accumulation
@@ -160,6 +167,7 @@ class _Context:
         self._outline = self._inlet_seg = None
         self._geometry_done = False
         self._stays = None
+        self._openings = None
         self.has_samples = bool(store.part_paths("samples"))
         self._set_cycle(cycle_period, cycle)
 
@@ -203,6 +211,18 @@ class _Context:
         if self._stays is None:
             self._stays = residence.stays(self.store)
         return self._stays
+
+    def openings(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """(inflow, outflow) opening indices: the scene's inlets and outlets (:func:`residence.resolve_openings`)."""
+        if self._openings is None:
+            self._openings = residence.resolve_openings(self.store)
+        return self._openings
+
+    def opening_words(self) -> str:
+        inflow, outflow = self.openings()
+        return (f"inflow = opening{'s' if len(inflow) != 1 else ''} {', '.join(map(str, inflow)) or 'none'} (inlet), "
+                f"outflow = opening{'s' if len(outflow) != 1 else ''} {', '.join(map(str, outflow)) or 'none'} "
+                "(outlet)")
 
     # cycle ----------------------------------------------------------------------------------------
     def _set_cycle(self, cycle_period, cycle) -> None:
@@ -457,9 +477,14 @@ def _piece_residence_km(ctx: _Context, piece: Piece) -> None:
     if st.empty:
         raise Skip("no particle stays in the fluid region (no frames, particles table or events)")
     res = residence.residence_times(ctx.store, "all", stays_table=st, t_end=ctx.t_end)
+    inflow, outflow = ctx.openings()
+    op = res["opening_in"].to_numpy()
+    init = res["initial"].to_numpy(bool)
     curves, rows, tabs = {}, [], []
-    for label, sel in (("inflow", ~res["initial"]), ("initial (lower bounds)", res["initial"])):
-        r = res[sel.to_numpy(bool)]
+    for label, sel in (("inflow (inlet)", ~init & np.isin(op, inflow)),
+                       ("backflow (outlet)", ~init & np.isin(op, outflow)),
+                       ("initial (lower bounds)", init)):
+        r = res[sel]
         if r.empty:
             continue
         km = residence.kaplan_meier(r["duration"].to_numpy(float), r["observed"].to_numpy(bool))
@@ -468,15 +493,27 @@ def _piece_residence_km(ctx: _Context, piece: Piece) -> None:
         rows.append({"cohort": label, "particles": len(r), "left": int(r["observed"].sum()),
                      "censored (inside at t_end)": int((~r["observed"]).sum()), "median [s]": km.median(),
                      "mean observed [s]": float(r.loc[r["observed"], "duration"].mean())
-                     if r["observed"].any() else math.nan})
+                     if r["observed"].any() else math.nan,
+                     "more than one stay": int((r["n_stays"] > 1).sum()), "most stays": int(r["n_stays"].max())})
     if not curves:
         raise Skip("no particle with a residence time")
     residence.km_figure(curves, ctx.out / "residence_km.png", title=f"{ctx.name}: residence-time distribution")
     pd.concat(tabs, ignore_index=True).to_csv(ctx.out / "residence_km.csv", index=False)
     piece.files += ["residence_km.png", "residence_km.csv"]
-    piece.markdown = (f"Kaplan-Meier survival S(t) = P(residence time > t), particles still inside at "
-                      f"t_end = {ctx.t_end:.4g} s right-censored; the blood present at t = 0 has unknown entry "
-                      f"times (lower bounds). Data: [residence_km.csv](residence_km.csv).\n\n"
+    multi = int((res["n_stays"] > 1).sum())
+    srt = st.sort_values(["id", "t_in"], kind="stable")
+    nxt = srt.groupby("id")[["t_in", "opening_in"]].shift(-1)
+    exc = (srt["opening_out"] >= 0) & (srt["opening_out"] == nxt["opening_in"])
+    gap = (nxt["t_in"] - srt["t_out"])[exc].to_numpy(float)
+    excursions = (f"; {gap.size} exits followed by a re-entry through the same opening, a median "
+                  f"{1e3 * np.median(gap):.3g} ms later" if gap.size else "")
+    piece.markdown = (f"Kaplan-Meier survival S(t) = P(residence time > t). A particle's residence time runs from its "
+                      f"first entry to its final exit, one value per particle: crossing an opening back and forth "
+                      f"does not restart it ({multi} particles have more than one stay, at most "
+                      f"{int(res['n_stays'].max())}{excursions}). Particles "
+                      f"still inside at t_end = {ctx.t_end:.4g} s are right-censored; the blood present at t = 0 has "
+                      f"unknown entry times (lower bounds). Cohorts by the opening of the first entry "
+                      f"({ctx.opening_words()}). Data: [residence_km.csv](residence_km.csv).\n\n"
                       f"{_img('residence_km.png', 'Kaplan-Meier')}\n\n{_md_table(pd.DataFrame(rows))}")
 
 
@@ -486,15 +523,20 @@ def _piece_washout(ctx: _Context, piece: Piece) -> None:
     residence.washout_figure(w, ctx.out / "washout.png", title=f"{ctx.name}: washout, T = {ctx.period:.4g} s")
     df = w.to_frame()
     df["ef_of_cycle"] = np.r_[w.ef_per_cycle, np.nan]
+    df["stroke_volume_of_cycle"] = np.r_[w.stroke_volume, np.nan]
     df.to_csv(ctx.out / "washout.csv", index=False)
     piece.files += ["washout.png", "washout.csv"]
     tab = df.rename(columns={"n": "cycles n", "t": "t [s]", "remaining": "remaining (mass) [-]",
                              "remaining_number": "remaining (number) [-]", "well_mixed": "well mixed [-]",
-                             "ef_of_cycle": "EF of cycle n [-]"})
-    piece.markdown = (f"Mass fraction of the blood present at t = 0 still inside after n cycles of "
+                             "ef_of_cycle": "EF of cycle n [-]", "stroke_volume_of_cycle": "net SV of cycle n [m^2]"})
+    piece.markdown = (f"Mass fraction of the blood present at t = 0 that has not left after n cycles of "
                       f"T = {ctx.period:.4g} s ({ctx.period_source}), beside a well-mixed chamber with the mean "
-                      f"ejection fraction EF = {w.ejection_fraction:.4g}: (1 - EF)^n. Data: "
-                      f"[washout.csv](washout.csv).\n\n{_img('washout.png', 'washout')}\n\n{_md_table(tab)}")
+                      f"ejection fraction EF = {w.ejection_fraction:.4g}: (1 - EF)^n. EF = net stroke volume / "
+                      f"volume at the cycle start, the net stroke volume being the outflow through the outlet less "
+                      f"the backflow through it (mean {np.mean(w.stroke_volume):.4g} m^2 per cycle, volume "
+                      f"{w.volume_start:.4g} m^2 at t = 0; {ctx.opening_words()}). A particle that crosses an "
+                      f"opening and comes back through it has not left. Data: [washout.csv](washout.csv).\n\n"
+                      f"{_img('washout.png', 'washout')}\n\n{_md_table(tab)}")
 
 
 def cycle_difference(ctx: _Context, spacing: float) -> pd.DataFrame:
@@ -572,16 +614,30 @@ def _piece_components(ctx: _Context, piece: Piece) -> None:
         tab[f"{c} [%]"] = 100 * df[f"{c}_fraction"]
     tab["inflow [m^2]"] = df["inflow"]
     tab["prescribed inflow [m^2]"] = df["prescribed_inflow"]
+    tab["backflow [m^2]"] = df["backflow"]
     tab["outflow [m^2]"] = df["outflow"]
+    tab["net outflow [m^2]"] = df["net_outflow"]
+    tab["EF [-]"] = df["ejection_fraction"]
     md = _md_table(tab)
     (ctx.out / "components.md").write_text(
         f"# Four-component volumes per cycle: {ctx.name}, T = {ctx.period:.4g} s\n\n{md}\n", encoding="utf-8")
     piece.files += ["components.csv", "components.md"]
-    piece.markdown = (f"Each cycle's blood split as in Eriksson et al. (2010): direct flow (entered and left in "
-                      f"the cycle), retained inflow (entered, still inside at its end), delayed ejection (present "
-                      f"at its start, left during it), residual volume (present at start and end); volumes per "
-                      f"unit depth, m^2; percentages of the volume at the start plus the inflow. Prescribed "
-                      f"inflow = int U(t) W dt of the scene's inlet. Data: [components.csv](components.csv), "
+    rel = 100 * (df["inflow"] - df["prescribed_inflow"]) / df["prescribed_inflow"]
+    rel_words = (f" The measured inflow is within {np.nanmax(np.abs(rel)):.2g} % of the prescribed one."
+                 if np.isfinite(rel).any() else "")
+    piece.markdown = (f"Each cycle's blood split as in Eriksson et al. (2010), by the inflow and the outflow openings "
+                      f"({ctx.opening_words()}): direct flow (entered through the inlet and left in the cycle), "
+                      f"retained inflow (entered through the inlet, still inside at its end), delayed ejection "
+                      f"(present at its start, left during it), residual volume (present at start and end); "
+                      f"percentages of the volume at the start plus the inflow. Blood that flows back in through "
+                      f"the always-open outlet (backflow) is not inflow: it is counted apart (in the CSV split into "
+                      f"backflow_ejected and backflow_retained). Outflow = everything that left through the outlet "
+                      f"in the cycle; net outflow = outflow - backflow, the stroke volume; EF = net outflow / volume "
+                      f"at the start. A particle that crosses an opening and comes back through it has not left. "
+                      f"Identities: direct + retained = inflow, delayed + residual = volume at the start, direct + "
+                      f"delayed + backflow_ejected = outflow + reflux (reflux: left back through the inlet), "
+                      f"retained + residual + backflow_retained = volume at the end. Prescribed inflow = int U(t) W "
+                      f"dt of the scene's inlet.{rel_words} Data: [components.csv](components.csv), "
                       f"[components.md](components.md).\n\n{md}")
 
 
@@ -598,11 +654,19 @@ def _piece_vortex(ctx: _Context, piece: Piece) -> None:
     bbox = ctx.bbox()
     # grid spacing: dx, coarser when the grid would exceed ~40 000 nodes
     spacing = max(ctx.dx, math.sqrt((bbox[1] - bbox[0]) * (bbox[3] - bbox[2]) / 40_000.0))
-    cores, tracks = vortex.cores_from_store(ctx.store, fr["t"].to_numpy(float), spacing=spacing, bounds=bbox,
-                                            h=ctx.h, kernel=ctx.kernel)
-    if cores.empty:
+    cores, tracks, info = vortex.cores_from_store(ctx.store, fr["t"].to_numpy(float), spacing=spacing, bounds=bbox,
+                                                  h=ctx.h, kernel=ctx.kernel, return_info=True)
+    if info["n_cores"] == 0:
         raise Skip(f"no vortex core (|Gamma2| > 2/pi over >= 4 grid cells) in the {len(fr)} frames of the "
                    f"window ({words})")
+    filters = (f"Of the {info['n_cores']} cores found, {info['n_small']} are smaller than the kernel-support disc "
+               f"(area < {info['min_area']:.3g} m^2 = {info['min_area'] / ctx.dx ** 2:.3g} dx^2) and {info['n_weak']} "
+               f"weaker than {info['min_circulation_fraction']:g} of the strongest core (|circulation| < "
+               f"{info['min_circulation']:.3g} m^2/s, strongest {info['strongest']:.3g} m^2/s); the "
+               f"{info['n_kept']} kept link into {info['n_tracks']} tracks, of which {info['n_short']} last fewer "
+               f"than {info['min_frames']} frames and are dropped")
+    if tracks.empty:
+        raise Skip(f"no vortex core left after the filters ({words}): {filters}")
     tracks.to_csv(ctx.out / "vortex_tracks.csv", index=False)
     mid = fr.iloc[len(fr) // 2]
     snap = ctx.store.frame(int(mid["step"]))
@@ -613,19 +677,20 @@ def _piece_vortex(ctx: _Context, piece: Piece) -> None:
     piece.files += ["vortex_tracks.png", "vortex_tracks.csv"]
     rows = []
     for k, tr in tracks.groupby("track"):
+        g = tr["circulation"].to_numpy(float)
         rows.append({"track": int(k), "sign": "CCW" if int(tr["sign"].iloc[0]) > 0 else "CW", "frames": len(tr),
                      "t [s]": f"{tr['t'].min():.4g}-{tr['t'].max():.4g}", "start (x, y) [m]":
                      f"({tr['xc'].iloc[0]:.4g}, {tr['yc'].iloc[0]:.4g})", "end (x, y) [m]":
                      f"({tr['xc'].iloc[-1]:.4g}, {tr['yc'].iloc[-1]:.4g})",
-                     "mean circulation [m^2/s]": float(tr["circulation"].mean()),
-                     "mean area [m^2]": float(tr["area"].mean())})
-    rows.sort(key=lambda r: (-r["frames"], -abs(r["mean circulation [m^2/s]"])))
+                     "peak circulation [m^2/s]": float(g[np.argmax(np.abs(g))]),
+                     "mean circulation [m^2/s]": float(g.mean()), "mean area [m^2]": float(tr["area"].mean())})
+    rows.sort(key=lambda r: -abs(r["peak circulation [m^2/s]"]))
     shown = pd.DataFrame(rows[:8])
     piece.markdown = (f"Cores where |Gamma2| > 2/pi (Graftieaux et al. 2001) on a {spacing:.3g} m grid, centre at "
-                      f"the |Gamma1| peak, linked across the {len(fr)} frames of the window ({words}) into "
-                      f"{len(rows)} tracks ({len(cores)} cores); the longest-lived shown. Data: "
-                      f"[vortex_tracks.csv](vortex_tracks.csv).\n\n{_img('vortex_tracks.png', 'tracks')}\n\n"
-                      f"{_md_table(shown)}")
+                      f"the |Gamma1| peak, in the {info['frames']} frames of the window ({words}). {filters}: "
+                      f"{info['n_tracks_kept']} track(s) of {info['n_cores_in_tracks']} cores remain, the strongest "
+                      f"first (the figure numbers the five strongest). Data: [vortex_tracks.csv](vortex_tracks.csv)."
+                      f"\n\n{_img('vortex_tracks.png', 'tracks')}\n\n{_md_table(shown)}")
 
 
 # ---------------------------------------------------------------------------------------------- shear
@@ -635,9 +700,12 @@ def _piece_shear(ctx: _Context, piece: Piece) -> None:
     ex = shear.exposure(ctx.store, stays_table=ctx.stays())
     if ex.empty:
         raise Skip("no particle with a shear exposure")
+    inflow, outflow = ctx.openings()
+    op = ex["opening_in"].to_numpy() if "opening_in" in ex.columns else np.full(len(ex), np.nan)
+    init = ex["initial"].to_numpy(bool)
     cohorts = {}
-    for label, origin in (("inflow", "inflow"), ("initial", "initial")):
-        m = shear.cohort_mask(ex, origin=origin)
+    for label, m in (("inflow", ~init & np.isin(op, inflow)), ("backflow", ~init & np.isin(op, outflow)),
+                     ("initial", init)):
         if m.any():
             cohorts[label] = m
     rows = []
@@ -672,7 +740,9 @@ def _piece_shear(ctx: _Context, piece: Piece) -> None:
     piece.markdown = (f"Per-particle exposure at the end of each particle's stay (the solver's integrals along the "
                       f"path): stress accumulation int tau dt [Pa s], Giersiepen hemolysis index HI = C D^beta [%] "
                       f"(C = 3.62e-5, alpha = 2.416, beta = 0.785), peak sampled tau [Pa]; thresholds "
-                      f"{thr[0]:g} / {thr[1]:g} Pa. Data: [shear_stats.csv](shear_stats.csv).\n\n{figs}\n\n"
+                      f"{thr[0]:g} / {thr[1]:g} Pa. Cohorts: inflow (entered through the inlet), backflow (entered "
+                      f"through the outlet), initial (present at t = 0). Data: [shear_stats.csv](shear_stats.csv)."
+                      f"\n\n{figs}\n\n"
                       f"{_md_table(pd.DataFrame(rows))}")
 
 

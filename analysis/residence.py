@@ -12,18 +12,30 @@ Contract
   ``t_in`` (0 for a particle that is fluid at t = 0), left at ``t_out`` (NaN while still inside at the end of
   the store, ``t_end``).  A particle inside at time t is one with a stay ``t_in <= t < t_out``.  A particle
   that leaves and comes back (reverse flow) has several stays.  :func:`stays` builds them from the events.
-* Residence time (:func:`residence_times`): from a particle's first entry to its last exit; particles still
-  inside at ``t_end`` are *right-censored* at ``t_end - t_in``.  For particles present at t = 0 the entry
-  time is unknown and taken as 0, so their residence time is a lower bound (left-truncated); the default
-  cohort is therefore the inflow (particles that entered during the run).
+* Openings: each ``entered`` / ``exited`` event names its opening.  The *inflow* openings (default: those of
+  kind inlet, the mitral orifice of the LV) and the *outflow* openings (default: the outlets, the aortic
+  outlet) are told apart by :func:`opening_kinds` (the store's ``created`` events and particle origins, else
+  the vessel scenes' numbering :data:`VESSEL_OPENINGS`); every cycle-based function takes ``inflow=`` /
+  ``outflow=`` to choose others.  A *visit* (:func:`visits`) joins a particle's stays across an exit and
+  re-entry through the same opening (an excursion into that opening's buffer strip, often a few solver
+  steps long).  Blood that enters through an outflow opening is *backflow*: with an always-open pressure
+  outlet blood flows back into the ventricle, and it is reported apart from the inflow, never as inflow.
+* Residence time (:func:`residence_times`): one value per particle, from its first entry to its final
+  exit (not per stay: back-and-forth across an opening does not restart it); particles still inside at
+  ``t_end`` are *right-censored* at ``t_end - t_in``.  For particles present at t = 0 the entry time is
+  unknown and taken as 0, so their residence time is a lower bound (left-truncated); the default cohort is
+  therefore the inflow (particles whose first entry was through an inflow opening), ``'backflow'`` the
+  blood that came in through an outflow opening.
 * :func:`kaplan_meier` estimates the survival function S(t) = P(residence time > t) with right censoring
   (Kaplan & Meier 1958), optionally mass-weighted.
 * Cycles ``k = 0, 1, ...`` are ``[t0 + k T, t0 + (k+1) T]``; an event at time t belongs to cycle k when
   ``a < t <= b`` (``a``, ``b`` its start and end), the state "inside at a" uses ``t_in <= a < t_out``.  Only
   cycles with ``b <= t_end`` (up to round-off) are analysed.
-* :func:`washout` gives the mass fraction of the blood present at a cycle's start that has not left after
-  n cycles, beside the well-mixed bound ``(1 - EF)^n``; :func:`four_components` splits every cycle into
-  direct flow, retained inflow, delayed ejection and residual volume (Eriksson et al. 2010).
+* :func:`four_components` splits every cycle's visits into direct flow, retained inflow, delayed ejection
+  and residual volume (Eriksson et al. 2010) by the inflow and outflow openings, with the backflow, the
+  gross and the net outflow (the stroke volume) beside them (identities in its docstring);
+  :func:`washout` gives the mass fraction of the blood present at a cycle's start that has not left after
+  n cycles, beside the well-mixed bound ``(1 - EF)^n`` with EF = net stroke volume / volume.
 * :func:`residence_map` interpolates the particles' ages onto a grid with :func:`analysis.fields.to_grid`
   (NaN outside the fluid).
 * Figure functions save a PNG (style of :mod:`analysis.plots`, SI units on every axis) and return its path.
@@ -51,6 +63,10 @@ __all__ = [
     "store_t_end",
     "store_outline",
     "stays",
+    "VESSEL_OPENINGS",
+    "opening_kinds",
+    "resolve_openings",
+    "visits",
     "residence_times",
     "KaplanMeier",
     "kaplan_meier",
@@ -240,37 +256,158 @@ def stays(store) -> pd.DataFrame:
     return out.sort_values(["id", "t_in"], kind="stable", ignore_index=True)
 
 
-def residence_times(store, cohort: str = "inflow", *, t_end: float | None = None,
-                    stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Residence time of each particle, right-censored for those still inside at ``t_end``.
+# --------------------------------------------------------------------------------------- openings, visits
+#: Opening indices of hemosph's vessel scenes (``hemosph.builders``: the ``[inlet]`` is opening 0, the
+#: ``[outlet]`` opening 1), used where the store's own records do not tell an opening's kind.
+VESSEL_OPENINGS = {0: "inlet", 1: "outlet"}
 
-    ``duration = t_out - t_in`` with ``t_in`` the particle's first entry (0 if fluid at t = 0) and
-    ``t_out`` its last exit; a particle still inside at ``t_end`` (default :func:`store_t_end`) has
-    ``observed = False`` and ``duration = t_end - t_in`` (right-censored).  ``cohort``: ``'inflow'``
-    (particles that entered during the run, the default), ``'initial'`` (fluid at t = 0: entry time
-    unknown, durations are lower bounds) or ``'all'``.
 
-    Columns: ``id, m, origin, initial, t_in, t_out, duration, observed, n_stays``.
+def opening_kinds(store) -> dict[int, str]:
+    """Kind (``'inlet'`` or ``'outlet'``) of each opening index of the store's events.
+
+    From the store's records first: the opening at which a particle of particles-table origin ``inlet``
+    or ``outlet`` was ``created`` is an opening of that kind (the buffers of an opening create the
+    particles that flow in through it).  Where they do not tell (no ``created`` events, no origin), a
+    scene of type ``vessel`` has the solver's numbering :data:`VESSEL_OPENINGS`.  Empty when neither
+    says (e.g. a cavity, which has no openings).
     """
-    if cohort not in ("inflow", "initial", "all"):
-        raise ValueError(f"cohort must be 'inflow', 'initial' or 'all', got {cohort!r}")
+    st = as_store(store)
+    kinds: dict[int, str] = {}
+    if scene_dict(st).get("scene", {}).get("type") == "vessel":
+        kinds.update(VESSEL_OPENINGS)
+    ev = st.events()
+    parts = st.particles()
+    if not ev.empty and {"event", "id", "opening"} <= set(ev.columns) and {"id", "origin"} <= set(parts.columns):
+        cr = ev.loc[ev["event"].astype(str) == "created", ["id", "opening"]]
+        origin = parts.drop_duplicates("id", keep="last").set_index("id")["origin"].astype(str)
+        cr = cr.assign(origin=origin.reindex(cr["id"].to_numpy()).to_numpy())
+        cr = cr[cr["origin"].isin(["inlet", "outlet"])]
+        for op, grp in cr.groupby("opening"):
+            kinds[int(op)] = str(grp["origin"].value_counts().idxmax())
+    return dict(sorted(kinds.items()))
+
+
+def _openings_arg(value) -> tuple[int, ...]:
+    if isinstance(value, int | np.integer):
+        return (int(value),)
+    return tuple(sorted({int(v) for v in value}))
+
+
+def resolve_openings(store, inflow=None, outflow=None) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """``(inflow, outflow)`` opening indices: the arguments where given (an index or several), else the
+    openings of kind ``inlet`` and of kind ``outlet`` (:func:`opening_kinds`).  ValueError when one
+    opening is given as both."""
+    kinds = opening_kinds(store) if inflow is None or outflow is None else {}
+    fin = _openings_arg(inflow) if inflow is not None else tuple(k for k, v in kinds.items() if v == "inlet")
+    fout = _openings_arg(outflow) if outflow is not None else tuple(k for k, v in kinds.items() if v == "outlet")
+    if set(fin) & set(fout):
+        raise ValueError(f"opening(s) {sorted(set(fin) & set(fout))} given as both inflow and outflow")
+    return fin, fout
+
+
+def visits(store=None, *, stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The stays of each particle joined across its excursions through an opening.
+
+    An exit followed by the same particle's next entry through the *same* opening is an excursion into
+    that opening's buffer strip, not a departure: the solver deletes a buffer particle once it is carried
+    past the strip (a few dx deep), so a particle that comes back in never got further.  Such stays are
+    joined into one *visit* ``[t_in, t_out)`` (first entry to last exit); a re-entry through another
+    opening starts a new visit.  In the main LV job 1,225 re-entries through the aortic outlet, a median
+    0.16 ms (5 solver steps) after the exit, give one particle up to 118 stays; each such particle has one
+    visit.  Blood that first enters through an outlet (created in the outlet's buffer) is *backflow*, a
+    visit of its own.  At any instant the visits inside are the stays inside plus the particles out on an
+    excursion (in the main LV job at most 29 particles, 0.5 % of the volume, at the cycle boundaries).
+
+    Columns: those of :func:`stays` (``opening_in`` of the first stay, ``opening_out`` of the last) and
+    ``n_stays``.  Sorted by (id, t_in).
+    """
+    s = stays(store) if stays_table is None else stays_table
+    s = s.sort_values(["id", "t_in"], kind="stable", ignore_index=True)
+    n = len(s)
+    ids = s["id"].to_numpy(np.int64)
+    op_in = s["opening_in"].to_numpy(np.int64)
+    op_out = s["opening_out"].to_numpy(np.int64)
+    t_out = s["t_out"].to_numpy(np.float64)
+    join = np.zeros(n, bool)
+    if n > 1:
+        join[1:] = (ids[1:] == ids[:-1]) & np.isfinite(t_out[:-1]) & (op_out[:-1] >= 0) & (op_out[:-1] == op_in[1:])
+    first = np.flatnonzero(~join)
+    last = np.r_[first[1:] - 1, n - 1] if n else first
+    out = s.iloc[first].reset_index(drop=True)
+    out["t_out"] = t_out[last]
+    out["opening_out"] = op_out[last]
+    out["n_stays"] = (last - first + 1).astype(np.int64)
+    return out
+
+
+def _entry_class(tab: pd.DataFrame, inflow: tuple[int, ...], outflow: tuple[int, ...]) -> np.ndarray:
+    """Per row of a stays/visits table: 0 fluid at t = 0, 1 entered through an inflow opening, 2 through an
+    outflow opening (backflow); ValueError for an entry through neither."""
+    op = tab["opening_in"].to_numpy(np.int64)
+    init = tab["initial"].to_numpy(bool)
+    cls = np.where(init, 0, np.where(np.isin(op, inflow), 1, np.where(np.isin(op, outflow), 2, -1)))
+    bad = cls < 0
+    if bad.any():
+        raise ValueError(f"{int(bad.sum())} entries through opening(s) {sorted(set(op[bad].tolist()))}, neither "
+                         f"inflow {list(inflow)} nor outflow {list(outflow)}: pass inflow= and outflow= "
+                         "(-1: the events have no opening column)")
+    return cls
+
+
+def residence_times(store, cohort: str = "inflow", *, t_end: float | None = None,
+                    stays_table: pd.DataFrame | None = None, inflow=None, outflow=None) -> pd.DataFrame:
+    """Residence time of each particle, from its first entry to its final exit, right-censored at ``t_end``.
+
+    Definition (one value per particle, not per stay): ``t_in`` is the particle's first entry (0 for blood
+    fluid at t = 0), ``t_out`` its final exit (the end of its last stay), ``duration = t_out - t_in``;
+    a particle inside at ``t_end`` (default :func:`store_t_end`) has ``observed = False``, ``t_out = NaN``
+    and ``duration = t_end - t_in`` (right-censored).  A particle that crosses an opening back and forth
+    (see :func:`visits`: up to 118 stays at the aortic outlet of the main LV job) keeps one residence time
+    spanning all of it; ``n_stays`` counts its stays and ``time_inside`` [s] adds up their lengths
+    (clipped at ``t_end``).  ``opening_in`` is the opening of the first entry (-1 for blood present at
+    t = 0), ``opening_out`` that of the final exit (-1 while inside).
+
+    ``cohort``: ``'inflow'`` (first entry through an inflow opening, default: the blood that came in
+    through the inlet), ``'backflow'`` (first entry through an outflow opening: blood that came in from
+    downstream), ``'entered'`` (both), ``'initial'`` (fluid at t = 0: entry time unknown, durations are
+    lower bounds) or ``'all'``.  ``inflow`` / ``outflow``: opening indices (default
+    :func:`resolve_openings`: the inlets and the outlets).
+
+    Columns: ``id, m, origin, initial, t_in, t_out, duration, observed, n_stays, opening_in, opening_out,
+    time_inside``.
+    """
+    cohorts = ("inflow", "backflow", "entered", "initial", "all")
+    if cohort not in cohorts:
+        raise ValueError(f"cohort must be one of {cohorts}, got {cohort!r}")
     s = stays(store) if stays_table is None else stays_table
     t_end = store_t_end(store) if t_end is None else float(t_end)
     s = s.sort_values(["id", "t_in"], kind="stable")
     first = s.drop_duplicates("id", keep="first")  # (not groupby.first/last: they skip NaN)
     last = s.drop_duplicates("id", keep="last")
+    t_in_s = s["t_in"].to_numpy(np.float64)
+    t_out_s = s["t_out"].to_numpy(np.float64)
+    inside = np.clip(np.where(np.isfinite(t_out_s), t_out_s, t_end), None, t_end) - np.minimum(t_in_s, t_end)
+    grp = s.assign(_len=inside).groupby("id", sort=True)
     out = pd.DataFrame({"id": first["id"].to_numpy(np.int64), "m": first["m"].to_numpy(np.float64),
                         "origin": first["origin"].to_numpy(object), "initial": first["initial"].to_numpy(bool),
                         "t_in": first["t_in"].to_numpy(np.float64), "t_out": last["t_out"].to_numpy(np.float64),
-                        "n_stays": s.groupby("id", sort=True).size().to_numpy(np.int64)})
+                        "n_stays": grp.size().to_numpy(np.int64),
+                        "opening_in": np.where(first["initial"].to_numpy(bool), -1,
+                                               first["opening_in"].to_numpy(np.int64)),
+                        "opening_out": last["opening_out"].to_numpy(np.int64),
+                        "time_inside": grp["_len"].sum().to_numpy(np.float64)})
     out["observed"] = np.isfinite(out["t_out"].to_numpy())
+    out.loc[~out["observed"], "opening_out"] = -1
     out["duration"] = np.where(out["observed"], out["t_out"], t_end) - out["t_in"]
-    if cohort == "inflow":
-        out = out[~out["initial"]]
-    elif cohort == "initial":
+    if cohort == "initial":
         out = out[out["initial"]]
-    return out[["id", "m", "origin", "initial", "t_in", "t_out", "duration", "observed", "n_stays"]].reset_index(
-        drop=True)
+    elif cohort != "all":
+        out = out[~out["initial"]]
+        if cohort != "entered":
+            cls = _entry_class(out, *resolve_openings(store, inflow, outflow))
+            out = out[cls == (1 if cohort == "inflow" else 2)]
+    return out[["id", "m", "origin", "initial", "t_in", "t_out", "duration", "observed", "n_stays", "opening_in",
+                "opening_out", "time_inside"]].reset_index(drop=True)
 
 
 # ----------------------------------------------------------------------------------------- Kaplan-Meier
@@ -365,8 +502,9 @@ class Washout:
     """Washout from the cycle starting at ``t_start``: ``remaining[n]`` (mass fraction of the blood
     present at ``t_start`` that has not left by ``t[n] = t_start + n T``), the well-mixed reference
     ``well_mixed[n] = (1 - EF)^n``, the mean ejection fraction ``ejection_fraction`` and its values
-    per cycle ``ef_per_cycle`` (outflow volume of the cycle / volume at its start), the volume present
-    at ``t_start`` ``volume_start`` [m^2]."""
+    per cycle ``ef_per_cycle`` (net stroke volume of the cycle / volume at its start), the net stroke
+    volumes ``stroke_volume`` [m^2] (outflow - backflow through the outflow openings, per cycle), the
+    volume present at ``t_start`` ``volume_start`` [m^2] and the ``inflow`` / ``outflow`` openings."""
 
     n: np.ndarray
     t: np.ndarray
@@ -375,100 +513,149 @@ class Washout:
     well_mixed: np.ndarray
     ejection_fraction: float
     ef_per_cycle: np.ndarray
+    stroke_volume: np.ndarray
     volume_start: float
     t_start: float
     period: float
+    inflow: tuple = ()
+    outflow: tuple = ()
 
     def to_frame(self) -> pd.DataFrame:
         return pd.DataFrame({"n": self.n, "t": self.t, "remaining": self.remaining,
                              "remaining_number": self.remaining_number, "well_mixed": self.well_mixed})
 
 
+def _cycle_volumes(v: pd.DataFrame, cls: np.ndarray, bounds: np.ndarray, rho0: float,
+                   outflow: tuple[int, ...]) -> pd.DataFrame:
+    """The per-cycle table of :func:`four_components` from the visits ``v`` and their entry classes."""
+    t_in = v["t_in"].to_numpy(np.float64)
+    t_out = v["t_out"].to_numpy(np.float64)
+    vol = v["m"].to_numpy(np.float64) / rho0
+    via_outflow = np.isin(v["opening_out"].to_numpy(np.int64), outflow)
+    rows = []
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        ent = (t_in > a) & (t_in <= b)
+        fresh, back = ent & (cls == 1), ent & (cls == 2)
+        left = (t_out > a) & (t_out <= b)  # NaN compares False
+        start = _inside(t_in, t_out, a)
+        after = ~(t_out <= b)
+        row = {"cycle": k, "t_start": a, "t_end": b,
+               "direct": vol[fresh & left].sum(), "retained": vol[fresh & after].sum(),
+               "delayed": vol[start & left].sum(), "residual": vol[start & after].sum(),
+               "backflow_ejected": vol[back & left].sum(), "backflow_retained": vol[back & after].sum(),
+               "inflow": vol[fresh].sum(), "backflow": vol[back].sum(),
+               "outflow": vol[left & via_outflow].sum(), "reflux": vol[left & ~via_outflow].sum(),
+               "v_start": vol[start].sum(), "v_end": vol[_inside(t_in, t_out, b)].sum()}
+        row["net_outflow"] = row["outflow"] - row["backflow"]
+        row["ejection_fraction"] = row["net_outflow"] / row["v_start"] if row["v_start"] > 0 else math.nan
+        total = row["v_start"] + row["inflow"]
+        for c in ("direct", "retained", "delayed", "residual"):
+            row[f"{c}_fraction"] = row[c] / total if total > 0 else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho0: float | None = None,
-            t_end: float | None = None, stays_table: pd.DataFrame | None = None) -> Washout:
+            t_end: float | None = None, stays_table: pd.DataFrame | None = None, inflow=None,
+            outflow=None) -> Washout:
     """Washout curve of the blood present at ``t0``, beside the well-mixed bound.
 
-    Present at ``t0``: stays with ``t_in <= t0 < t_out``.  After n cycles::
+    On the :func:`visits` (a particle out on an excursion through an opening and back has not left).
+    Present at ``t0``: visits with ``t_in <= t0 < t_out``.  After n cycles::
 
         R(n) = sum_{present at t0, t_out > t0 + n T} m  /  sum_{present at t0} m
 
     (mass-weighted; ``remaining_number`` weighs every particle alike).  A particle that has left counts
-    as washed out even if it comes back later.  Well-mixed reference: a chamber that ejects the fraction
-    EF of its (perfectly mixed) content each cycle keeps ``(1 - EF)^n`` of it; EF is the mean over the
-    analysed cycles of (outflow volume of cycle k) / (volume present at its start), volumes = mass / rho0.
-    The reference is exact for a well-mixed chamber that is full at each cycle start, which is the case
-    when ``t0`` is end-diastole (the classical ejection fraction, SV / EDV).  Cycles as in the module
-    docstring; ``n`` runs to the last complete cycle before ``t_end`` (or ``n_cycles``).
+    as washed out even if it comes back later through another opening.  ``R(1) = residual / v_start`` of
+    :func:`four_components` for the cycle from ``t0``.
+
+    Well-mixed reference: a chamber that ejects the fraction EF of its (perfectly mixed) content each
+    cycle keeps ``(1 - EF)^n`` of it.  EF is the mean over the analysed cycles of the *net* stroke volume
+    over the volume present at the cycle's start, ``net_outflow / v_start`` of :func:`four_components`
+    (``net_outflow = outflow - backflow`` through the outflow openings): blood that flows back in through
+    an always-open outlet and out again is not ejection (in the main LV job the gross outflow would give
+    EF = 0.86 instead of 0.69).  For a rigid chamber the net stroke volume equals the inflow.  The
+    reference is exact for a well-mixed chamber that is full at each cycle start, which is the case when
+    ``t0`` is end-diastole (the classical ejection fraction, SV / EDV).  Cycles as in the module
+    docstring; ``n`` runs to the last complete cycle before ``t_end`` (or ``n_cycles``).  ``inflow`` /
+    ``outflow``: opening indices (default :func:`resolve_openings`).
     """
     st_tab = stays(store) if stays_table is None else stays_table
     t_end = store_t_end(store) if t_end is None else float(t_end)
     rho0 = store_rho0(store, rho0)
+    inflow, outflow = resolve_openings(store, inflow, outflow)
     bounds = _cycles(float(t0), float(period), t_end, n_cycles)
-    t_in = st_tab["t_in"].to_numpy(np.float64)
-    t_out = st_tab["t_out"].to_numpy(np.float64)
-    m = st_tab["m"].to_numpy(np.float64)
+    v = visits(stays_table=st_tab)
+    cls = _entry_class(v, inflow, outflow)
+    t_in = v["t_in"].to_numpy(np.float64)
+    t_out = v["t_out"].to_numpy(np.float64)
+    m = v["m"].to_numpy(np.float64)
     present = _inside(t_in, t_out, bounds[0])
     m0 = m[present].sum()
     if m0 <= 0:
         raise ValueError(f"no blood inside at t0 = {t0:g} s")
     rem = np.array([m[present & ~(t_out <= b)].sum() / m0 for b in bounds])
     rem_n = np.array([np.count_nonzero(present & ~(t_out <= b)) / np.count_nonzero(present) for b in bounds])
-    ef = []
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        v_start = m[_inside(t_in, t_out, a)].sum() / rho0
-        v_out = m[(t_out > a) & (t_out <= b)].sum() / rho0
-        ef.append(v_out / v_start if v_start > 0 else math.nan)
-    ef = np.asarray(ef)
+    cyc = _cycle_volumes(v, cls, bounds, rho0, outflow)
+    ef = cyc["ejection_fraction"].to_numpy(np.float64)
     EF = float(np.nanmean(ef))
     n = np.arange(bounds.size)
     return Washout(n=n, t=bounds, remaining=rem, remaining_number=rem_n, well_mixed=(1.0 - EF) ** n,
-                   ejection_fraction=EF, ef_per_cycle=ef, volume_start=m0 / rho0, t_start=float(bounds[0]),
-                   period=float(period))
+                   ejection_fraction=EF, ef_per_cycle=ef, stroke_volume=cyc["net_outflow"].to_numpy(np.float64),
+                   volume_start=m0 / rho0, t_start=float(bounds[0]), period=float(period), inflow=inflow,
+                   outflow=outflow)
 
 
 def four_components(store, t0: float, period: float, *, n_cycles: int | None = None, rho0: float | None = None,
-                    t_end: float | None = None, stays_table: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Per-cycle four-component volumes in the spirit of Eriksson et al. (2010).
+                    t_end: float | None = None, stays_table: pd.DataFrame | None = None, inflow=None,
+                    outflow=None) -> pd.DataFrame:
+    """Per-cycle four-component volumes (Eriksson et al. 2010), by the inflow and the outflow openings.
 
     Eriksson, Carhall, Dyverfeldt, Engvall, Bolger & Ebbers (2010), *Semi-automatic quantification of
-    4D left ventricular blood flow*, J. Cardiovasc. Magn. Reson. 12:9.  For cycle k, ``[a, b] = [t0 + k T,
-    t0 + (k+1) T]``, each stay ``[t_in, t_out)`` with volume m / rho0 is one of (or none of)::
+    4D left ventricular blood flow*, J. Cardiovasc. Magn. Reson. 12:9, split the blood of one beat by the
+    mitral inflow and the aortic outflow.  Here ``inflow`` / ``outflow`` are opening indices (default
+    :func:`resolve_openings`: the scene's inlets and outlets), and the unit is the :func:`visit
+    <visits>` ``[t_in, t_out)`` of volume m / rho0 (a particle out on an excursion through an opening
+    and back has not left).  For cycle k, ``[a, b] = [t0 + k T, t0 + (k+1) T]``, a visit that entered
+    in the cycle (``a < t_in <= b``) through an inflow opening, or was inside at its start
+    (``t_in <= a < t_out``), is one of::
 
-        direct flow        a < t_in <= b  and  a < t_out <= b     entered and left during the cycle
-        retained inflow    a < t_in <= b  and  t_out > b           entered, still inside at its end
-        delayed ejection   t_in <= a < t_out  and  t_out <= b      present at its start, left during it
-        residual volume    t_in <= a  and  t_out > b               present at its start and at its end
+        direct flow        entered through the inflow    and  left during the cycle (a < t_out <= b)
+        retained inflow    entered through the inflow    and  inside at its end     (t_out > b)
+        delayed ejection   inside at the start           and  left during the cycle
+        residual volume    inside at the start           and  inside at its end
 
-    (``t_out = NaN``, still inside at the end of the store, counts as > b).  Identities:
-    direct + retained = inflow, direct + delayed = outflow, delayed + residual = volume at the start,
-    retained + residual = volume at the end.  ``inflow`` / ``outflow`` are summed from the ``entered`` /
-    ``exited`` transitions of the stays, ``v_start`` / ``v_end`` from the stays inside at a / b.  Columns
-    (volumes in m^2 per unit depth in 2-D): ``cycle, t_start, t_end, direct, retained, delayed, residual,
-    inflow, outflow, v_start, v_end`` and each component's fraction of ``total = v_start + inflow``.
+    (``t_out = NaN``, inside at the end of the store, counts as > b).  Blood that enters through an
+    *outflow* opening (backflow: with an always-open aortic outlet about 0.001 m^2 per cycle in the main LV
+    job, mostly blood created in the outlet's buffer) is not inflow; it is reported apart, as
+    ``backflow = backflow_ejected + backflow_retained`` (left during the cycle / inside at its end).
+    ``outflow`` and ``reflux`` are the volumes that left during the cycle through an outflow opening and
+    through any other (back through the inlet; rare with a velocity inlet), and ``net_outflow = outflow -
+    backflow`` is the net stroke volume, ``ejection_fraction = net_outflow / v_start``.  Identities (exact,
+    per cycle)::
+
+        direct + retained                     = inflow
+        delayed + residual                    = v_start   (inside at a)
+        backflow_ejected + backflow_retained  = backflow
+        direct + delayed + backflow_ejected   = outflow + reflux           (everything that left)
+        retained + residual + backflow_retained = v_end   (inside at b)
+        direct + retained + delayed + residual  = v_start + inflow         (the four)
+        direct + delayed = net_outflow + reflux + backflow_retained
+
+    so for a rigid chamber in a periodic state (v_end = v_start, no reflux, backflow leaving within the
+    cycle) the ventricle's own ejected blood, direct + delayed, is the net stroke volume, as in Eriksson.
+    Columns (volumes in m^2 per unit depth in 2-D): ``cycle, t_start, t_end, direct, retained, delayed,
+    residual, backflow_ejected, backflow_retained, inflow, backflow, outflow, reflux, v_start, v_end,
+    net_outflow, ejection_fraction`` and each component's fraction of ``total = v_start + inflow``
+    (``direct_fraction`` ...; the four sum to 1).
     """
     st_tab = stays(store) if stays_table is None else stays_table
     t_end = store_t_end(store) if t_end is None else float(t_end)
     rho0 = store_rho0(store, rho0)
+    inflow, outflow = resolve_openings(store, inflow, outflow)
     bounds = _cycles(float(t0), float(period), t_end, n_cycles)
-    t_in = st_tab["t_in"].to_numpy(np.float64)
-    t_out = st_tab["t_out"].to_numpy(np.float64)
-    vol = st_tab["m"].to_numpy(np.float64) / rho0
-    rows = []
-    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
-        ent = (t_in > a) & (t_in <= b)
-        left = (t_out > a) & (t_out <= b)  # NaN compares False
-        start = _inside(t_in, t_out, a)
-        stays_after = ~(t_out <= b)
-        row = {"cycle": k, "t_start": a, "t_end": b,
-               "direct": vol[ent & left].sum(), "retained": vol[ent & stays_after].sum(),
-               "delayed": vol[start & left].sum(), "residual": vol[start & stays_after].sum(),
-               "inflow": vol[ent].sum(), "outflow": vol[left].sum(),
-               "v_start": vol[start].sum(), "v_end": vol[_inside(t_in, t_out, b)].sum()}
-        total = row["v_start"] + row["inflow"]
-        for c in ("direct", "retained", "delayed", "residual"):
-            row[f"{c}_fraction"] = row[c] / total if total > 0 else math.nan
-        rows.append(row)
-    return pd.DataFrame(rows)
+    v = visits(stays_table=st_tab)
+    return _cycle_volumes(v, _entry_class(v, inflow, outflow), bounds, rho0, outflow)
 
 
 # ------------------------------------------------------------------------------------------------ maps

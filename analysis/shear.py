@@ -176,9 +176,11 @@ def cohort_mask(summary: pd.DataFrame, *, ids: Iterable[int] | None = None,
     :func:`analysis.residence.residence_times`) selecting a cohort; the criteria given are ANDed.
 
     ``ids``: particle ids; ``entered = (t_a, t_b)``: first entry ``t_a <= t_in < t_b`` [s] (particles
-    present at t = 0 have ``t_in = 0``); ``origin``: ``'initial'`` (fluid at t = 0), ``'inflow'`` (entered
-    during the run, including particles that started in an inlet buffer), or a particles-table origin
-    (``'inlet'``, ``'outlet'``) for the particles of that origin that entered.
+    present at t = 0 have ``t_in = 0``); ``origin``: ``'initial'`` (fluid at t = 0), ``'entered'`` (entered
+    during the run through any opening, including particles that started in a buffer), ``'inflow'`` (entered
+    through an inlet: the same meaning as :func:`analysis.residence.residence_times`' cohort; blood coming
+    back in through an outlet is not inflow), or a particles-table origin (``'inlet'``, ``'outlet'``) for
+    the particles of that origin that entered.
     """
     mask = np.ones(len(summary), bool)
     if ids is not None:
@@ -191,8 +193,10 @@ def cohort_mask(summary: pd.DataFrame, *, ids: Iterable[int] | None = None,
         init = summary["initial"].to_numpy(bool)
         if origin == "initial":
             mask &= init
-        elif origin == "inflow":
+        elif origin == "entered":
             mask &= ~init
+        elif origin == "inflow":
+            mask &= ~init & (summary["origin"].astype(str).to_numpy() == "inlet")
         else:
             mask &= ~init & (summary["origin"].astype(str).to_numpy() == origin)
     return mask

@@ -26,6 +26,13 @@ Contract
 * :func:`track_cores` links cores of successive frames into tracks by nearest-centre matching (same
   sign, at most ``max_jump`` metres apart); :func:`cores_from_store` grids the fluid particles of a
   store's snapshots and returns ``(cores, tracks)``.
+* Filters (:func:`filter_cores`, :func:`filter_tracks`; applied by :func:`cores_from_store` with its
+  defaults): on an SPH-interpolated field |Gamma2| > 2/pi also holds in many patches a few grid cells
+  across, with circulations a hundredth of a real vortex's (in the main LV job 4,195 cores in 41 frames,
+  almost all of 4-13 cells, beside one vortex of 0.011-0.023 m^2/s).  A core is kept when its area is at
+  least ``min_area`` (default :func:`min_core_area`: the disc of the kernel's support radius, the smallest
+  structure the interpolation resolves) and its |circulation| at least ``min_circulation_fraction``
+  (default 0.05) of the strongest core's; a track is kept when it lasts ``min_frames`` (default 3) frames.
 * :func:`lamb_oseen` gives the analytic test vortex used by the validation tests.
 
 This module reads stores only through :mod:`hemosph.store` (via its caller) and never imports the solver.
@@ -53,6 +60,10 @@ __all__ = [
     "label_cores",
     "find_cores",
     "track_cores",
+    "min_core_area",
+    "filter_cores",
+    "filter_tracks",
+    "strongest_tracks",
     "grid_snapshot",
     "cores_from_store",
     "track_figure",
@@ -350,6 +361,66 @@ def track_cores(cores: pd.DataFrame, max_jump: float, *, max_gap: int = 1) -> pd
     return df[TRACK_COLUMNS + rest].sort_values(["track", "frame"], ignore_index=True, kind="stable")
 
 
+# ------------------------------------------------------------------------------------------- filters
+def min_core_area(h: float, kernel: str = "quartic") -> float:
+    """Default smallest core area [m^2]: ``pi R^2`` with ``R`` the support radius of ``kernel`` at smoothing
+    length ``h`` (:mod:`hemosph.kernels`; 2 h for Wendland C2, 2.5 h for the quartic spline).  An
+    SPH-interpolated velocity varies little within one support radius, so a Gamma2 core smaller than that
+    disc is not a resolved vortex (at h = 1.25 dx, Wendland C2: 19.6 dx^2)."""
+    from hemosph import kernels
+
+    return math.pi * kernels.get(kernel).support(float(h)) ** 2
+
+
+def filter_cores(cores: pd.DataFrame, *, min_area: float = 0.0, min_circulation: float = 0.0,
+                 min_circulation_fraction: float = 0.0) -> tuple[pd.DataFrame, dict]:
+    """Drop the cores that are too small or too weak to be vortices.
+
+    A core (a row of :func:`find_cores`, any number of frames) is kept when ``area >= min_area`` [m^2] and
+    ``|circulation| >= max(min_circulation, min_circulation_fraction * G)`` [m^2/s], with ``G`` the largest
+    |circulation| of all the cores given (the strongest vortex of the window).  Returns ``(kept, info)``:
+    the kept rows (index reset) and a dict with ``n_cores``, ``n_small`` (dropped by the area), ``n_weak``
+    (large enough, dropped by the circulation), ``n_kept``, ``min_area``, ``min_circulation`` (the
+    threshold applied, m^2/s), ``min_circulation_fraction`` and ``strongest`` (G).
+    """
+    area = cores["area"].to_numpy(np.float64)
+    circ = np.abs(cores["circulation"].to_numpy(np.float64))
+    strongest = float(np.nanmax(circ)) if circ.size else 0.0
+    thr = max(float(min_circulation), float(min_circulation_fraction) * strongest)
+    big = area >= float(min_area) * (1 - 1e-12)
+    strong = circ >= thr * (1 - 1e-12)
+    keep = big & strong
+    info = {"n_cores": int(len(cores)), "n_small": int((~big).sum()), "n_weak": int((big & ~strong).sum()),
+            "n_kept": int(keep.sum()), "min_area": float(min_area), "min_circulation": thr,
+            "min_circulation_fraction": float(min_circulation_fraction), "strongest": strongest}
+    return cores[keep].reset_index(drop=True), info
+
+
+def filter_tracks(tracks: pd.DataFrame, min_frames: int = 1) -> tuple[pd.DataFrame, dict]:
+    """Keep the tracks (:func:`track_cores`) that hold at least ``min_frames`` cores (frames); they are
+    renumbered 0, 1, ... in their order.  Returns ``(kept, info)`` with ``n_tracks``, ``n_short``
+    (dropped), ``n_kept``, ``n_cores_kept`` and ``min_frames``."""
+    size = tracks.groupby("track")["track"].transform("size") if len(tracks) else pd.Series(dtype=np.int64)
+    kept = tracks[(size >= int(min_frames)).to_numpy(bool)].copy() if len(tracks) else tracks.copy()
+    old = kept["track"].to_numpy()
+    _, first = np.unique(old, return_index=True)
+    order = {int(t): k for k, t in enumerate(old[np.sort(first)])}
+    kept["track"] = np.array([order[int(t)] for t in old], dtype=np.int64)
+    n = int(tracks["track"].nunique()) if len(tracks) else 0
+    info = {"n_tracks": n, "n_short": n - len(order), "n_kept": len(order), "n_cores_kept": int(len(kept)),
+            "min_frames": int(min_frames)}
+    return kept.reset_index(drop=True), info
+
+
+def strongest_tracks(tracks: pd.DataFrame, n: int | None = None) -> list[int]:
+    """Track numbers ordered by their peak |circulation| (strongest first), the first ``n`` (all if None)."""
+    if tracks.empty:
+        return []
+    peak = np.abs(tracks["circulation"].astype(float)).groupby(tracks["track"]).max()
+    order = peak.sort_values(ascending=False, kind="stable").index.astype(int).tolist()
+    return order if n is None else order[: max(int(n), 0)]
+
+
 # -------------------------------------------------------------------------------------------- stores
 def _scene(store) -> dict:
     try:
@@ -373,16 +444,24 @@ def grid_snapshot(snapshot, spacing: float, bounds: tuple[float, float, float, f
 def cores_from_store(store, times: Iterable[float], *, spacing: float | None = None,
                      bounds: Sequence[float] | None = None, h: float | None = None, kernel: str | None = None,
                      radius: float = 2.0, radius_units: str = "cells", min_cells: int = 4,
-                     max_jump: float | None = None, max_gap: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Vortex cores of a store's snapshots at ``times`` [s], and their tracks.
+                     max_jump: float | None = None, max_gap: int = 1, min_area: float | None = None,
+                     min_circulation: float = 0.0, min_circulation_fraction: float = 0.05, min_frames: int = 3,
+                     return_info: bool = False):
+    """Vortex cores of a store's snapshots at ``times`` [s], filtered, and their tracks.
 
     For each time the nearest committed frame (``store.snapshot``) is read once (repeated frames are
     skipped), its fluid particles' ``u, v`` are interpolated to a grid (:func:`grid_snapshot`) and
     :func:`find_cores` runs on it.  Defaults from the store's scene.toml: ``spacing = numerics.dx``,
     ``h = numerics.h_factor * numerics.dx`` (h_factor 1.25), ``kernel = numerics.kernel`` (quartic);
-    ``bounds`` the bounding box of the first frame's fluid particles; ``max_jump`` 10 grid cells.
-    Returns ``(cores, tracks)``: the cores with ``frame`` (index of the frame in the store), ``step`` and
-    ``t`` columns, and :func:`track_cores` of them.
+    ``bounds`` the bounding box of the first frame's fluid particles; ``max_jump`` 10 grid cells.  The cores
+    of all frames then go through :func:`filter_cores` (``min_area``, default :func:`min_core_area` of
+    ``h`` and ``kernel``; ``min_circulation``; ``min_circulation_fraction`` of the strongest core, default
+    0.05; pass 0 for none), the kept cores are linked by :func:`track_cores` and the tracks shorter than
+    ``min_frames`` frames (default 3; 1 for none) dropped by :func:`filter_tracks`.  Returns ``(cores,
+    tracks)``: the kept cores with ``frame`` (index of the frame in the store), ``step`` and ``t`` columns,
+    and the kept tracks; with ``return_info`` also a dict: ``frames`` (analysed), the :func:`filter_cores`
+    and :func:`filter_tracks` counts and thresholds (``n_cores`` found, ``n_small``, ``n_weak``,
+    ``n_tracks`` linked, ``n_short``, ``n_kept`` tracks, ...).
     """
     num = _scene(store).get("numerics", {})
     if spacing is None:
@@ -395,6 +474,7 @@ def cores_from_store(store, times: Iterable[float], *, spacing: float | None = N
         h = float(num.get("h_factor", 1.25)) * float(num["dx"])
     kernel = kernel or str(num.get("kernel", "quartic"))
     max_jump = 10.0 * spacing if max_jump is None else float(max_jump)
+    min_area = min_core_area(h, kernel) if min_area is None else float(min_area)
     frames = store.frames()
     ft = frames["t"].to_numpy(np.float64)
     picked = sorted({int(np.argmin(np.abs(ft - float(t)))) for t in times})
@@ -411,15 +491,25 @@ def cores_from_store(store, times: Iterable[float], *, spacing: float | None = N
         c.insert(0, "frame", f)
         out.append(c)
     cores = pd.concat(out, ignore_index=True) if out else pd.DataFrame(columns=["frame", "step", "t", *CORE_COLUMNS])
-    return cores, track_cores(cores, max_jump, max_gap=max_gap)
+    kept, info_c = filter_cores(cores, min_area=min_area, min_circulation=min_circulation,
+                                min_circulation_fraction=min_circulation_fraction)
+    tracks, info_t = filter_tracks(track_cores(kept, max_jump, max_gap=max_gap), min_frames)
+    if not return_info:
+        return kept, tracks
+    info = {"frames": len(picked), "spacing": float(spacing), **info_c, "n_tracks": info_t["n_tracks"],
+            "n_short": info_t["n_short"], "n_tracks_kept": info_t["n_kept"],
+            "n_cores_in_tracks": info_t["n_cores_kept"], "min_frames": info_t["min_frames"]}
+    return kept, tracks, info
 
 
 # --------------------------------------------------------------------------------------------- plots
-def track_figure(tracks: pd.DataFrame, path, *, outline=None, field=None, title: str = ""):
+def track_figure(tracks: pd.DataFrame, path, *, outline=None, field=None, title: str = "", label_top: int = 5):
     """Vortex-centre tracks: each track's centre path [m], marker size by |circulation|, colour by sign.
 
     ``field``: optional ``(X, Y, omega)`` drawn underneath as a vorticity map [1/s]; ``outline``: optional
-    ``(N, 2)`` polyline [m].  Uses :func:`analysis.plots.new_figure`; saves a PNG and returns its path.
+    ``(N, 2)`` polyline [m].  Only the ``label_top`` tracks of largest peak |circulation|
+    (:func:`strongest_tracks`) get their number written at their last centre (all are drawn).  Uses
+    :func:`analysis.plots.new_figure`; saves a PNG and returns its path.
     """
     fig, axes = plots.new_figure(1, 1, size=(6.0, 5.0))
     ax = axes[0, 0]
@@ -429,12 +519,15 @@ def track_figure(tracks: pd.DataFrame, path, *, outline=None, field=None, title:
         pc = ax.pcolormesh(Xf, Yf, om, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="nearest")
         fig.colorbar(pc, ax=ax).set_label("vorticity omega [1/s]", fontsize=plots.STYLE["axes.labelsize"])
     gmax = float(np.nanmax(np.abs(tracks["circulation"]))) if len(tracks) else 1.0
+    labelled = set(strongest_tracks(tracks, label_top))
     for k, tr in tracks.groupby("track"):
         colour = "tab:red" if int(tr["sign"].iloc[0]) > 0 else "tab:blue"
         ax.plot(tr["xc"], tr["yc"], "-", color=colour, linewidth=1.0)
         size = 10.0 + 40.0 * np.abs(tr["circulation"].to_numpy(float)) / (gmax or 1.0)
         ax.scatter(tr["xc"], tr["yc"], s=size, color=colour, zorder=3)
-        ax.annotate(str(k), (tr["xc"].iloc[-1], tr["yc"].iloc[-1]), fontsize=8)
+        if k in labelled:
+            ax.annotate(str(k), (tr["xc"].iloc[-1], tr["yc"].iloc[-1]), fontsize=8, fontweight="bold",
+                        xytext=(3, 3), textcoords="offset points")
     if outline is not None:
         ol = np.asarray(outline, float).reshape(-1, 2)
         ax.plot(np.r_[ol[:, 0], ol[0, 0]], np.r_[ol[:, 1], ol[0, 1]], "-", color="k", linewidth=1.0)

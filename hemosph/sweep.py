@@ -368,8 +368,8 @@ def _simulate(spec: dict, row: dict) -> None:
     _warm(scene)
     c0 = time.process_time()
     res = simulate(scene, out=spec["run_dir"], progress=False, meta={"sweep": spec["sweep"], "task": spec["task"]})
-    row.update(status="finished", message="", wall_s=res.wall_s, cpu_s=time.process_time() - c0, steps=res.steps, t=res.t,
-               n_particles=res.n_particles, n_fluid=res.n_fluid, particle_steps_per_s=res.particle_steps_per_s)
+    row.update(status="finished", message="", wall_s=res.wall_s, cpu_s=time.process_time() - c0, steps=res.steps,
+               t=res.t, n_particles=res.n_particles, n_fluid=res.n_fluid, particle_steps_per_s=res.particle_steps_per_s)
     if spec["errors"]:
         store = open_store(spec["run_dir"])
         for name in spec["errors"]:

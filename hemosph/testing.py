@@ -70,7 +70,7 @@ _SHOW = 5  # offenders named in a message
 
 KIND_FLUID, KIND_WALL, KIND_INLET, KIND_OUTLET = 0, 1, 3, 4
 DOSE_EXPONENT = 2.416 / 0.785
-TAU_THRESHOLDS = (1.0, 2.0)  # Pa, the t_above_1 / t_above_2 thresholds of the synthetic store
+TAU_THRESHOLDS = (1.0, 2.0)  # Pa: t_above_1 / t_above_2 of the synthetic stores, their tracking.thresholds
 
 
 # ------------------------------------------------------------------------------------------- pytest
@@ -380,6 +380,7 @@ dx = {dx}
 [tracking]
 select = "all"
 interval = {interval}
+thresholds = [{thr1!r}, {thr2!r}]
 """
 
 _CAVITY_SCENE = """# synthetic store written by hemosph.testing.write_synthetic_store (not a solver run)
@@ -399,6 +400,7 @@ nu = {nu}
 [tracking]
 select = "all"
 interval = {interval}
+thresholds = [{thr1!r}, {thr2!r}]
 """
 
 
@@ -415,6 +417,8 @@ def write_synthetic_store(path, scene: str = "duct", *, n_samples: int = 40, ste
     ``scene="duct"``: plug flow at 0.1 m/s through the 10 mm x 2 mm duct on a dx lattice, 5 lanes; particles
     are created in a 3 dx inlet buffer, enter, exit into a 3 dx outlet buffer and are deleted, with the
     events, mass ledger, particles table and per-lane shear stress (tau, sacc, dose, t_above_*) this implies.
+    ``t_above_1`` / ``t_above_2`` use the thresholds :data:`TAU_THRESHOLDS`, which the scene.toml records as
+    ``tracking.thresholds`` (as a solver run's resolved scene does).
     ``scene="cavity"``: ``n_particles`` particles in differential rotation inside the unit cavity (no
     openings, no events).  Samples of every particle every ``steps_per_sample`` solver steps of ``dt``, a
     frame every ``frame_every`` samples, a flush every ``flush_every`` samples.
@@ -473,7 +477,8 @@ def _synthetic_duct(path, rng, n_samples, sps, dt, frame_every, flush_every, dx,
             "x": np.concatenate([wall_x, wall_x]),
             "y": np.concatenate([np.zeros(wall_x.size), np.full(wall_x.size, H)])}
     units = dict(SAMPLE_UNITS)
-    text = _DUCT_SCENE.format(L=L, H=H, U=U, rho0=rho0, nu=nu, dx=dx, interval=interval)
+    text = _DUCT_SCENE.format(L=L, H=H, U=U, rho0=rho0, nu=nu, dx=dx, interval=interval, thr1=TAU_THRESHOLDS[0],
+                              thr2=TAU_THRESHOLDS[1])
     events = []
     for name, steps, sel, opening in (("created", step_c, ~initial, 0), ("entered", step_e, enters, 0),
                                       ("exited", step_x, np.ones_like(enters), 1),
@@ -548,7 +553,8 @@ def _synthetic_cavity(path, rng, n_samples, sps, dt, frame_every, flush_every, n
     wx = np.select([s_w < L, s_w < 2 * L, s_w < 3 * L], [s_w, L, 3 * L - s_w], 0.0)
     wy = np.select([s_w < L, s_w < 2 * L, s_w < 3 * L], [0.0, s_w - L, L], 4 * L - s_w)
     nw = s_w.size
-    text = _CAVITY_SCENE.format(L=L, rho0=rho0, nu=nu, interval=sps * dt)
+    text = _CAVITY_SCENE.format(L=L, rho0=rho0, nu=nu, interval=sps * dt, thr1=TAU_THRESHOLDS[0],
+                                thr2=TAU_THRESHOLDS[1])
     with Recorder(path, text, meta={"synthetic": "cavity"}, units=dict(SAMPLE_UNITS), flush_rows=10**12,
                   **kw) as rec:
         for k in range(n_samples):

@@ -153,23 +153,31 @@ print(f"cycle T = {T:.4g} s ({T_source}), {n_cycles} complete cycle(s) in the st
 print("entry-time windows:", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
 
 # %% [markdown]
-# ## Stays
+# ## Stays and visits
 #
 # A stay is one uninterrupted period of a particle inside the fluid region, from an `entered` event (or
 # t = 0) to an `exited` event (NaN while still inside at the end).  Every number below is counted from the
-# stays.  Opening 0 is the inlet (the mitral orifice), opening 1 the outlet (the aortic tract): the aortic
-# outlet is always open (no valve), so blood also flows back into the ventricle through it.
+# stays.  The inlet (the mitral orifice) is the inflow opening, the outlet (the aortic tract) the outflow
+# opening (`analysis.residence.resolve_openings`, from the store's records): the aortic outlet is always
+# open (no valve), so blood also flows back into the ventricle through it.  A particle that leaves through
+# an opening and comes back through the same one was out in that opening's buffer strip, often for a few
+# solver steps: its stays are one *visit* (`analysis.residence.visits`).  Blood that first comes in through
+# the outlet is *backflow*.
 
 # %%
-OPENING = {-1: "present at t = 0", 0: "inlet", 1: "outlet"}
+INFLOW, OUTFLOW = residence.resolve_openings(store)
+OPENING = {-1: "present at t = 0", **{k: "inlet" for k in INFLOW}, **{k: "outlet" for k in OUTFLOW}}
 if name.startswith("lv_"):
-    OPENING.update({0: "mitral inlet", 1: "aortic outlet"})
+    OPENING.update({**{k: "mitral inlet" for k in INFLOW}, **{k: "aortic outlet" for k in OUTFLOW}})
 stays = residence.stays(store)
+visits = residence.visits(stays_table=stays)
 tab = (stays.assign(entered_through=stays["opening_in"].map(OPENING),
                     left_through=stays["opening_out"].map(OPENING).where(stays["t_out"].notna(), "still inside"))
        .groupby(["entered_through", "left_through"]).size().rename("stays").reset_index())
-print(f"{len(stays)} stays of {stays['id'].nunique()} particles; "
-      f"{int((stays.groupby('id').size() > 1).sum())} particles have more than one stay")
+print(f"inflow openings {INFLOW}, outflow openings {OUTFLOW}")
+print(f"{len(stays)} stays of {stays['id'].nunique()} particles, {len(visits)} visits; "
+      f"{int((stays.groupby('id').size() > 1).sum())} particles have more than one stay (at most "
+      f"{int(visits['n_stays'].max())}), {int((visits.groupby('id').size() > 1).sum())} more than one visit")
 print(tab.to_string(index=False))
 open_at_end = int(stays["t_out"].isna().sum())
 n_fluid_end = int(g["n_fluid"].iloc[-1])
@@ -179,30 +187,33 @@ assert abs(open_at_end - n_fluid_end) <= max(2, 1e-3 * n_fluid_end), "stays and 
 # %% [markdown]
 # ## How long: the residence-time distribution
 #
-# A particle's residence time runs from its first entry to its last exit.  Three cohorts: blood present at
-# t = 0 (its entry time is unknown, so its residence times are lower bounds), blood that entered through
-# the mitral inlet, and blood that came back in through the aortic outlet.  Particles still inside at
-# t_end are right-censored at t_end - t_in; the Kaplan-Meier estimate uses them without biasing S(t)
-# (as long as censoring does not depend on the residence time to come).
+# A particle's residence time runs from its first entry to its final exit: one value per particle, however
+# often it crosses an opening back and forth (`analysis.residence.residence_times`).  Three cohorts: blood
+# present at t = 0 (its entry time is unknown, so its residence times are lower bounds), blood that entered
+# through the mitral inlet (the inflow), and blood that came in through the aortic outlet (the backflow).
+# Particles still inside at t_end are right-censored at t_end - t_in; the Kaplan-Meier estimate uses them
+# without biasing S(t) (as long as censoring does not depend on the residence time to come).
 #
 # The dashed reference is a perfectly mixed chamber of the same mean volume V and mean inflow Q (through
 # the inlet): S(t) = exp(-t Q / V).
 
 # %%
-res = residence.residence_times(store, "all", stays_table=stays, t_end=t_end)
-first_in = stays.drop_duplicates("id").set_index("id")["opening_in"]
-res["cohort"] = np.where(res["initial"], "present at t = 0 (lower bounds)",
-                         res["id"].map(first_in).map(OPENING).fillna("?").radd("entered through "))
-assert int((~res["observed"]).sum()) == open_at_end  # every particle inside at t_end has one open stay
+COHORTS = {"inflow": f"entered through {OPENING[INFLOW[0]]}" if INFLOW else "inflow",
+           "backflow": f"entered through {OPENING[OUTFLOW[0]]} (backflow)" if OUTFLOW else "backflow",
+           "initial": "present at t = 0 (lower bounds)"}
+res = {c: residence.residence_times(store, c, stays_table=stays, t_end=t_end) for c in COHORTS}
+assert sum(int((~r["observed"]).sum()) for r in res.values()) == open_at_end  # one open stay each inside at t_end
 V_mean = float(g["fluid_mass"].mean()) / rho0  # m^2 per unit depth
-inflow_in = stays.loc[stays["opening_in"] == 0, "m"].sum() / rho0  # through the inlet, whole run
-Q = inflow_in / t_end
+Q = res["inflow"]["m"].sum() / rho0 / t_end  # through the inlet, whole run
 tau_mix = V_mean / Q
 print(f"mean volume V = {V_mean:.4g} m^2, inlet inflow Q = {Q:.4g} m^2/s, V / Q = {tau_mix:.4g} s "
       f"({tau_mix / T:.3g} cycles)")
 
 curves, rows = {}, []
-for label, r in res.groupby("cohort", sort=False):
+for c, label in COHORTS.items():
+    r = res[c]
+    if r.empty:
+        continue
     km = residence.kaplan_meier(r["duration"], r["observed"])
     assert np.all(np.diff(km.survival) <= 1e-15) and 0 <= km.survival.min() and km.survival.max() <= 1
     curves[label] = km
@@ -211,7 +222,7 @@ for label, r in res.groupby("cohort", sort=False):
                  "censored": int((~r["observed"]).sum()), "median [s]": km.median(),
                  "S(T) [-]": float(km(T)), "S(2T) [-]": float(km(2 * T)) if 2 * T <= t_end else np.nan,
                  "restricted mean [s]": float(np.trapezoid(km(t_grid), t_grid)),
-                 "more than one stay": int((r["n_stays"] > 1).sum())})
+                 "more than one stay": int((r["n_stays"] > 1).sum()), "most stays": int(r["n_stays"].max())})
 km_table = pd.DataFrame(rows)
 print(km_table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 tt = np.linspace(0.0, t_end, 400)
@@ -224,7 +235,7 @@ print(residence.km_figure(curves, OUT / "residence_km.png", title=f"{name}: resi
 # or the A wave of any cycle): does blood of the late, atrial filling stay longer or shorter?
 
 # %%
-inl = res[res["id"].map(first_in).to_numpy() == 0].copy()
+inl = res["inflow"].copy()
 phase = np.mod(inl["t_in"].to_numpy(), T)
 inl["window"] = "other"
 for lab, a, b in WAVES:
@@ -245,12 +256,9 @@ print(residence.km_figure(curves_w, OUT / "residence_km_entry.png",
 # ## How much per cycle: washout
 #
 # The mass fraction of the blood present at t0 that is still inside after n cycles, beside a well-mixed
-# chamber that ejects the fraction EF of its content per cycle, (1 - EF)^n.  Two ejection fractions:
-#
-# * `analysis.residence.washout`'s EF = (outflow of the cycle) / (volume at its start), counting every exit;
-#   with an open aortic outlet that includes the blood that flowed back in and was ejected again;
-# * the stroke-volume EF = (inflow through the inlet per cycle) / (volume at the cycle start), the
-#   classical SV / EDV of a chamber whose volume does not change (rigid walls).
+# chamber that ejects the fraction EF of its content per cycle, (1 - EF)^n, with EF = (net stroke volume) /
+# (volume at the cycle start): the outflow through the aortic outlet less the backflow through it, the
+# classical SV / EDV of a chamber whose volume does not change (rigid walls).
 #
 # From t0 = 0 (the start of the E wave, as in the report) and, for the LV, from end-diastole (the end of
 # the A wave, where the classical EF is defined).
@@ -260,82 +268,44 @@ washouts = {"from t = 0": residence.washout(store, 0.0, T, stays_table=stays, t_
 if END_DIASTOLE is not None and END_DIASTOLE + T <= t_end * (1 + 1e-9):
     washouts[f"from end-diastole, t = {END_DIASTOLE:.3g} s"] = residence.washout(store, END_DIASTOLE, T,
                                                                                  stays_table=stays, t_end=t_end)
-t_in_s, t_out_s = stays["t_in"].to_numpy(), stays["t_out"].to_numpy()
-vol_s = stays["m"].to_numpy() / rho0
-
-
-def inside_at(t):
-    """Stays inside at time t: t_in <= t < t_out (t_out NaN: still inside at the end)."""
-    return (t_in_s <= t) & ~(t_out_s <= t)
-
-
-w_rows, ef_sv_of = [], {}
+w_rows = []
 for label, w in washouts.items():
     assert w.remaining[0] == 1.0 and np.all(np.diff(w.remaining) <= 1e-15)
-    sv = np.array([vol_s[(stays["opening_in"].to_numpy() == 0) & (t_in_s > a) & (t_in_s <= b)].sum()
-                   for a, b in zip(w.t[:-1], w.t[1:])])
-    v0 = np.array([vol_s[inside_at(a)].sum() for a in w.t[:-1]])
-    ef_sv = float(np.mean(sv / v0))
-    ef_sv_of[label] = ef_sv
     for k in range(w.n.size):
         w_rows.append({"washout": label, "n": int(w.n[k]), "t [s]": w.t[k], "remaining [-]": w.remaining[k],
-                       "well mixed, EF (all exits)": w.well_mixed[k], "well mixed, EF = SV / V": (1 - ef_sv) ** k})
-    print(f"{label}: EF (all exits) = {w.ejection_fraction:.4g}, EF = SV / V = {ef_sv:.4g} "
-          f"(SV per cycle {np.mean(sv):.4g} m^2, V at cycle start {np.mean(v0):.4g} m^2)")
+                       "well mixed (1 - EF)^n [-]": w.well_mixed[k]})
+    print(f"{label}: EF = SV / V = {w.ejection_fraction:.4g} (net SV per cycle {np.mean(w.stroke_volume):.4g} m^2, "
+          f"V at the start {w.volume_start:.4g} m^2)")
 washout_table = pd.DataFrame(w_rows)
 print(washout_table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-
-fig, axes = plots.new_figure(1, 1, size=(6.0, 4.2))
-ax = axes[0, 0]
-for label, w in washouts.items():
-    ef_sv = ef_sv_of[label]
-    line = ax.plot(w.n, w.remaining, "o-", label=f"{label}")[0]
-    ax.plot(w.n, w.well_mixed, "--", color=line.get_color(), label=f"well mixed, EF = {w.ejection_fraction:.3f} "
-            "(all exits)")
-    ax.plot(w.n, (1 - ef_sv) ** w.n, ":", color=line.get_color(), label=f"well mixed, EF = SV / V = {ef_sv:.3f}")
-ax.set_ylim(0, 1.02)
-plots.apply_style(ax, xlabel="cycles n [-]", ylabel="fraction remaining [-]", title=f"{name}: washout, T = {T:.3g} s")
-ax.legend(loc="best", fontsize=plots.STYLE["legend.fontsize"])
-fig.savefig(OUT / "washout.png", dpi=plots.DPI)
-print(OUT / "washout.png")
+print(residence.washout_figure(washouts, OUT / "washout.png", title=f"{name}: washout, T = {T:.3g} s"))
 
 # %% [markdown]
 # ## How much per cycle: the four components
 #
-# Each cycle [kT, (k+1)T] splits the blood that was inside at some moment of it (Eriksson et al. 2010):
-# direct flow (entered and left during the cycle), retained inflow (entered, still inside at its end),
-# delayed ejection (inside at its start, left during it) and residual volume (inside at its start and at
-# its end).  The identities are checked: direct + retained = inflow, direct + delayed = outflow,
-# delayed + residual = the volume at the start, retained + residual = the volume at the end, and the four
-# add up to the volume present at the start plus the inflow.
-#
-# `analysis.residence.four_components` counts entries through either opening, so with an open aortic
-# outlet its "direct flow" includes blood that flowed back in through the outlet and out again in the same
-# cycle.  The table splits the direct flow and the retained inflow by the opening they entered through.
+# Each cycle [kT, (k+1)T] splits the blood of the ventricle (Eriksson et al. 2010) by the mitral inflow and
+# the aortic outflow: direct flow (entered through the inlet and left during the cycle), retained inflow
+# (entered, still inside at its end), delayed ejection (inside at its start, left during it) and residual
+# volume (inside at its start and at its end).  The backflow through the outlet is apart: ejected again in
+# the cycle or still inside at its end.  The identities of `analysis.residence.four_components` are
+# checked: direct + retained = inflow, delayed + residual = the volume at the start, direct + delayed +
+# backflow ejected = everything that left, retained + residual + backflow retained = the volume at the
+# end, and the four add up to the volume at the start plus the inflow.
 
 # %%
 comp = residence.four_components(store, 0.0, T, stays_table=stays, t_end=t_end)
-for k, a, b in zip(comp["cycle"], comp["t_start"], comp["t_end"]):
-    ent = (t_in_s > a) & (t_in_s <= b)
-    left = (t_out_s > a) & (t_out_s <= b)
-    still = ~(t_out_s <= b)
-    for op in (0, 1):
-        via = stays["opening_in"].to_numpy() == op
-        comp.loc[comp["cycle"] == k, f"direct_via_{op}"] = vol_s[ent & left & via].sum()
-        comp.loc[comp["cycle"] == k, f"retained_via_{op}"] = vol_s[ent & still & via].sum()
-        comp.loc[comp["cycle"] == k, f"inflow_via_{op}"] = vol_s[ent & via].sum()
-        comp.loc[comp["cycle"] == k, f"outflow_via_{op}"] = vol_s[left & (stays["opening_out"].to_numpy() == op)].sum()
 vq = 1e-9 * comp["v_start"].max()  # round-off of sums of particle volumes
 assert np.allclose(comp["direct"] + comp["retained"], comp["inflow"], atol=vq)
-assert np.allclose(comp["direct"] + comp["delayed"], comp["outflow"], atol=vq)
 assert np.allclose(comp["delayed"] + comp["residual"], comp["v_start"], atol=vq)
-assert np.allclose(comp["retained"] + comp["residual"], comp["v_end"], atol=vq)
+assert np.allclose(comp["backflow_ejected"] + comp["backflow_retained"], comp["backflow"], atol=vq)
+assert np.allclose(comp["direct"] + comp["delayed"] + comp["backflow_ejected"], comp["outflow"] + comp["reflux"],
+                   atol=vq)
+assert np.allclose(comp["retained"] + comp["residual"] + comp["backflow_retained"], comp["v_end"], atol=vq)
 assert np.allclose(comp[["direct", "retained", "delayed", "residual"]].sum(axis=1), comp["v_start"] + comp["inflow"],
                    atol=vq)
 assert np.allclose(comp["v_end"].to_numpy()[:-1], comp["v_start"].to_numpy()[1:], atol=vq)
-assert np.allclose(comp["direct_via_0"] + comp["direct_via_1"], comp["direct"], atol=vq)
-assert np.allclose(comp["inflow_via_0"] + comp["inflow_via_1"], comp["inflow"], atol=vq)
-# the volume inside at each cycle end against the solver's fluid mass
+# the volume inside at each cycle end against the solver's fluid mass (visits count the few particles out on an
+# excursion through an opening at that instant)
 g_end = g.set_index("t")["fluid_mass"]
 comp["solver_volume_end"] = [float(g_end.iloc[np.argmin(np.abs(g_end.index.to_numpy() - b))]) / rho0
                              for b in comp["t_end"]]
@@ -343,32 +313,29 @@ print("percent of (volume at start + inflow):")
 pct = comp[["cycle"]].copy()
 for c in ("direct", "retained", "delayed", "residual"):
     pct[c] = 100 * comp[f"{c}_fraction"]
-pct["direct via inlet"] = 100 * comp["direct_via_0"] / (comp["v_start"] + comp["inflow"])
-pct["direct via outlet (backflow)"] = 100 * comp["direct_via_1"] / (comp["v_start"] + comp["inflow"])
 print(pct.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
 print("volumes [m^2 per unit depth]:")
-cols = ["cycle", "v_start", "inflow_via_0", "inflow_via_1", "outflow_via_1", "outflow_via_0", "v_end",
-        "solver_volume_end"]
-print(comp[cols].rename(columns={"inflow_via_0": "in via inlet", "inflow_via_1": "in via outlet",
-                                 "outflow_via_1": "out via outlet", "outflow_via_0": "out via inlet"})
-      .to_string(index=False, float_format=lambda v: f"{v:.5g}"))
+cols = ["cycle", "v_start", "inflow", "backflow", "outflow", "net_outflow", "reflux", "v_end", "solver_volume_end",
+        "ejection_fraction"]
+print(comp[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"))
 dv = np.abs(comp["v_end"] - comp["solver_volume_end"]).max()
-print(f"largest |stays - solver| volume at a cycle end: {dv:.3g} m^2 ({dv / dx**2:.2g} particle volumes)")
+print(f"largest |visits - solver| volume at a cycle end: {dv:.3g} m^2 ({dv / dx**2:.2g} particle volumes)")
 comp.to_csv(OUT / "components.csv", index=False)
 
 # %%
 fig, axes = plots.new_figure(1, 1, size=(6.5, 4.0))
 ax = axes[0, 0]
-parts = [("direct via inlet", comp["direct_via_0"]), ("direct via outlet (backflow)", comp["direct_via_1"]),
-         ("retained via inlet", comp["retained_via_0"]), ("retained via outlet", comp["retained_via_1"]),
+parts = [("direct flow", comp["direct"]), ("retained inflow", comp["retained"]),
          ("delayed ejection", comp["delayed"]), ("residual volume", comp["residual"])]
 bottom = np.zeros(len(comp))
 total = (comp["v_start"] + comp["inflow"]).to_numpy()
-for (label, v), colour in zip(parts, ("C0", "C9", "C1", "C8", "C2", "C3")):
+for (label, v), colour in zip(parts, ("C0", "C1", "C2", "C3")):
     frac = 100 * v.to_numpy() / total
     ax.bar(comp["cycle"], frac, bottom=bottom, label=label, color=colour, width=0.6)
     bottom += frac
 assert np.allclose(bottom, 100.0)
+back = 100 * comp["backflow"].to_numpy() / total
+ax.bar(comp["cycle"] + 0.4, back, width=0.15, color="C9", label="backflow through the outlet (apart)")
 ax.set_xticks(comp["cycle"])
 ax.set_xlim(-0.6, len(comp) + 1.0)
 plots.apply_style(ax, xlabel="cycle k [-]", ylabel="percent of (volume at start + inflow) [%]",
@@ -424,7 +391,7 @@ print(OUT / "residence_maps_cycles.png")
 
 # %%
 snap = residence.age_snapshot(store, ts, stays_table=stays)
-never_left_events = int((stays["initial"] & inside_at(ts)).sum())
+never_left_events = int((stays["initial"] & ~(stays["t_out"] <= ts)).sum())  # first stay still open at ts
 never_left_age = int((snap["age"] >= ts * (1 - 1e-9)).sum())
 print(f"t = {ts:.4g} s: {never_left_events} particles of the first fill never left (events), {never_left_age} "
       f"with age = t (samples)")
@@ -434,18 +401,22 @@ assert abs(never_left_events - never_left_age) <= max(2, 1e-3 * len(snap))
 # ## The numbers
 
 # %%
-w0, ef0 = washouts["from t = 0"], ef_sv_of["from t = 0"]
+w0 = washouts["from t = 0"]
 summary = {
     "store": str(run_dir), "cycle T [s]": T, "complete cycles": n_cycles,
-    "median residence time, inlet inflow [s]": km_table.set_index("cohort")["median [s]"].get(
-        f"entered through {OPENING[0]}", np.nan),
+    "median residence time, inlet inflow [s]": curves[COHORTS["inflow"]].median(),
+    "median residence time, backflow [s]": curves[COHORTS["backflow"]].median()
+    if COHORTS["backflow"] in curves else np.nan,
     "well-mixed V / Q [s]": tau_mix,
+    "inflow per cycle, last cycle [m^2]": float(comp["inflow"].iloc[-1]),
+    "backflow per cycle, last cycle [m^2]": float(comp["backflow"].iloc[-1]),
+    "net stroke volume, last cycle [m^2]": float(comp["net_outflow"].iloc[-1]),
+    "EF = SV / V [-]": w0.ejection_fraction,
     "first fill remaining after the last cycle [-]": float(w0.remaining[-1]),
-    "well mixed (1 - EF)^n, EF all exits [-]": float(w0.well_mixed[-1]),
-    "well mixed (1 - EF)^n, EF = SV / V [-]": float((1 - ef0) ** w0.n[-1]),
-    "EF, all exits [-]": w0.ejection_fraction, "EF = SV / V [-]": ef0,
+    "well mixed (1 - EF)^n [-]": float(w0.well_mixed[-1]),
     "direct flow, last cycle [%]": float(pct["direct"].iloc[-1]),
-    "  of it via the inlet [%]": float(pct["direct via inlet"].iloc[-1]),
+    "retained inflow, last cycle [%]": float(pct["retained"].iloc[-1]),
+    "delayed ejection, last cycle [%]": float(pct["delayed"].iloc[-1]),
     "residual volume, last cycle [%]": float(pct["residual"].iloc[-1]),
     "area older than T at t_end [%]": float(map_table["area older than T [%]"].iloc[-1]),
 }
@@ -463,12 +434,14 @@ print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 #   0.50 s against 0.75 s for the E wave): it arrives just before systole.  Blood that flows back in
 #   through the open aortic outlet leaves again within a median 0.06 s.
 # * *How much per cycle.* 41 % of the first fill is still inside after one cycle and 27 % after three,
-#   where a well-mixed chamber with the same stroke volume (EF = SV / V = 0.70) would keep 30 % and 3 %:
-#   the ventricle washes out far less than a mixed chamber.  The EF of `analysis.residence.washout`
-#   (0.94) counts the back-and-forth at the aortic outlet as ejection and gives a bound (0.03 % after
-#   three cycles) that says little.  Of each cycle's direct flow (about 18 %), only 7 points go from the
-#   mitral inlet to the aortic outlet within one beat; the rest is aortic backflow leaving again.  The
-#   residual volume is 21 %.
+#   where a well-mixed chamber with the same net stroke volume (EF = SV / V = 0.69 from t = 0, 0.70 from
+#   end-diastole) would keep 31 % and 3 %: the ventricle washes out far less than a mixed chamber.  The
+#   inflow through the mitral orifice, 0.0041 m^2 per cycle, is the prescribed one (within 0.4 %); the
+#   blood that flows back in through the open aortic outlet (0.0009-0.0013 m^2 per cycle, three quarters of
+#   it ejected again within the beat) is counted apart, not as inflow or ejection.  Of each cycle's blood
+#   (volume at its start plus inflow) 8 % goes from the mitral inlet to the aortic outlet within one beat
+#   (direct flow), 33 % enters and stays (retained inflow), 35 % was inside and leaves (delayed ejection)
+#   and 24 % stays throughout (residual volume).
 # * *Where.* The apex (below y = -0.04 m or so) never sees fresh blood in these three cycles: at the end
 #   of cycles 1 and 2 its age equals t (first-fill blood that never left), 32 % of the area is older than
 #   two cycles at t = 2.4 s, and the centroid of the blood older than one cycle sits at y = -0.045 m.

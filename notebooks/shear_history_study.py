@@ -103,12 +103,7 @@ sc = residence.scene_dict(store)
 name = sc.get("scene", {}).get("name", run_dir.name)
 t_end = residence.store_t_end(store)
 outline = residence.store_outline(store)
-thr1, thr2 = shear.store_thresholds(store)
-if store.manifest.get("meta", {}).get("synthetic") and "thresholds" not in sc.get("tracking", {}):
-    # the synthetic store's scene.toml does not record its thresholds (hemosph.testing.TAU_THRESHOLDS)
-    from hemosph.testing import TAU_THRESHOLDS
-
-    thr1, thr2 = TAU_THRESHOLDS
+thr1, thr2 = shear.store_thresholds(store)  # the scene's tracking.thresholds (1 / 2 Pa in the synthetic duct)
 mu = float(sc["fluid"]["rho0"]) * float(sc["fluid"]["nu"])
 print(store)
 print(f"scene {name}: {sc.get('scene', {}).get('description', '')}")
@@ -162,13 +157,13 @@ print(f"cycle T = {T:.4g} s ({T_source}); entry windows:", ", ".join(f"{lab} {a:
 # different times.
 
 # %%
-OPENING = {0: "inlet", 1: "outlet"}
+INFLOW, OUTFLOW = residence.resolve_openings(store)  # the inlet(s) and the outlet(s)
+OPENING = {**{k: "inlet" for k in INFLOW}, **{k: "outlet" for k in OUTFLOW}}
 if name.startswith("lv_"):
-    OPENING = {0: "mitral inlet", 1: "aortic outlet"}
+    OPENING = {**{k: "mitral inlet" for k in INFLOW}, **{k: "aortic outlet" for k in OUTFLOW}}
 stays = residence.stays(store)
-ex = shear.exposure(store, stays_table=stays)
-first_in = stays.drop_duplicates("id").set_index("id")["opening_in"]
-ex["opening_in"] = ex["id"].map(first_in).to_numpy()
+ex = shear.exposure(store, stays_table=stays)  # opening_in: the opening of each particle's first entry
+ex["opening_in"] = ex["opening_in"].astype(int)
 ex["cohort"] = np.where(ex["initial"], "present at t = 0",
                         ex["opening_in"].map(OPENING).fillna("?").radd("entered through "))
 ex["mean_tau"] = np.where(ex["age"] > 0, ex["sacc"] / ex["age"].where(ex["age"] > 0), np.nan)
@@ -250,7 +245,7 @@ print(thresholds.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 
 # %%
 by_origin = {lab: (ex["cohort"] == lab).to_numpy() for lab in ex["cohort"].unique()}
-by_window = {f"entered in the {lab}": (ex["opening_in"] == 0).to_numpy() & (ex["window"] == lab).to_numpy()
+by_window = {f"entered in the {lab}": ex["opening_in"].isin(INFLOW).to_numpy() & (ex["window"] == lab).to_numpy()
              for lab, _a, _b in WAVES}
 by_window = {k: v for k, v in by_window.items() if v.any()}
 rows = []
@@ -305,7 +300,7 @@ assert np.isclose(joint.counts.sum(), joint.total)
 # path coloured by the stress tau and by the stress accumulated so far.
 
 # %%
-done = ex[(ex["opening_in"] == 0) & ex["observed"]]
+done = ex[ex["opening_in"].isin(INFLOW) & ex["observed"]]
 top = done.nlargest(6, "hi")
 paths = pathlines.pathlines(store, top["id"].to_numpy(), columns=["tau", "sacc", "age"], include_exit=True)
 rows = []
@@ -318,7 +313,7 @@ for pid, p in paths.groupby("id"):
     rows.append({"id": int(pid), "entered [s]": e["t_in"], "left [s]": e["t_out"], "residence [s]": e["duration"],
                  "sacc [Pa s]": e["sacc"], "HI [%]": e["hi"], "peak tau [Pa]": float(s["tau"].iloc[k]),
                  "peak at x [m]": float(s["x"].iloc[k]), "peak at y [m]": float(s["y"].iloc[k]),
-                 "left through": OPENING.get(int(stays[stays["id"] == pid]["opening_out"].iloc[-1]), "?")})
+                 "left through": OPENING.get(int(e["opening_out"]), "?")})
 top_table = pd.DataFrame(rows).sort_values("HI [%]", ascending=False)
 print(top_table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 print(f"the six against all complete passages through the inlet: HI {top['hi'].min():.3g}-{top['hi'].max():.3g} % "
@@ -331,7 +326,7 @@ for col, fname in (("tau", "pathlines_top_tau.png"), ("sacc", "pathlines_top_sac
 # ## The numbers
 
 # %%
-inl = ex[ex["opening_in"] == 0]
+inl = ex[ex["opening_in"].isin(INFLOW)]
 summary = {
     "store": str(run_dir), "particles": len(ex),
     "median sacc, inlet inflow [Pa s]": float(inl["sacc"].median()),

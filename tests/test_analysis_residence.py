@@ -60,7 +60,10 @@ def write_designed_store(path, parts: pd.DataFrame, events: pd.DataFrame, t_end:
 
 # ------------------------------------------------------------------------------- the designed store
 # cycle T = 1 s from t0 = 0, two complete cycles, the store ends at 2.5 s; masses are powers of two so every
-# component is a sum of distinct powers and a swap of two particles cannot go unnoticed
+# component is a sum of distinct powers and a swap of two particles cannot go unnoticed.  Opening 0 is the
+# inlet (inflow), opening 1 the outlet (outflow), as in hemosph's vessel scenes; P, Q flow back in through the
+# outlet (backflow), H, N, S leave through the outlet and come back through it (one visit each), R and U leave
+# back through the inlet (reflux), U then comes in through the outlet (a second visit, backflow).
 #   name  origin    kind0    events (t, event, opening)                                 cycle 0    cycle 1
 DESIGN = {
     "A": ("initial", "fluid", [(0.5, "exited", 1)]),                                   # delayed    -
@@ -70,22 +73,32 @@ DESIGN = {
     "E": ("inlet", None, [(1.1, "entered", 0), (1.9, "exited", 1)]),                   # -          direct
     "F": ("inlet", None, [(1.5, "entered", 0)]),                                       # -          retained
     "G": ("initial", "fluid", [(1.2, "exited", 1)]),                                   # residual   delayed
-    "H": ("inlet", None, [(0.4, "entered", 0), (0.6, "exited", 1),                     # direct +
-                          (0.8, "entered", 1), (1.6, "exited", 1)]),                   # retained   delayed
+    "H": ("inlet", None, [(0.4, "entered", 0), (0.6, "exited", 1),                     # retained   delayed
+                          (0.8, "entered", 1), (1.6, "exited", 1)]),                   # (one visit)
     "I": ("initial", "inlet", [(0.1, "entered", 0), (2.4, "exited", 1)]),              # retained   residual
     "J": ("inlet", None, [(0.3, "created", 0)]),                                       # -          -
     "K": ("inlet", None, [(1.0, "entered", 0), (2.0, "exited", 1)]),                   # retained   delayed
     "L": ("initial", "outlet", [(0.2, "deleted", 1)]),                                 # -          -
     "M": ("initial", "fluid", [(0.5, "exited", 1), (0.6, "deleted", 1)]),              # delayed    -
-    "N": ("inlet", None, [(0.2, "entered", 0), (0.3, "exited", 1),                     # direct +
-                          (0.9, "entered", 1)]),                                       # retained   residual
+    "N": ("inlet", None, [(0.2, "entered", 0), (0.3, "exited", 1),                     # retained   residual
+                          (0.9, "entered", 1)]),                                       # (one visit)
+    "P": ("outlet", None, [(0.3, "created", 1), (0.35, "entered", 1), (0.45, "exited", 1)]),  # backflow out -
+    "Q": ("outlet", None, [(0.85, "created", 1), (0.9, "entered", 1), (1.3, "exited", 1)]),   # backflow in delayed
+    "R": ("inlet", None, [(1.2, "entered", 0), (1.3, "exited", 0)]),                   # -          direct, reflux
+    "S": ("initial", "fluid", [(0.95, "exited", 1), (0.96, "entered", 1)]),            # residual   residual
+    "U": ("inlet", None, [(0.1, "entered", 0), (0.2, "exited", 0),                     # direct, reflux,
+                          (0.6, "entered", 1), (0.7, "exited", 1)]),                   # backflow out
 }
 NAMES = list(DESIGN)
 IDS = {n: 100 + k for k, n in enumerate(NAMES)}
 MASS = {n: 2.0 ** k * 1e-3 for k, n in enumerate(NAMES)}
-EXPECTED = [  # per cycle: direct, retained, delayed, residual (H counts twice in cycle 0: two stays)
-    {"direct": "CHN", "retained": "DHIKN", "delayed": "AM", "residual": "BG"},
-    {"direct": "E", "retained": "F", "delayed": "DGHK", "residual": "BIN"},
+EXPECTED = [  # per cycle: the visits of each term (U has two visits in cycle 0: inflow and backflow)
+    {"direct": "CU", "retained": "DHIKN", "delayed": "AM", "residual": "BGS", "backflow_ejected": "PU",
+     "backflow_retained": "Q", "inflow": "CDHIKNU", "backflow": "PQU", "outflow": "ACMPU", "reflux": "U",
+     "v_start": "ABGMS", "v_end": "BDGHIKNQS"},
+    {"direct": "ER", "retained": "F", "delayed": "DGHKQ", "residual": "BINS", "backflow_ejected": "",
+     "backflow_retained": "", "inflow": "EFR", "backflow": "", "outflow": "DEGHKQ", "reflux": "R",
+     "v_start": "BDGHIKNQS", "v_end": "BFINS"},
 ]
 
 
@@ -117,7 +130,7 @@ def test_stays_from_events(designed, tmp_path):
     assert by["M"][["t_in", "t_out"]].to_numpy().tolist() == [[0.0, 0.5]] and by["M"]["initial"].all()
     assert np.isnan(by["B"]["t_out"].iloc[0]) and np.isnan(by["F"]["t_out"].iloc[0])
     assert by["J"].empty and by["L"].empty  # never fluid
-    assert set(s.loc[s["initial"], "id"]) == {IDS[n] for n in "ABGM"}
+    assert set(s.loc[s["initial"], "id"]) == {IDS[n] for n in "ABGMS"}
     assert by["H"]["opening_in"].tolist() == [0, 1] and by["H"]["opening_out"].tolist() == [1, 1]
     assert np.array_equal(by["D"]["m"].to_numpy(), [MASS["D"]])
     # without a frame at t = 0 the fluid-at-start rule falls back on origin and the first event: same stays
@@ -129,82 +142,155 @@ def test_stays_from_events(designed, tmp_path):
     # residence times: first entry to last exit, censored at t_end when the last stay is open
     rt = R.residence_times(designed, "all").set_index("id")
     assert rt.loc[IDS["H"], ["t_in", "t_out", "duration", "n_stays"]].tolist() == [0.4, 1.6, 1.6 - 0.4, 2]
+    assert rt.loc[IDS["H"], "time_inside"] == pytest.approx(0.2 + 0.8, rel=1e-14)
     assert rt.loc[IDS["N"], "duration"] == 2.5 - 0.2 and not rt.loc[IDS["N"], "observed"]
     assert np.isnan(rt.loc[IDS["N"], "t_out"]) and rt.loc[IDS["N"], "n_stays"] == 2
+    assert rt.loc[IDS["N"], "time_inside"] == pytest.approx(0.1 + 1.6, rel=1e-14)
     assert rt.loc[IDS["A"], "duration"] == 0.5 and rt.loc[IDS["A"], "observed"]
-    assert set(R.residence_times(designed)["id"]) == {IDS[n] for n in "CDEFHIKN"}  # inflow: entered in the run
-    assert set(R.residence_times(designed, "initial")["id"]) == {IDS[n] for n in "ABGM"}
+    assert rt.loc[IDS["U"], ["opening_in", "opening_out"]].tolist() == [0, 1]
+    assert rt.loc[IDS["B"], ["opening_in", "opening_out"]].tolist() == [-1, -1]
+    # cohorts by the opening of the first entry: inflow through the inlet, backflow through the outlet
+    assert set(R.residence_times(designed)["id"]) == {IDS[n] for n in "CDEFHIKNRU"}
+    assert set(R.residence_times(designed, "backflow")["id"]) == {IDS[n] for n in "PQ"}
+    assert set(R.residence_times(designed, "entered")["id"]) == {IDS[n] for n in "CDEFHIKNPQRU"}
+    assert set(R.residence_times(designed, "initial")["id"]) == {IDS[n] for n in "ABGMS"}
+
+
+def test_openings_and_visits_of_the_designed_store(designed):
+    assert R.opening_kinds(designed) == {0: "inlet", 1: "outlet"}
+    assert R.resolve_openings(designed) == ((0,), (1,))
+    assert R.resolve_openings(designed, inflow=1, outflow=[0]) == ((1,), (0,))
+    with pytest.raises(ValueError, match="both inflow and outflow"):
+        R.resolve_openings(designed, inflow=[0, 1], outflow=1)
+    v = R.visits(designed)
+    by = {n: v[v["id"] == IDS[n]] for n in NAMES}
+    # an exit and a re-entry through the same opening is an excursion: one visit
+    assert by["H"][["t_in", "t_out", "n_stays"]].to_numpy().tolist() == [[0.4, 1.6, 2]]
+    assert by["S"]["t_in"].tolist() == [0.0] and np.isnan(by["S"]["t_out"].iloc[0]) and by["S"]["initial"].all()
+    assert by["N"]["opening_in"].tolist() == [0] and np.isnan(by["N"]["t_out"].iloc[0])
+    # a re-entry through another opening starts a new visit
+    assert by["U"][["t_in", "t_out", "opening_in", "opening_out"]].to_numpy().tolist() == [[0.1, 0.2, 0, 0],
+                                                                                          [0.6, 0.7, 1, 1]]
+    assert len(v) == len(R.stays(designed)) - 3
+
+
+def test_opening_kinds_come_from_the_store_records(designed, tmp_path):
+    """The openings' roles are read from the records (the opening a particle of origin inlet / outlet was created
+    at) before the vessel numbering: the designed store with openings 0 and 1 swapped gives the same volumes."""
+    parts, events = _design_tables()
+    events["opening"] = 1 - events["opening"]
+    write_designed_store(tmp_path / "swapped", parts, events, t_end=2.5)
+    sw = open_store(tmp_path / "swapped")
+    assert R.opening_kinds(sw) == {0: "outlet", 1: "inlet"}
+    pd.testing.assert_frame_equal(R.four_components(sw, 0.0, 1.0), R.four_components(designed, 0.0, 1.0))
+    assert R.washout(sw, 0.0, 1.0).ejection_fraction == R.washout(designed, 0.0, 1.0).ejection_fraction
 
 
 def test_four_components_are_the_designed_volumes(designed):
     fc = R.four_components(designed, 0.0, 1.0)
     assert fc["cycle"].tolist() == [0, 1]  # [2, 3] would need t_end >= 3
-    ev = designed.events()
     for k, exp in enumerate(EXPECTED):
         row = fc.iloc[k]
         for comp, names in exp.items():
             assert row[comp] == pytest.approx(_vol(names), rel=1e-14, abs=0), (k, comp)
-        a, b = k * 1.0, (k + 1) * 1.0
-        # inflow / outflow volumes straight from the raw events, not from the stays
-        m = {IDS[n]: MASS[n] for n in NAMES}
-        win = ev[(ev["t"] > a) & (ev["t"] <= b)]
-        v_in = sum(m[i] for i in win.loc[win["event"] == "entered", "id"]) / RHO0
-        v_out = sum(m[i] for i in win.loc[win["event"] == "exited", "id"]) / RHO0
-        rel = 1e-14 * v_in
-        assert abs(row["direct"] + row["retained"] - v_in) <= rel
-        assert abs(row["inflow"] - v_in) <= rel
-        assert abs(row["direct"] + row["delayed"] - v_out) <= 1e-14 * v_out
-        assert abs(row["outflow"] - v_out) <= 1e-14 * v_out
-        assert abs(row["delayed"] + row["residual"] - row["v_start"]) <= 1e-14 * row["v_start"]
-        assert abs(row["retained"] + row["residual"] - row["v_end"]) <= 1e-14 * row["v_end"]
+        tol = 1e-14 * row["v_start"]
+        assert abs(row["direct"] + row["retained"] - row["inflow"]) <= tol
+        assert abs(row["delayed"] + row["residual"] - row["v_start"]) <= tol
+        assert abs(row["backflow_ejected"] + row["backflow_retained"] - row["backflow"]) <= tol
+        assert abs(row["direct"] + row["delayed"] + row["backflow_ejected"] - row["outflow"] - row["reflux"]) <= tol
+        assert abs(row["retained"] + row["residual"] + row["backflow_retained"] - row["v_end"]) <= tol
+        assert abs(row["direct"] + row["delayed"] - row["net_outflow"] - row["reflux"] - row["backflow_retained"]) \
+            <= tol
+        assert abs(row["v_start"] + row["inflow"] + row["backflow"] - row["outflow"] - row["reflux"] - row["v_end"]) \
+            <= tol
+        assert row["net_outflow"] == pytest.approx(_vol(exp["outflow"]) - _vol(exp["backflow"]), rel=1e-13)
+        assert row["ejection_fraction"] == pytest.approx(row["net_outflow"] / row["v_start"], rel=1e-15)
         total = row["v_start"] + row["inflow"]
         fr = sum(row[f"{c}_fraction"] for c in ("direct", "retained", "delayed", "residual"))
         assert fr == pytest.approx(1.0, rel=1e-14)
         assert row["direct"] / total == pytest.approx(row["direct_fraction"], rel=1e-15)
-    assert fc.iloc[0]["v_start"] == pytest.approx(_vol("ABGM"), rel=1e-14)
-    assert fc.iloc[1]["v_end"] == pytest.approx(_vol("BFIN"), rel=1e-14)
+    assert np.allclose(fc["v_end"].to_numpy()[:-1], fc["v_start"].to_numpy()[1:], rtol=1e-14, atol=0)
     with pytest.raises(ValueError, match="no complete cycle"):
         R.four_components(designed, 2.0, 1.0)
 
 
+def test_four_components_backflow_through_the_outlet_is_not_inflow(designed):
+    """Regression (report: inflow 0.0056 m^2 beside the prescribed 0.0041 m^2): entries through the always-open
+    outlet counted as inflow and their exits as direct flow.  The inflow is the volume that entered through the
+    inlet, read straight from the raw events; the backflow is reported apart."""
+    ev = designed.events()
+    fc = R.four_components(designed, 0.0, 1.0)
+    m = {IDS[n]: MASS[n] for n in NAMES}
+    for k in (0, 1):
+        win = ev[(ev["t"] > k) & (ev["t"] <= k + 1) & (ev["event"] == "entered")]
+        v_inlet = sum(m[i] for i in win.loc[win["opening"] == 0, "id"]) / RHO0
+        row = fc.iloc[k]
+        assert row["inflow"] == pytest.approx(v_inlet, rel=1e-14)
+        assert row["direct"] + row["retained"] == pytest.approx(v_inlet, rel=1e-14)
+    assert fc.iloc[0]["backflow"] == pytest.approx(_vol("PQU"), rel=1e-14) and fc.iloc[0]["backflow"] > 0
+    # the roles follow the arguments: the outlet as the inflow turns the backflow into inflow and vice versa
+    sw = R.four_components(designed, 0.0, 1.0, inflow=1, outflow=0)
+    assert sw.iloc[0]["inflow"] == pytest.approx(_vol("PQU"), rel=1e-14)
+    assert sw.iloc[0]["backflow"] == pytest.approx(_vol("CDHIKNU"), rel=1e-14)
+    # an entry through an opening that is neither inflow nor outflow is an error, not a silent guess
+    with pytest.raises(ValueError, match="neither inflow"):
+        R.four_components(designed, 0.0, 1.0, inflow=0, outflow=2)
+
+
 def test_washout_of_the_designed_store(designed):
     w = R.washout(designed, 0.0, 1.0)
-    v0 = _vol("ABGM")
+    v0 = _vol("ABGMS")
     assert w.n.tolist() == [0, 1, 2]
-    np.testing.assert_allclose(w.remaining, [1.0, _vol("BG") / v0, _vol("B") / v0], rtol=1e-14)
-    np.testing.assert_allclose(w.remaining_number, [1.0, 2 / 4, 1 / 4], rtol=1e-15)
-    ef = [_vol("ACHMN") / v0, _vol("DGHEK") / _vol("BDGHIKN")]
-    np.testing.assert_allclose(w.ef_per_cycle, ef, rtol=1e-14)
-    assert w.ejection_fraction == pytest.approx(np.mean(ef), rel=1e-14)
-    np.testing.assert_allclose(w.well_mixed, (1 - np.mean(ef)) ** np.arange(3), rtol=1e-14)
+    np.testing.assert_allclose(w.remaining, [1.0, _vol("BGS") / v0, _vol("BS") / v0], rtol=1e-14)
+    np.testing.assert_allclose(w.remaining_number, [1.0, 3 / 5, 2 / 5], rtol=1e-15)
+    # EF from the net stroke volume: outflow through the outlet minus the backflow through it
+    sv = [_vol("ACMPU") - _vol("PQU"), _vol("DEGHKQ")]
+    ef = [sv[0] / v0, sv[1] / _vol("BDGHIKNQS")]
+    np.testing.assert_allclose(w.stroke_volume, sv, rtol=1e-13)
+    np.testing.assert_allclose(w.ef_per_cycle, ef, rtol=1e-13)
+    assert w.ejection_fraction == pytest.approx(np.mean(ef), rel=1e-13)
+    np.testing.assert_allclose(w.well_mixed, (1 - np.mean(ef)) ** np.arange(3), rtol=1e-13)
+    assert w.inflow == (0,) and w.outflow == (1,)
     # after one cycle the washout is the residual volume over the volume at the start
     fc = R.four_components(designed, 0.0, 1.0)
     assert w.remaining[1] * w.volume_start == pytest.approx(fc.iloc[0]["residual"], rel=1e-14)
+    np.testing.assert_allclose(w.ef_per_cycle, fc["ejection_fraction"], rtol=1e-15)
 
 
-def _chamber_store(path, n0: int, ej: list[list[int]], n_in: int, period: float = 1.0, mass: float = 1e-3):
+def _chamber_store(path, n0: int, ej: list[list[int]], n_in: int, period: float = 1.0, mass: float = 1e-3,
+                   n_back: int = 0, jitter: list[list[int]] | None = None):
     """A chamber of constant content: n0 initial particles (ids 0..n0-1); in cycle k the ids ej[k] leave at
-    k T + 0.5 T and n_in new particles (ids n0 + k n_in + ...) enter at k T + 0.25 T."""
-    ids = list(range(n0 + n_in * len(ej)))
-    parts = pd.DataFrame({"id": ids, "m": mass, "origin": ["initial"] * n0 + ["inlet"] * (n_in * len(ej)),
-                          "kind0": ["fluid"] * n0 + [None] * (n_in * len(ej))})
+    k T + 0.5 T and n_in new particles (ids n0 + k n_in + ...) enter at k T + 0.25 T.  With ``n_back``, as many
+    new particles of origin outlet come in through the outlet at k T + 0.3 T and leave through it at k T + 0.4 T
+    (backflow), and the ids jitter[k] cross the outlet and back at k T + 0.45 T (out) and k T + 0.46 T (in)."""
+    n_all = n0 + n_in * len(ej)
+    ids = list(range(n_all + n_back * len(ej)))
+    parts = pd.DataFrame({"id": ids, "m": mass,
+                          "origin": ["initial"] * n0 + ["inlet"] * (n_in * len(ej)) + ["outlet"] * (n_back * len(ej)),
+                          "kind0": ["fluid"] * n0 + [None] * (len(ids) - n0)})
     rows = []
     for k, leave in enumerate(ej):
         rows += [{"id": n0 + k * n_in + j, "t": k * period + 0.25 * period, "event": "entered", "opening": 0}
                  for j in range(n_in)]
         rows += [{"id": i, "t": k * period + 0.5 * period, "event": "exited", "opening": 1} for i in leave]
+        for j in range(n_back):
+            i = n_all + k * n_back + j
+            rows += [{"id": i, "t": k * period + 0.29 * period, "event": "created", "opening": 1},
+                     {"id": i, "t": k * period + 0.3 * period, "event": "entered", "opening": 1},
+                     {"id": i, "t": k * period + 0.4 * period, "event": "exited", "opening": 1}]
+        for i in (jitter[k] if jitter else []):
+            rows += [{"id": i, "t": k * period + 0.45 * period, "event": "exited", "opening": 1},
+                     {"id": i, "t": k * period + 0.46 * period, "event": "entered", "opening": 1}]
     write_designed_store(path, parts, pd.DataFrame(rows), t_end=len(ej) * period + 0.5 * period, dt=0.25)
     return open_store(path)
 
 
-def test_washout_well_mixed_and_plug_flow(tmp_path):
-    """A chamber that ejects 20 % of every cohort it holds each cycle washes out as (1 - EF)^n exactly;
-    first-in-first-out (plug flow) as 1 - n EF."""
-    n0, n_in = 10_000, 2_000
+def _mixed_ejections(n0: int, n_in: int, n_cycles: int = 4) -> list[list[int]]:
+    """Ids to eject per cycle so that 20 % of every cohort inside leaves each cycle (exact for n <= 4)."""
     present = {"orig": list(range(n0))}  # cohort -> ids still inside
     ej = []
-    for k in range(4):
-        take = present["orig"][: len(present["orig"]) // 5]  # 20 % of the original blood: exact for n <= 4
+    for k in range(n_cycles):
+        take = present["orig"][: len(present["orig"]) // 5]  # 20 % of the original blood
         present["orig"] = present["orig"][len(take):]
         rest = n_in - len(take)
         newer = [i for c in sorted(k2 for k2 in present if k2 != "orig") for i in present[c]]
@@ -213,7 +299,14 @@ def test_washout_well_mixed_and_plug_flow(tmp_path):
             present[c] = [i for i in present[c] if i not in set(extra)]
         ej.append(take + extra)
         present[k] = list(range(n0 + k * n_in, n0 + (k + 1) * n_in))
-    st = _chamber_store(tmp_path / "mixed", n0, ej, n_in)
+    return ej
+
+
+def test_washout_well_mixed_and_plug_flow(tmp_path):
+    """A chamber that ejects 20 % of every cohort it holds each cycle washes out as (1 - EF)^n exactly;
+    first-in-first-out (plug flow) as 1 - n EF."""
+    n0, n_in = 10_000, 2_000
+    st = _chamber_store(tmp_path / "mixed", n0, _mixed_ejections(n0, n_in), n_in)
     w = R.washout(st, 0.0, 1.0)
     assert w.n.tolist() == [0, 1, 2, 3, 4]
     np.testing.assert_allclose(w.remaining, 0.8 ** np.arange(5), rtol=1e-13)
@@ -228,6 +321,37 @@ def test_washout_well_mixed_and_plug_flow(tmp_path):
     # a later start: the blood present at t = 1 (8 originals + 2 from cycle 0)
     w1 = R.washout(fifo, 1.0, 1.0)
     np.testing.assert_allclose(w1.remaining, [1.0, 0.8, 0.6, 0.4], rtol=1e-15)
+
+
+def test_washout_ef_is_the_net_stroke_volume_despite_outlet_backflow(tmp_path):
+    """Regression (report: EF = 0.94 instead of SV / V = 0.70): blood that flows back in through an always-open
+    outlet and out again, and blood that crosses the outlet and back (a particle with many stays), counted as
+    ejection.  The well-mixed chamber of the test above, with 35 % of its volume flowing back in and out through
+    the outlet every cycle and 5 % crossing the outlet line and back, still has EF = 0.2 and washes out as
+    0.8^n; the components show the backflow apart and the inflow is the inlet's alone."""
+    n0, n_in, n_back = 10_000, 2_000, 3_500
+    ej = _mixed_ejections(n0, n_in)
+    jitter = [list(range(n0 - 500, n0))] * len(ej)  # originals never ejected in these 4 cycles
+    assert not set(jitter[0]) & set(sum(ej, []))
+    st = _chamber_store(tmp_path / "mixed-backflow", n0, ej, n_in, n_back=n_back, jitter=jitter)
+    w = R.washout(st, 0.0, 1.0)
+    np.testing.assert_allclose(w.ef_per_cycle, 0.2, rtol=1e-13)
+    np.testing.assert_allclose(w.stroke_volume, n_in * 1e-3 / RHO0, rtol=1e-13)
+    np.testing.assert_allclose(w.remaining, 0.8 ** np.arange(5), rtol=1e-13)
+    np.testing.assert_allclose(w.remaining, w.well_mixed, rtol=1e-13)
+    fc = R.four_components(st, 0.0, 1.0)
+    np.testing.assert_allclose(fc["inflow"], n_in * 1e-3 / RHO0, rtol=1e-13)
+    np.testing.assert_allclose(fc["backflow"], n_back * 1e-3 / RHO0, rtol=1e-13)
+    np.testing.assert_allclose(fc["backflow_ejected"], fc["backflow"], rtol=1e-13)
+    np.testing.assert_allclose(fc["outflow"], (n_in + n_back) * 1e-3 / RHO0, rtol=1e-13)  # gross: the jitter is not
+    np.testing.assert_allclose(fc["direct"] + fc["delayed"], fc["net_outflow"], rtol=1e-13)
+    assert (fc["reflux"] == 0).all() and (fc["backflow_retained"] == 0).all()
+    # the jittering particles keep one residence time and are not washed out by their excursions
+    rt = R.residence_times(st, "initial").set_index("id")
+    assert rt.loc[n0 - 1, "n_stays"] == 5 and not rt.loc[n0 - 1, "observed"]  # four excursions
+    assert rt.loc[n0 - 1, "duration"] == 4.5
+    assert rt.loc[n0 - 1, "time_inside"] == pytest.approx(4.5 - 4 * 0.01, rel=1e-12)
+    assert len(R.residence_times(st, "backflow")) == n_back * len(ej)
 
 
 # ------------------------------------------------------------------------------------- Kaplan-Meier

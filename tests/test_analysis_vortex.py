@@ -334,3 +334,80 @@ def test_track_figure(tmp_path):
     out = vortex.track_figure(tracks, tmp_path / "f" / "tracks.png", field=(X, Y, vortex.vorticity(X, Y, U, V)),
                               outline=[[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
     assert out.is_file() and out.stat().st_size > 1000
+
+
+# -------------------------------------------------------------------------------------------- filters
+def noisy_lamb_oseen_cores(n_frames=5, noise=0.05, seed=3):
+    """Cores of a Lamb-Oseen vortex moving one cell per frame, plus spatially correlated velocity noise (white
+    noise smoothed over about one cell, standard deviation ``noise`` m/s: an SPH interpolation's particle noise),
+    with the true centre of each frame."""
+    from scipy import ndimage
+
+    X, Y = grid()
+    rng = np.random.default_rng(seed)
+    rows, truth = [], []
+    for f in range(n_frames):
+        x0 = X0 + f * DX
+        U, V = vortex.lamb_oseen(X, Y, GAMMA, RC, x0, Y0)
+        for A in (U, V):
+            w = ndimage.gaussian_filter(rng.standard_normal(A.shape), 1.0)
+            A += noise * w / w.std()
+        c = vortex.find_cores(X, Y, U, V)
+        c.insert(0, "t", 0.1 * f)
+        c.insert(0, "frame", f)
+        rows.append(c)
+        truth.append((x0, Y0))
+    return pd.concat(rows, ignore_index=True), np.array(truth)
+
+
+def test_vortex_filters_keep_the_real_vortex_and_drop_the_noise_cores():
+    """Regression (main-job figure: 1,067 tracks of 4,195 cores, nearly all a few particle areas, the one real vortex
+    lost among them): on a Lamb-Oseen vortex with particle-like velocity noise, Gamma2 finds about 50 cores per
+    frame; the area and circulation filters keep exactly the vortex in every frame, and it makes one track."""
+    cores, truth = noisy_lamb_oseen_cores()
+    assert len(cores) > 40 * len(truth)  # measured 266 in 5 frames, 261 of them noise
+    assert vortex.track_cores(cores, 4 * DX)["track"].nunique() > 100  # measured 220 tracks unfiltered
+    min_area = vortex.min_core_area(1.25 * DX, "wendland_c2")
+    assert min_area == pytest.approx(math.pi * (2.5 * DX) ** 2, rel=1e-12)
+    kept, info = vortex.filter_cores(cores, min_area=min_area, min_circulation_fraction=0.05)
+    assert info["n_cores"] == len(cores) and info["n_kept"] == len(truth) == len(kept)
+    assert info["n_small"] + info["n_weak"] + info["n_kept"] == info["n_cores"]
+    assert info["min_circulation"] == pytest.approx(0.05 * info["strongest"], rel=1e-12)
+    assert kept["frame"].tolist() == list(range(len(truth)))
+    err = np.hypot(kept["xc"] - truth[:, 0], kept["yc"] - truth[:, 1]) / DX
+    assert err.max() <= 2.0  # measured up to 1.5 cells, the noise moves the peak (rc = 8 cells)
+    assert (kept["circulation"] > 0.4 * GAMMA).all() and (kept["sign"] == 1).all()
+    # each filter alone already drops this noise: the small cores are weak, and vice versa
+    assert vortex.filter_cores(cores, min_area=min_area)[1]["n_kept"] == len(truth)
+    assert vortex.filter_cores(cores, min_circulation_fraction=0.05)[1]["n_kept"] == len(truth)
+    tracks, tinfo = vortex.filter_tracks(vortex.track_cores(kept, 4 * DX), min_frames=3)
+    assert tinfo == {"n_tracks": 1, "n_short": 0, "n_kept": 1, "n_cores_kept": len(truth), "min_frames": 3}
+    assert tracks["track"].unique().tolist() == [0]
+    # the track filter alone drops the noise tracks too (a noise core does not persist), renumbering the rest
+    raw, rinfo = vortex.filter_tracks(vortex.track_cores(cores, 4 * DX), min_frames=len(truth))
+    assert rinfo["n_kept"] <= 2 and sorted(raw["track"].unique()) == list(range(rinfo["n_kept"]))
+    assert vortex.strongest_tracks(raw, 1) == [int(raw.loc[raw["circulation"].abs().idxmax(), "track"])]
+
+
+def test_cores_from_store_reports_what_the_filters_dropped(tmp_path):
+    dx, n, rc = 0.0125, 40, 0.06
+    fluid = KIND_NAMES.index("fluid")
+    with Recorder(tmp_path / "run", _SCENE.format(dx=dx)) as rec:
+        for k, t in enumerate([0.0, 0.1, 0.2]):
+            p = jittered_lattice(dx, n, 0.2, [(X0 + 0.1 * t, Y0, GAMMA)], rc, seed=k)
+            rec.add_frame(100 * k, t, {"id": p["id"].to_numpy(np.int64), "kind": np.full(len(p), fluid, np.int8),
+                                       **{c: p[c].to_numpy(np.float64) for c in ("x", "y", "u", "v", "rho", "p", "m")}})
+    store = open_store(tmp_path / "run")
+    cores, tracks, info = vortex.cores_from_store(store, [0.0, 0.1, 0.2], bounds=(-0.4, 0.4, -0.4, 0.4),
+                                                  return_info=True)
+    assert info["frames"] == 3 and info["n_tracks_kept"] == tracks["track"].nunique() == 1
+    assert info["min_area"] == pytest.approx(vortex.min_core_area(1.25 * dx, "quartic"), rel=1e-12)
+    assert info["n_small"] + info["n_weak"] + info["n_kept"] == info["n_cores"] and info["n_kept"] == len(cores)
+    # four frames are needed for a track of min_frames = 4: none is left, and the counts say why
+    _, none, info4 = vortex.cores_from_store(store, [0.0, 0.1, 0.2], bounds=(-0.4, 0.4, -0.4, 0.4), min_frames=4,
+                                             return_info=True)
+    assert none.empty and info4["n_short"] == info4["n_tracks"] >= 1
+    # no filters: every core and track, as before the filters
+    raw, raw_tracks = vortex.cores_from_store(store, [0.0, 0.1, 0.2], bounds=(-0.4, 0.4, -0.4, 0.4), min_area=0.0,
+                                              min_circulation_fraction=0.0, min_frames=1)
+    assert len(raw) == info["n_cores"] and raw_tracks["track"].nunique() == info["n_tracks"]

@@ -77,16 +77,35 @@ def test_tables_hold_the_identities(full):
     c = pd.read_csv(full.out / "components.csv")
     assert len(c) == 1 and c["cycle"].tolist() == [0]
     np.testing.assert_allclose(c["direct"] + c["retained"], c["inflow"], rtol=1e-12)
-    np.testing.assert_allclose(c["direct"] + c["delayed"], c["outflow"], rtol=1e-12)
+    np.testing.assert_allclose(c["direct"] + c["delayed"] + c["backflow_ejected"], c["outflow"] + c["reflux"],
+                               rtol=1e-12)
     np.testing.assert_allclose(c["delayed"] + c["residual"], c["v_start"], rtol=1e-12)
+    np.testing.assert_allclose(c["net_outflow"], c["outflow"] - c["backflow"], rtol=1e-12)
+    assert (c["backflow"] == 0).all() and (c["reflux"] == 0).all()  # plug flow: nothing comes back
+    np.testing.assert_allclose(c["direct"] + c["delayed"], c["outflow"], rtol=1e-12)
     # plug flow at 0.1 m/s through a 2 mm duct: 2e-5 m^2 per 0.1 s prescribed
     np.testing.assert_allclose(c["prescribed_inflow"], 0.1 * 0.002 * PERIOD, rtol=1e-9)
     np.testing.assert_allclose(c["inflow"], c["prescribed_inflow"], rtol=0.1)
     w = pd.read_csv(full.out / "washout.csv")
     assert w["remaining"].iloc[0] == 1.0 and np.all(np.diff(w["remaining"]) <= 0)
+    # EF from the net stroke volume of the components
+    np.testing.assert_allclose(w["ef_of_cycle"].iloc[:1], c["net_outflow"] / c["v_start"], rtol=1e-12)
+    np.testing.assert_allclose(w["stroke_volume_of_cycle"].iloc[:1], c["net_outflow"], rtol=1e-12)
     p = pd.read_csv(full.out / "pathlines.csv")
     assert p["release"].nunique() >= 5 and (p["t"] >= 0).all()
     assert (full.out / "components.md").read_text().count("\n| 0 |") == 1
+
+
+def test_report_states_the_definitions_and_the_store_thresholds(full):
+    """The residence-time definition, the openings behind the components and the synthetic store's own shear
+    thresholds (1 / 2 Pa, not the solver defaults 10 / 150 Pa) are in summary.md."""
+    md = full.summary.read_text()
+    assert "from its first entry to its final exit" in md
+    assert "inflow = opening 0 (inlet), outflow = opening 1 (outlet)" in md
+    assert "EF = net stroke volume / volume" in md
+    assert "thresholds 1 / 2 Pa" in md and "10 / 150 Pa" not in md
+    km = pd.read_csv(full.out / "residence_km.csv")
+    assert set(km["cohort"]) == {"inflow (inlet)", "initial (lower bounds)"}
 
 
 def test_failing_piece_is_skipped_not_raised(duct, tmp_path, monkeypatch):

@@ -241,3 +241,17 @@ def hemosph_scene():
     pytester.makepyfile(INNER)
     pytester.runpytest(*_plugin_args()).assert_outcomes(passed=2)
     assert fake_simulate[0]["scene"].numerics.dx == 0.00025
+
+
+def test_synthetic_store_scene_records_its_shear_thresholds(good, cavity):
+    """Regression: the synthetic stores integrate t_above_1 / t_above_2 with 1 and 2 Pa but their scene.toml did
+    not say so, and analysis.shear.store_thresholds reported the solver's defaults, 10 / 150 Pa."""
+    from analysis.shear import store_thresholds
+    from hemosph.testing import TAU_THRESHOLDS
+
+    for store in (good, cavity):
+        assert store.scene()["tracking"]["thresholds"] == list(TAU_THRESHOLDS)
+        assert store_thresholds(store) == TAU_THRESHOLDS
+        s = store.samples(columns=["tau", "age", "t_above_1", "t_above_2"])
+        for col, thr in zip(("t_above_1", "t_above_2"), store_thresholds(store)):
+            np.testing.assert_array_equal(s[col], np.where(s["tau"] > thr, s["age"], 0.0))
