@@ -160,9 +160,16 @@ def main(argv=None):
         lines.append(f"| {r['config']} | {r['sample_rows']:,} | {r['sample_steps']} | {r['wall_s']:.3f} s | "
                      f"{r['ratio']:.3f} | {r['cpu_s']:.3f} s | {r['cpu_ratio']:.3f} | {r['bytes_per_sample']} |")
     every100 = next(r for r in rows if r["config"] == "all, every 100 steps")
+    shear_only = next(r for r in rows if r["config"].startswith("all, no store"))
+    bare = next(r for r in rows if r["config"] == "none, no store")
     lines += ["", f"Recording every fluid particle every 100th step costs {100 * (every100['ratio'] - 1):.1f} % "
               f"extra wall time ({100 * (every100['cpu_ratio'] - 1):.1f} % extra CPU time; issue 4 asks for at "
               "most 10 % on the cavity at dx = 1/80), shear history included.",
+              f"Of that, sampling and writing alone (`all, every 100 steps` against `all, no store`) cost "
+              f"{100 * (every100['ratio'] / shear_only['ratio'] - 1):.1f} % wall / "
+              f"{100 * (every100['cpu_ratio'] / shear_only['cpu_ratio'] - 1):.1f} % CPU, and the shear history "
+              f"(`all, no store` against `none, no store`) {100 * (shear_only['ratio'] / bare['ratio'] - 1):.1f} % "
+              f"wall / {100 * (shear_only['cpu_ratio'] / bare['cpu_ratio'] - 1):.1f} % CPU.",
               "`all, no store` is the shear history alone (velocity gradient and integrals at every step, "
               "nothing written); the difference to the rows with a store is the sampling and writing.  "
               "Steps sampled: the distinct steps in the samples table (t = 0 and the last step included)."]
