@@ -158,6 +158,40 @@ def interp_profiles(
     return prof_u.dropna(ignore_index=True), prof_v.dropna(ignore_index=True)
 
 
+def closed_strip_profiles(snapshot, L: float, U: float, dx: float, **kw) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """:func:`strip_profiles` closed with the wall values: u = 0 at the bottom (y = 0) and U at the lid
+    (y = 1), v = 0 at both side walls (x = 0, 1), in units of L and U."""
+    pu, pv = strip_profiles(snapshot, L, U, dx, **kw)
+    pu = pd.concat([pd.DataFrame({"y": [0.0], "u": [0.0]}), pu, pd.DataFrame({"y": [1.0], "u": [1.0]})],
+                   ignore_index=True)
+    pv = pd.concat([pd.DataFrame({"x": [0.0], "v": [0.0]}), pv, pd.DataFrame({"x": [1.0], "v": [0.0]})],
+                   ignore_index=True)
+    return pu, pv
+
+
+def averaged_profiles(snapshots, L: float, U: float, dx: float, *, h: float | None = None,
+                      kernel: str = "quartic", n_grid: int = 257) -> dict:
+    """Centreline profiles averaged over ``snapshots`` (an iterable of snapshot frames) on a common grid of
+    ``n_grid`` points in [0, 1]: ``{"strip": (u(y), v(x))}`` from :func:`closed_strip_profiles` and, when
+    ``h`` is given, ``"interp"`` from :func:`interp_profiles` (Shepard-normalised SPH interpolation with
+    ``kernel``).  Each profile is linearly interpolated onto the grid before the average; the frames are
+    weighted equally (the time average of validation/cavity_ghia.py and the sweeps)."""
+    grid = np.linspace(0.0, 1.0, n_grid)
+    acc = {"strip": ([], [])} | ({"interp": ([], [])} if h is not None else {})
+    for snap in snapshots:
+        pu, pv = closed_strip_profiles(snap, L, U, dx)
+        acc["strip"][0].append(np.interp(grid, pu.y, pu.u))
+        acc["strip"][1].append(np.interp(grid, pv.x, pv.v))
+        if h is not None:
+            qu, qv = interp_profiles(snap, L, U, h, kernel)
+            acc["interp"][0].append(np.interp(grid, qu.y, qu.u))
+            acc["interp"][1].append(np.interp(grid, qv.x, qv.v))
+    if not acc["strip"][0]:
+        raise ValueError("averaged_profiles: no snapshots to average")
+    return {k: (pd.DataFrame({"y": grid, "u": np.mean(us, axis=0)}),
+                pd.DataFrame({"x": grid, "v": np.mean(vs, axis=0)})) for k, (us, vs) in acc.items()}
+
+
 def _profile_at(coord, val, at, wall_lo, wall_hi, wall_values):
     coord = np.asarray(coord, float)
     val = np.asarray(val, float)

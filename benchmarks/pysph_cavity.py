@@ -204,34 +204,11 @@ def read_outputs(out: Path) -> tuple[list[dict], dict[int, pd.DataFrame]]:
     return meta, snaps
 
 
-def _closed_strip(snap, dx):
-    # as validation/cavity_ghia.py: the strip profiles closed with the wall values (u = 0, U at the lid, v = 0)
-    pu, pv = C.strip_profiles(snap, L, U, dx)
-    pu = pd.concat([pd.DataFrame({"y": [0.0], "u": [0.0]}), pu, pd.DataFrame({"y": [1.0], "u": [1.0]})])
-    pv = pd.concat([pd.DataFrame({"x": [0.0], "v": [0.0]}), pv, pd.DataFrame({"x": [1.0], "v": [0.0]})])
-    return pu, pv
-
-
 def centreline_errors(snaps: list[pd.DataFrame], re: int, dx: float, h: float, kernel: str) -> tuple[dict, dict]:
-    """Errors at Ghia's points of the strip and interpolated profiles averaged over ``snaps``.
-
-    A thin adapter: the averaging loop of validation/cavity_ghia.py ``analyse`` (which reads our own store)
-    applied to snapshots of another code, with the same analysis.cavity functions.
-    """
-    grid = np.linspace(0, 1, 257)
-    us, vs, ui, vi = [], [], [], []
-    for snap in snaps:
-        pu, pv = _closed_strip(snap, dx)
-        qu, qv = C.interp_profiles(snap, L, U, h, kernel)
-        us.append(np.interp(grid, pu.y, pu.u))
-        vs.append(np.interp(grid, pv.x, pv.v))
-        ui.append(np.interp(grid, qu.y, qu.u))
-        vi.append(np.interp(grid, qv.x, qv.v))
-    strip = C.errors_at_ghia(pd.DataFrame({"y": grid, "u": np.mean(us, axis=0)}),
-                             pd.DataFrame({"x": grid, "v": np.mean(vs, axis=0)}), re)
-    interp = C.errors_at_ghia(pd.DataFrame({"y": grid, "u": np.mean(ui, axis=0)}),
-                              pd.DataFrame({"x": grid, "v": np.mean(vi, axis=0)}), re)
-    return strip, interp
+    """Errors at Ghia's points of the strip and interpolated profiles averaged over ``snaps``: the same
+    analysis.cavity.averaged_profiles that validation/cavity_ghia.py and the sweeps apply to our stores."""
+    prof = C.averaged_profiles(snaps, L, U, dx, h=h, kernel=kernel)
+    return C.errors_at_ghia(*prof["strip"], re), C.errors_at_ghia(*prof["interp"], re)
 
 
 def analyse(out: Path) -> dict:

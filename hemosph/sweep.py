@@ -126,13 +126,11 @@ def _ghia_figures(store, scene, average: float) -> dict:
     """RMS and max error of the centreline profiles at Ghia's 17 points (units of U).
 
     The paper's strip profiles (particles within dx/2 of the centreline, closed with the wall values)
-    of every frame in the last ``average`` s are averaged on a common grid, as
-    validation/cavity_ghia.py does, then compared by :func:`analysis.cavity.errors_at_ghia`.
+    of every frame in the last ``average`` s are averaged on a common grid
+    (:func:`analysis.cavity.averaged_profiles`, as validation/cavity_ghia.py and
+    benchmarks/pysph_cavity.py do), then compared by :func:`analysis.cavity.errors_at_ghia`.
     ``ghia_rms = sqrt((rms_u^2 + rms_v^2) / 2)``.
     """
-    import numpy as np
-    import pandas as pd
-
     from analysis import cavity as C
 
     re_ = _cavity_re(scene)
@@ -142,14 +140,8 @@ def _ghia_figures(store, scene, average: float) -> dict:
     fr = store.frames()
     t_last = float(fr.t.max())
     win = fr[fr.t >= t_last - average - 1e-9] if average > 0 else fr[fr.t == t_last]
-    grid = np.linspace(0.0, 1.0, 257)
-    us, vs = [], []
-    for t in win.t:
-        pu, pv = C.strip_profiles(store.snapshot(float(t)), L, U, dx)
-        us.append(np.interp(grid, np.r_[0.0, pu.y, 1.0], np.r_[0.0, pu.u, 1.0]))
-        vs.append(np.interp(grid, np.r_[0.0, pv.x, 1.0], np.r_[0.0, pv.v, 0.0]))
-    e = C.errors_at_ghia(pd.DataFrame({"y": grid, "u": np.mean(us, axis=0)}),
-                         pd.DataFrame({"x": grid, "v": np.mean(vs, axis=0)}), re_)
+    prof = C.averaged_profiles((store.snapshot(float(t)) for t in win.t), L, U, dx)
+    e = C.errors_at_ghia(*prof["strip"], re_)
     return {"ghia_re": re_, "ghia_rms_u": e["rms_u"], "ghia_rms_v": e["rms_v"], "ghia_max_u": e["max_u"],
             "ghia_max_v": e["max_v"], "ghia_rms": math.sqrt(0.5 * (e["rms_u"] ** 2 + e["rms_v"] ** 2)),
             "ghia_frames": len(win)}

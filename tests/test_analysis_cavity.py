@@ -97,6 +97,30 @@ def test_strip_profiles_picks_the_strip():
     assert len(pu2) == 40 and np.all(np.diff(pu2.y.to_numpy()) >= 0)
 
 
+def test_averaged_profiles_average_the_closed_strips_of_the_frames():
+    """Two frames with u = a y U, v = -a x U on the strip (a = 0.5, 1.5): the average is u = y U
+    (a = 1), closed with u = 0 / U and v = 0 at the walls; the interpolated profile is averaged alike."""
+    frames = []
+    for a in (0.5, 1.5):
+        lat = lattice(0.05, 20)
+        lat["u"] = a * lat.y
+        lat["v"] = -a * lat.x
+        frames.append(lat)
+    prof = cavity.averaged_profiles(iter(frames), 1.0, 1.0, 0.05, h=0.0625, kernel="quartic", n_grid=101)
+    (su, sv), (iu, iv) = prof["strip"], prof["interp"]
+    inside = (su.y > 0.025) & (su.y < 0.975)  # between the outermost strip particles: linear in y
+    np.testing.assert_allclose(su.u[inside], su.y[inside], atol=1e-12)
+    np.testing.assert_allclose(sv.v[inside], -sv.x[inside], atol=1e-12)
+    assert su.u.iloc[0] == 0.0 and su.u.iloc[-1] == 1.0 and sv.v.iloc[0] == 0.0 and sv.v.iloc[-1] == 0.0
+    one = [cavity.interp_profiles(f, 1.0, 1.0, 0.0625, "quartic")[0] for f in frames]
+    grid = iu.y.to_numpy()
+    want = 0.5 * sum(np.interp(grid, o.y, o.u) for o in one)
+    np.testing.assert_allclose(iu.u.to_numpy(), want, atol=1e-12)
+    assert set(cavity.averaged_profiles(frames, 1.0, 1.0, 0.05)) == {"strip"}  # no h: strip only
+    with pytest.raises(ValueError, match="no snapshots"):
+        cavity.averaged_profiles([], 1.0, 1.0, 0.05)
+
+
 def test_interp_profiles_couette():
     dx, L, U = 0.05, 1.0, 2.0
     df = lattice(dx, 20)

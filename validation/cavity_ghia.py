@@ -126,23 +126,9 @@ def analyse(name, out: Path) -> dict:
     fr = st.frames()
     t_last = float(fr.t.max())
     win = fr[fr.t >= t_last - T_AVG - 1e-9]
-    us, vs, ui, vi = [], [], [], []
-    grid_y = np.linspace(0, 1, 257)
-    for t in win.t:
-        snap = st.snapshot(float(t))
-        pu, pv = C.strip_profiles(snap, L, U, dx)
-        # close the strip profiles with the wall values (u = 0 at the bottom, U at the lid, v = 0)
-        pu = pd.concat([pd.DataFrame({"y": [0.0], "u": [0.0]}), pu, pd.DataFrame({"y": [1.0], "u": [1.0]})])
-        pv = pd.concat([pd.DataFrame({"x": [0.0], "v": [0.0]}), pv, pd.DataFrame({"x": [1.0], "v": [0.0]})])
-        qu, qv = C.interp_profiles(snap, L, U, h, kern)
-        us.append(np.interp(grid_y, pu.y, pu.u))
-        vs.append(np.interp(grid_y, pv.x, pv.v))
-        ui.append(np.interp(grid_y, qu.y, qu.u))
-        vi.append(np.interp(grid_y, qv.x, qv.v))
-    strip_u = pd.DataFrame({"y": grid_y, "u": np.mean(us, axis=0)})
-    strip_v = pd.DataFrame({"x": grid_y, "v": np.mean(vs, axis=0)})
-    int_u = pd.DataFrame({"y": grid_y, "u": np.mean(ui, axis=0)})
-    int_v = pd.DataFrame({"x": grid_y, "v": np.mean(vi, axis=0)})
+    prof = C.averaged_profiles((st.snapshot(float(t)) for t in win.t), L, U, dx, h=h, kernel=kern)
+    (strip_u, strip_v), (int_u, int_v) = prof["strip"], prof["interp"]
+    grid_y = strip_u.y.to_numpy()
     e_strip = C.errors_at_ghia(strip_u, strip_v, re)
     e_int = C.errors_at_ghia(int_u, int_v, re)
     last = st.snapshot(t_last)
