@@ -107,7 +107,7 @@ def test_averaged_profiles_average_the_closed_strips_of_the_frames():
         lat["v"] = -a * lat.x
         frames.append(lat)
     prof = cavity.averaged_profiles(iter(frames), 1.0, 1.0, 0.05, h=0.0625, kernel="quartic", n_grid=101)
-    (su, sv), (iu, iv) = prof["strip"], prof["interp"]
+    (su, sv), (iu, _) = prof["strip"], prof["interp"]
     inside = (su.y > 0.025) & (su.y < 0.975)  # between the outermost strip particles: linear in y
     np.testing.assert_allclose(su.u[inside], su.y[inside], atol=1e-12)
     np.testing.assert_allclose(sv.v[inside], -sv.x[inside], atol=1e-12)

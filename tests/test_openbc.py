@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import hemosph
+from hemosph.diagnostics import closest_fluid_pair
 from hemosph.openbc import inlet_speed, inlet_volume
 from hemosph.particles import Kind
 
@@ -102,14 +103,39 @@ def test_no_fluid_particle_crosses_a_wall(duct):
     assert np.all(P.x[f] > -0.5 * dx) and np.all(P.x[f] < 0.01 + 0.5 * dx)
 
 
-def test_reverse_flow_at_the_outlet_keeps_the_ledger(compiled):
-    """The simplified LV at a coarse spacing through the deceleration: fluid comes back in through the
-    outlet; nothing crashes, leaks or is invented."""
+@pytest.fixture(scope="module")
+def lv_cycle(compiled):
+    """The simplified LV at its default numerics (the stability map's cheapest safe setting) and a coarse
+    spacing through one whole cycle, with the map's two measures recorded at every guard check."""
     scene = hemosph.load_scene("lv_simplified", {"numerics.dx": 0.0025})
     sim = hemosph.Simulation(scene)
-    sim.advance(0.6)
+    seen = {"drho": 0.0, "pair": np.inf}
+
+    def watch(s):
+        if s.step_count % 10 == 0 and s.nl is not None:  # (no list right after the openings resized the arrays)
+            seen["drho"] = max(seen["drho"], s.max_density_variation)  # set by check_guards
+            d, _, _ = closest_fluid_pair(s.P.x, s.P.y, s.P.kind, s.nl.offset, s.nl.index, s.period_x)
+            seen["pair"] = min(seen["pair"], d / scene.numerics.dx)
+
+    sim.advance(0.6, on_step=watch)
+    return scene, sim, seen
+
+
+def test_reverse_flow_at_the_outlet_keeps_the_ledger(lv_cycle):
+    """The simplified LV at a coarse spacing through the deceleration: fluid comes back in through the
+    outlet; nothing crashes, leaks or is invented."""
+    scene, sim, _ = lv_cycle
     ev = [e for e in sim.events if e[5] == 1]
     assert any(e[2] == "entered" for e in ev), "expected reverse flow through the outlet"
     m = scene.fluid.rho0 * scene.numerics.dx**2
     assert abs(sim.ledger.error(sim.fluid_mass())) < 1e-9 * m
     assert np.unique(sim.P.id).size == sim.P.n
+
+
+def test_lv_default_stays_on_the_safe_side_of_the_stability_map(lv_cycle):
+    """validation/stability: c = 20 u_max, cfl = 0.375 keeps max |rho - rho0|/rho0 below 1 % and every
+    fluid pair at least 0.5 dx apart over a whole cycle (the map, to t = 0.45 s: 0.53 % and 0.55 dx at 2.5 mm,
+    0.64-0.67 % and 0.53 dx at 2 mm; with c = 10 u_max, cfl = 0.25 the density variation was 1.1-1.2 %)."""
+    _, _, seen = lv_cycle
+    assert seen["drho"] < 0.01, f"max density variation {100 * seen['drho']:.2f} %"
+    assert seen["pair"] >= 0.5, f"closest fluid pair {seen['pair']:.3f} dx"

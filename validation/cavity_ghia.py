@@ -69,6 +69,12 @@ CASES = {
     "re1000-dx60-adami": (1000, 60, 40.0, _ADAMI, "relative EOS, Adami walls"),
     "re1000-dx60-adami-molteni": (1000, 60, 40.0, {**_ADAMI, **_MOLTENI},
                                   "relative EOS, Adami walls, Molteni delta = 0.1"),
+    # the stability map's only stable-and-accurate cavity region (validation/stability): Wendland C2 at
+    # c = 20 U; cfl = 0.5 gives the same step as the default's c = 10 U, cfl = 0.25
+    "re1000-dx80-wendland-c20": (1000, 80, 60.0, {"numerics.kernel": "wendland_c2", **_ADAMI, **_MOLTENI,
+                                                  "numerics.background_pressure": 1.0, "numerics.c_factor": 20.0,
+                                                  "numerics.cfl": 0.5},
+                                 "Wendland C2, c = 20 U, cfl = 0.5, Adami walls, Molteni delta = 0.1, p_b = 1"),
 }
 
 
