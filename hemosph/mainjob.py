@@ -37,6 +37,37 @@ def main(argv=None) -> int:
     return cavity_job(Path(a.out), a.t_end, a.dx or 1 / 60)
 
 
+#: where `make run` leaves the realistic LV's store, and where a copy run with --out runs/main_lv does
+MAIN_STORES = (Path("runs") / "main" / "lv_realistic", Path("runs") / "main_lv" / "lv_realistic")
+
+
+def finished_lv_store(root: Path, *, run_if_missing: bool = False, min_cycles: int = 2) -> Path | None:
+    """The first of :data:`MAIN_STORES` (below ``root``) holding a finished realistic-LV run of at least
+    ``min_cycles`` cycles; with ``run_if_missing`` the main job is run into ``root/runs/main`` when there is
+    none (about 9-12 minutes on 2 cores).  Used by the study notebooks."""
+    import hemosph
+    from analysis import residence
+
+    def find():
+        for rel in MAIN_STORES:
+            p = Path(root) / rel
+            if (p / "manifest.json").is_file():
+                st = hemosph.open_store(p)
+                period = float(residence.scene_dict(st).get("inlet", {}).get("period", 0.8))
+                if st.status == "finished" and residence.store_t_end(st) >= min_cycles * period * (1 - 1e-9):
+                    return p
+        return None
+
+    found = find()
+    if found is None and run_if_missing:
+        print(f"no finished main-job store below {root} ({', '.join(map(str, MAIN_STORES))}): running the main job")
+        lv_job(Path(root) / "runs" / "main", 3, None)
+        found = find()
+        if found is None:
+            raise RuntimeError("the main job did not leave a finished store")
+    return found
+
+
 def lv_job(out: Path, cycles: int, dx: float | None) -> int:
     """Run the realistic LV for ``cycles`` cycles and write the report of the last one."""
     import hemosph

@@ -50,6 +50,7 @@ import pandas as pd
 
 import hemosph
 from analysis import plots, residence
+from hemosph.mainjob import finished_lv_store
 from hemosph.testing import write_synthetic_store
 
 SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
@@ -70,18 +71,6 @@ print(f"small = {SMALL}, writing below {OUT}")
 # is run here.
 
 # %%
-MAIN_STORES = [ROOT / "runs" / "main" / "lv_realistic", ROOT / "runs" / "main_lv" / "lv_realistic"]
-
-
-def finished_main_store():
-    for p in MAIN_STORES:
-        if (p / "manifest.json").is_file():
-            st = hemosph.open_store(p)
-            if st.status == "finished" and residence.store_t_end(st) >= 2 * 0.8 * (1 - 1e-9):  # two 0.8 s cycles
-                return p
-    return None
-
-
 if GIVEN:
     run_dir = Path(GIVEN)
 elif SMALL:
@@ -89,15 +78,8 @@ elif SMALL:
     if run_dir.exists():
         shutil.rmtree(run_dir)
     write_synthetic_store(run_dir, "duct", n_samples=50)  # 0.245 s of plug flow, two flow-through times
-else:
-    run_dir = finished_main_store()
-    if run_dir is None:
-        from hemosph.mainjob import lv_job
-
-        print(f"no finished main-job store at {[str(p) for p in MAIN_STORES]}: running the main job")
-        lv_job(ROOT / "runs" / "main", 3, None)
-        run_dir = finished_main_store()
-        assert run_dir is not None, "the main job did not leave a finished store"
+else:  # the main job's finished store (runs/main or runs/main_lv), running the main job if there is none
+    run_dir = finished_lv_store(ROOT, run_if_missing=True)
 store = hemosph.open_store(run_dir)
 sc = residence.scene_dict(store)
 name = sc.get("scene", {}).get("name", run_dir.name)
