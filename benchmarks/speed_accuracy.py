@@ -195,8 +195,8 @@ def main(argv=None) -> None:
              "slowly; `dKE/KE` = relative change of kinetic energy over the last L/U), PySPH's to t = 30 (its "
              "example's transport-velocity scheme is within ~0.05 U by then).", "",
              "![chart](speed_accuracy.png)", "",
-             "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s | Mpps "
-             "| status |",
+             "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s "
+             "| Mpps (CPU) | status |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     f = lambda v, fmt: "" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)  # noqa: E731
     for _, r in df.iterrows():
@@ -204,7 +204,7 @@ def main(argv=None) -> None:
                      f"| {f(r.t_end, '.0f')} | {f(r.steps, '.0f')} | {f(r.rms_u, '.4f')} | {f(r.rms_v, '.4f')} "
                      f"| {f(r.rms, '.4f')} "
                      f"| {f(r.ke_rel_change, '.1e')} | {f(r.cpu_s, '.0f')} | {f(r.wall_s, '.0f')} "
-                     f"| {f(r.Mpps, '.2f')} | {r.status} |")
+                     f"| {f(r.n_particles * r.steps / r.cpu_s / 1e6, '.2f')} | {r.status} |")
     lines += ["", "Pareto front (ours, by increasing time): " + (", ".join(
         f"{r.formulation} 1/{1 / r.dx:.0f} ({r[tcol]:.0f} s, {r.rms:.4f})" for _, r in front.iterrows()) or "none"), ""]
     lines += ["## Ratio to PySPH at equal accuracy", "",
