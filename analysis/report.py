@@ -543,14 +543,20 @@ def cycle_difference(ctx: _Context, spacing: float) -> pd.DataFrame:
     """Cycle-to-cycle change of the velocity field: for every frame of the analysed cycle k at phase
     phi, the frame at the same phase of cycle k - 1, both interpolated onto one grid (masked to the
     fluid); ``rel_rms = sqrt(mean |u_k - u_{k-1}|^2) / sqrt(mean |u_k|^2)`` over the grid points valid in
-    both.  A periodic flow has rel_rms -> 0 as the cycles go on."""
+    both.  A periodic flow has rel_rms -> 0 as the cycles go on.  Frames are written at the first step at
+    or after their scheduled time, so two frames "at equal phase" may differ in phase by up to one time
+    step: the pair is taken when the phases agree within the largest step of the run (from the globals)."""
     a, b = ctx.window
     T = ctx.period
     ft = ctx.frames["t"].to_numpy(float)
+    g = ctx.store.globals()
+    tol = 1e-6 * max(1.0, T)
+    if "dt" in g and len(g):
+        tol = max(tol, 1.01 * float(np.nanmax(g["dt"].to_numpy(float))))
     rows = []
     for t in ctx.frames_in(a, b)["t"].to_numpy(float):
         j = int(np.argmin(np.abs(ft - (t - T))))
-        if abs(ft[j] - (t - T)) > 1e-6 * max(1.0, T):
+        if abs(ft[j] - (t - T)) > tol:
             continue
         _, _, U1, V1 = _vector_grid(ctx, ctx.snapshot(t), spacing, ctx.bbox())
         _, _, U0, V0 = _vector_grid(ctx, ctx.snapshot(ft[j]), spacing, ctx.bbox())

@@ -7,7 +7,8 @@ time), written to ``runs/main/lv_realistic``; then the analysis report of the la
 0.5, 0.6 s of the cycle (the paper's Fig. 7), pathlines (Fig. 8), the residence-time map and
 distribution, the washout curve, the four-component table, the vortex-centre track, shear-exposure
 distributions, the cycle-to-cycle periodicity and a summary.md linking them with the run's parameters.
-About 9 minutes on 2 cores (76,800 steps of 7,768 particles; 2026-12-16, 529 s with the report).
+About 11 minutes on 2 cores (102,400 steps of ~7,750 particles at c = 20 u_max, cfl = 0.375; solver rate
+measured by benchmarks/mainjob_time.py: 636 s extrapolated, plus 10-20 s of report; 2026-12-16).
 
 ``--scene cavity``: the lid-driven cavity at Re = 1000 (the paper's validation case) at dx = L/60 to
 t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.

@@ -408,18 +408,18 @@ numbers.to_csv(OUT / "numbers.csv")
 print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 
 # %% [markdown]
-# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm).
+# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm, c = 20 u_max).
 #
 # * *How long.* The blood that enters through the mitral orifice stays a median 0.75 s (Kaplan-Meier):
 #   almost none leaves before the systole that follows its entry, a third is still inside one cycle after
 #   entry, and a tail of about 7 % is still inside after 2 s.  Blood of the A wave leaves sooner (median
 #   0.50 s against 0.75 s for the E wave): it arrives just before systole.  Blood that flows back in
 #   through the open aortic outlet leaves again within a median 0.06 s.
-# * *How much per cycle.* 41 % of the first fill is still inside after one cycle and 27 % after three,
-#   where a well-mixed chamber with the same net stroke volume (EF = SV / V = 0.69 from t = 0, 0.70 from
-#   end-diastole) would keep 31 % and 3 %: the ventricle washes out far less than a mixed chamber.  The
+# * *How much per cycle.* 42 % of the first fill is still inside after one cycle and 27 % after three,
+#   where a well-mixed chamber with the same net stroke volume (EF = SV / V = 0.68 from t = 0, 0.69 from
+#   end-diastole) would keep 32 % and 3 %: the ventricle washes out far less than a mixed chamber.  The
 #   inflow through the mitral orifice, 0.0041 m^2 per cycle, is the prescribed one (within 0.4 %); the
-#   blood that flows back in through the open aortic outlet (0.0009-0.0013 m^2 per cycle, three quarters of
+#   blood that flows back in through the open aortic outlet (0.0006-0.0010 m^2 per cycle, three quarters of
 #   it ejected again within the beat) is counted apart, not as inflow or ejection.  Of each cycle's blood
 #   (volume at its start plus inflow) 8 % goes from the mitral inlet to the aortic outlet within one beat
 #   (direct flow), 33 % enters and stays (retained inflow), 35 % was inside and leaves (delayed ejection)
@@ -429,4 +429,4 @@ print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 #   two cycles at t = 2.4 s, and the centroid of the blood older than one cycle sits at y = -0.045 m.
 #
 # The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.58 of the RMS speed), so these are the numbers of a developing flow.
+# cycles 2 and 1 is 0.61 of the RMS speed), so these are the numbers of a developing flow.

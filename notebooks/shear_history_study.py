@@ -329,18 +329,18 @@ numbers.to_csv(OUT / "numbers.csv")
 print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 
 # %% [markdown]
-# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm).
+# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm, c = 20 u_max).
 #
-# * The stresses are low: the median sampled tau is 0.07 Pa, 99.9 % of the samples are below 1.8 Pa and
-#   the peak is 7.9 Pa; 6 of 21,386 particles spent any time above 10 Pa (at most 0.3 ms), none above
-#   150 Pa.  The hemolysis index stays below 1e-4 % (median 4e-7 %): nothing near damaging levels, as
+# * The stresses are low: the median sampled tau is 0.06 Pa, 99.9 % of the samples are below 1.6 Pa and
+#   the peak is 7.8 Pa; 1 of 20,514 particles spent any time above 10 Pa (0.26 ms), none above
+#   150 Pa.  The hemolysis index stays below 1e-4 % (median 3e-7 %): nothing near damaging levels, as
 #   expected in a ventricle without valves or devices (a 2-D section with rigid walls at dx = 1 mm, where
 #   thin shear layers are resolved by a few particles at most).
 # * Stress accumulation is mostly a residence-time quantity: age and sacc correlate with a Spearman
-#   coefficient of 0.86 around a mean stress of about 0.12 Pa.  The dose-based HI is a median 2.7 times
+#   coefficient of 0.83 around a mean stress of about 0.11 Pa.  The dose-based HI is a median 2.8 times
 #   Giersiepen's law for the mean stress: with the exponent alpha / beta = 3.08 the short peaks dominate.
 # * By origin, the blood that flows back in through the open aortic outlet sees the highest mean stress
-#   (median 0.32 Pa, the jets at the outlet) but leaves so soon that it collects the least.  E- and A-wave
+#   (median 0.34 Pa, the jets at the outlet) but leaves so soon that it collects the least.  E- and A-wave
 #   inflow collect about the same.
 # * The most exposed particles are not the ones that wander longest in the ventricle: they enter at the
 #   edge of the mitral orifice next to the aortic tract, run down the wall of the inflow tract, turn
@@ -348,4 +348,4 @@ print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 #   a second before they leave; their peak stress is at that junction (x, y = 0.017, 0.009 m).
 #
 # The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.58 of the RMS speed), so these are the numbers of a developing flow.
+# cycles 2 and 1 is 0.61 of the RMS speed), so these are the numbers of a developing flow.

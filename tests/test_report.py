@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import hemosph
 from analysis import report as R
 from hemosph import cli
 from hemosph.testing import write_synthetic_store
@@ -178,3 +179,15 @@ def test_periodicity_of_a_steady_flow_is_zero(duct, tmp_path):
 def test_periodicity_needs_a_previous_cycle(duct, tmp_path):
     rep = R.make_report(duct, tmp_path / "rep", cycle_period=0.05, cycle=0, pieces=["periodicity"], progress=False)
     assert rep.pieces[0].status == "skipped" and "cycle index >= 1" in rep.pieces[0].reason
+
+
+def test_periodicity_pairs_frames_less_than_a_step_off_phase(duct, tmp_path):
+    """Regression: the main job at c = 20 u_max has a step that does not divide the frame interval, so the
+    frames of two cycles sit up to one step apart in phase and the piece found no pair at all."""
+    dt = float(hemosph.open_store(duct).globals()["dt"].max())
+    rep = R.make_report(duct, tmp_path / "rep", cycle_period=0.05 + 0.5 * dt, cycle=2, pieces=["periodicity"],
+                        progress=False)
+    assert rep.pieces[0].status == "done", rep.pieces[0].reason
+    far = R.make_report(duct, tmp_path / "far", cycle_period=0.05 + 3.0 * dt, cycle=2, pieces=["periodicity"],
+                        progress=False)
+    assert far.pieces[0].status == "skipped"
