@@ -24,13 +24,14 @@ from hemosph._numba import get_threads, set_threads
 
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
-          "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc"]
+          "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
+          "t_shear"]
 
 
-def measure(ndx: int, steps: int) -> dict:
+def measure(ndx: int, steps: int, warm: int = 20) -> dict:
     scene = hemosph.load_scene("cavity", {"numerics.dx": 1.0 / ndx})
     sim = hemosph.Simulation(scene)
-    for _ in range(20):  # compile (or load from cache) and settle the start-up transient
+    for _ in range(warm):  # compile (or load from cache) and settle the start-up transient
         sim.step()
     for k in sim.timers:
         sim.timers[k] = 0.0
@@ -57,15 +58,19 @@ def main(argv=None):
         set_threads(a.threads)
     base = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
             "threads": get_threads()}
-    new = not OUT.exists()
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    with OUT.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
+    old = []
+    if OUT.exists():  # keep the history; rows of older versions get new columns empty
+        with OUT.open(newline="") as fh:
+            old = list(csv.DictReader(fh))
+    with OUT.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, restval="")
+        w.writeheader()
+        w.writerows(old)
         for ndx in a.dx:
             row = {**base, **measure(ndx, a.steps)}
             w.writerow(row)
+            fh.flush()
             print(f"cavity dx=1/{ndx}: {row['n_particles']} particles, {row['Mpps_all']:.2f} M particle-steps/s "
                   f"({row['Mpps_fluid']:.2f} M fluid), {row['ms_per_step']:.2f} ms/step "
                   f"[neighbours {row['t_neighbors']:.2f}, rates {row['t_rates']:.2f}, integrate "
