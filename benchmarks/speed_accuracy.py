@@ -140,6 +140,16 @@ def time_at_error(front: pd.DataFrame, e: float, tcol: str) -> float:
     return float(math.exp(math.log(t[a]) + w * (math.log(t[b]) - math.log(t[a]))))
 
 
+def _nearest(mine: pd.DataFrame, p, tcol: str) -> str:
+    """Our point whose error is closest (in log) to PySPH point p's, with the time ratio: a rough reading
+    where no point of ours is at or below p's error."""
+    d = mine.dropna(subset=[tcol, "rms"])
+    if not len(d):
+        return ""
+    r = d.loc[(np.log(d.rms) - math.log(p.rms)).abs().idxmin()]
+    return f"{r.formulation} 1/{1 / r.dx:.0f} ({r.rms:.4f}; {r[tcol]:.0f} s, {p[tcol] / r[tcol]:.2f})"
+
+
 def chart(df: pd.DataFrame, front: pd.DataFrame, tcol: str, path: Path) -> None:
     import matplotlib
 
@@ -209,7 +219,8 @@ def main(argv=None) -> None:
         f"{r.formulation} 1/{1 / r.dx:.0f} ({r[tcol]:.0f} s, {r.rms:.4f})" for _, r in front.iterrows()) or "none"), ""]
     lines += ["## Ratio to PySPH at equal accuracy", "",
               "| PySPH point | PySPH error | PySPH time s | our cheapest point at <= that error | its time s | ratio "
-              "| front interpolated time s | ratio |", "|---|---|---|---|---|---|---|---|"]
+              "| front interpolated time s | ratio | our point nearest in error (its time s, PySPH time / ours) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for _, p in df[df.code == "PySPH"].dropna(subset=[tcol]).iterrows():
         ok = mine[mine.rms <= p.rms].dropna(subset=[tcol])
         best = ok.loc[ok[tcol].idxmin()] if len(ok) else None
@@ -217,7 +228,8 @@ def main(argv=None) -> None:
         lines.append(f"| 1/{1 / p.dx:.0f}, t = {p.t_end:.0f} | {p.rms:.4f} | {p[tcol]:.0f} | "
                      + (f"{best.formulation} 1/{1 / best.dx:.0f} ({best.rms:.4f}) | {best[tcol]:.0f} | "
                         f"{p[tcol] / best[tcol]:.2f}" if best is not None else "not reached | | ")
-                     + f" | {f(ti, '.0f')} | {f(p[tcol] / ti if ti == ti else math.nan, '.2f')} |")
+                     + f" | {f(ti, '.0f')} | {f(p[tcol] / ti if ti == ti else math.nan, '.2f')} | "
+                     + _nearest(mine, p, tcol) + " |")
     missing = [p for p in (RES / "pysph_cavity.csv",) if not p.is_file()]
     if missing:
         lines += ["", "PySPH: no results table (benchmarks/pysph_cavity.py not run or PySPH could not be installed)."]
