@@ -69,6 +69,26 @@ def finished_lv_store(root: Path, *, run_if_missing: bool = False, min_cycles: i
     return found
 
 
+def study_store(out: Path, *, small: bool, given: str | None, root: Path) -> Path:
+    """The store a study notebook analyses: ``given`` (HEMOSPH_NOTEBOOK_STORE) if set; in small mode a fresh
+    synthetic duct store below ``out`` (hemosph.testing, plug flow, written in a second without the solver);
+    otherwise the main job's finished store below ``root`` (:func:`finished_lv_store`, running the main job
+    if there is none)."""
+    import shutil as _shutil
+
+    from .testing import write_synthetic_store
+
+    if given:
+        return Path(given)
+    if small:
+        run_dir = Path(out) / "synthetic-duct"
+        if run_dir.exists():
+            _shutil.rmtree(run_dir)
+        write_synthetic_store(run_dir, "duct", n_samples=50)  # 0.245 s of plug flow, two flow-through times
+        return run_dir
+    return finished_lv_store(root, run_if_missing=True)
+
+
 def lv_job(out: Path, cycles: int, dx: float | None) -> int:
     """Run the realistic LV for ``cycles`` cycles and write the report of the last one."""
     import hemosph

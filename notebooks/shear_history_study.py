@@ -44,7 +44,6 @@
 
 # %%
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -53,8 +52,7 @@ import pandas as pd
 
 import hemosph
 from analysis import pathlines, residence, shear
-from hemosph.mainjob import finished_lv_store
-from hemosph.testing import write_synthetic_store
+from hemosph.mainjob import study_store
 
 SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
 OUT = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / "shear_history_study"
@@ -71,15 +69,8 @@ print(f"small = {SMALL}, writing below {OUT}")
 # ## The run
 
 # %%
-if GIVEN:
-    run_dir = Path(GIVEN)
-elif SMALL:
-    run_dir = OUT / "synthetic-duct"
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    write_synthetic_store(run_dir, "duct", n_samples=50)  # 0.245 s of plug flow, two flow-through times
-else:  # the main job's finished store (runs/main or runs/main_lv), running the main job if there is none
-    run_dir = finished_lv_store(ROOT, run_if_missing=True)
+# given store, or the synthetic duct (small), or the main job's finished store (running it if there is none)
+run_dir = study_store(OUT, small=SMALL, given=GIVEN, root=ROOT)
 store = hemosph.open_store(run_dir)
 sc = residence.scene_dict(store)
 name = sc.get("scene", {}).get("name", run_dir.name)
