@@ -24,3 +24,19 @@ def commit() -> str:
                               cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
     except OSError:
         return "unknown"
+
+
+def write_history(path: Path, fields: list[str], rows: list[dict]) -> None:
+    """Append ``rows`` to the CSV history at ``path`` under the header ``fields``: the file is rewritten
+    with the current header, so rows of older versions keep their values and get new columns empty."""
+    import csv
+
+    old = []
+    if path.exists():
+        with path.open(newline="") as fh:
+            old = list(csv.DictReader(fh))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields, restval="")
+        w.writeheader()
+        w.writerows(old + list(rows))

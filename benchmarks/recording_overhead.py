@@ -21,7 +21,6 @@ benchmarks/results/recording_overhead.md (the latest run).
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime
 import os
 import shutil
@@ -32,7 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _machine import commit, cpu_name
+from _machine import commit, cpu_name, write_history
 
 import hemosph
 from hemosph._numba import get_threads, set_threads
@@ -135,14 +134,7 @@ def main(argv=None):
                      "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4)})
     RESULTS.mkdir(parents=True, exist_ok=True)
     csv_path = RESULTS / "recording_overhead.csv"
-    old = []
-    if csv_path.exists():  # keep the history; rows of older versions get the new columns empty
-        with csv_path.open(newline="") as fh:
-            old = list(csv.DictReader(fh))
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(old + rows)
+    write_history(csv_path, FIELDS, rows)
     cmd = "python benchmarks/recording_overhead.py" + (" " + " ".join(sys.argv[1:]) if argv is None and
                                                         sys.argv[1:] else "")
     lines = [f"# Recording overhead ({stamp['date']}, commit {stamp['commit']})", "",

@@ -11,13 +11,12 @@ file keeps the history and a slowdown shows.
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime
 import time
 from pathlib import Path
 
 import numpy as np
-from _machine import commit, cpu_name
+from _machine import commit, cpu_name, write_history
 
 import hemosph
 from hemosph._numba import get_threads, set_threads
@@ -58,23 +57,13 @@ def main(argv=None):
         set_threads(a.threads)
     base = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
             "threads": get_threads()}
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    old = []
-    if OUT.exists():  # keep the history; rows of older versions get new columns empty
-        with OUT.open(newline="") as fh:
-            old = list(csv.DictReader(fh))
-    with OUT.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(old)
-        for ndx in a.dx:
-            row = {**base, **measure(ndx, a.steps)}
-            w.writerow(row)
-            fh.flush()
-            print(f"cavity dx=1/{ndx}: {row['n_particles']} particles, {row['Mpps_all']:.2f} M particle-steps/s "
-                  f"({row['Mpps_fluid']:.2f} M fluid), {row['ms_per_step']:.2f} ms/step "
-                  f"[neighbours {row['t_neighbors']:.2f}, rates {row['t_rates']:.2f}, integrate "
-                  f"{row['t_integrate']:.2f} ms] on {base['threads']} threads, {base['cpu']}")
+    for ndx in a.dx:
+        row = {**base, **measure(ndx, a.steps)}
+        write_history(OUT, FIELDS, [row])  # each row as it is measured
+        print(f"cavity dx=1/{ndx}: {row['n_particles']} particles, {row['Mpps_all']:.2f} M particle-steps/s "
+              f"({row['Mpps_fluid']:.2f} M fluid), {row['ms_per_step']:.2f} ms/step "
+              f"[neighbours {row['t_neighbors']:.2f}, rates {row['t_rates']:.2f}, integrate "
+              f"{row['t_integrate']:.2f} ms] on {base['threads']} threads, {base['cpu']}")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import pytest
 from naive import rates as naive_rates
 from naive import velocity_gradient as naive_gradient
 from naive import wall_extrapolation as naive_extrapolation
+from states import disturbed_cavity
 
 import hemosph
 from hemosph import builders, eos, kernels, neighbors
@@ -24,17 +25,7 @@ BETA_MAX = 1.5
 
 
 def _disturbed_cavity(kernel="quartic", seed=0):
-    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": NU, "numerics.kernel": kernel})
-    P = builders.build(scene).particles
-    rng = np.random.default_rng(seed)
-    f = P.kind == Kind.fluid
-    P.x[f] += rng.uniform(-0.02, 0.02, f.sum())
-    P.y[f] += rng.uniform(-0.02, 0.02, f.sum())
-    P.u[f] = rng.normal(0, 0.3, f.sum())
-    P.v[f] = rng.normal(0, 0.3, f.sum())
-    P.rho[:] = RHO0 + rng.uniform(-0.01, 0.01, P.n)
-    eos.pressure("relative")(P.rho, P.p, C, RHO0, 0.0, P.n)
-    return scene, P
+    return disturbed_cavity(kernel, seed, c=C, nu=NU, rho0=RHO0)
 
 
 def _nl(P, kernel, h, period_x=0.0):

@@ -4,27 +4,17 @@ independent of the thread count (bit for bit)."""
 import numpy as np
 import pytest
 from naive import rates as naive_rates
+from states import disturbed_cavity
 
 import hemosph
-from hemosph import builders, eos, kernels, neighbors
+from hemosph import builders, kernels, neighbors
 from hemosph._numba import get_threads, set_threads
 from hemosph.particles import Kind, Particles
 from hemosph.rates import make_rates
 
 
 def _disturbed_cavity(kernel, seed=0):
-    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "numerics.kernel": kernel})
-    lay = builders.build(scene)
-    P = lay.particles
-    rng = np.random.default_rng(seed)
-    f = P.kind == Kind.fluid
-    P.x[f] += rng.uniform(-0.02, 0.02, f.sum())
-    P.y[f] += rng.uniform(-0.02, 0.02, f.sum())
-    P.u[f] = rng.normal(0, 0.3, f.sum())
-    P.v[f] = rng.normal(0, 0.3, f.sum())
-    P.rho[:] = 1.0 + rng.uniform(-0.01, 0.01, P.n)
-    eos.pressure("relative")(P.rho, P.p, scene.c, 1.0, 0.0, P.n)
-    return scene, P
+    return disturbed_cavity(kernel, seed)
 
 
 @pytest.mark.parametrize("kernel", kernels.names())
