@@ -1,16 +1,20 @@
 """Time derivatives of density and velocity: continuity (+ optional density diffusion) and momentum
 in gather form.
 
-Contract: :func:`make_rates(kernel_name, wall_name, diffusion, gradient)` returns a compiled function
+Contract: :func:`make_rates(kernel_name, wall_name, diffusion, gradient, shifting)` returns a compiled
+function
 
     rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
           h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-          dudx, dudy, dvdx, dvdy)
+          dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums)
 
 that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no
 scatter), so the result is the same for any thread count.  The ``gradient=True`` variant also writes
 the corrected velocity gradient of every fluid particle into ``dudx .. dvdy`` in the same neighbour
-pass (see below); the ``gradient=False`` variant never touches those four arrays (pass any arrays).
+pass (see below); the ``gradient=False`` variant never touches those four arrays (pass any arrays).  Likewise the
+``shifting=True`` variant writes the sums of particle shifting into ``shift_sums`` (shape (5, n), below;
+``w_dx`` = W(dx) of the initial spacing, ``last_shift`` (2, n) the previous step's shift) and the others
+never touch them.
 Fluid particles (kind 0) get the full equations; wall, ghost and open-boundary buffer particles
 (kinds 1-4) only the continuity rate.
 The continuity equation uses kinematic velocities (u, v): wall and ghost particles never move, so
@@ -59,6 +63,21 @@ i.e. Morris' extrapolated velocity for ``morris`` and Adami's dummy velocity 2 v
 shear at a no-slip wall is that of the scene's wall condition.  Fused into the rates pass it costs a few
 multiply-adds per pair instead of a second neighbour pass.  Zero for non-fluid particles and where M is
 singular (|det M| < 1e-12).
+
+Particle shifting (``shifting=True``; ``numerics.shifting = "fickian"``, :mod:`hemosph.shifting` applies
+it), Lind et al. (2012) with their anti-clumping factor (after Monaghan 2000, R = 0.2, n = 4):
+
+    grad C_a = sum_b V_b [1 + R (W_ab / W(dx))^n] grad_a W_ab          over every neighbour b
+
+walls, ghosts and buffers included (so a particle at a wall sees a full concentration and is not drawn
+into the wall), and for the corrections of the shifted state (Sun et al. 2019's consistent delta+-SPH,
+here in update form) the density gradient and the divergence of the previous step's shift d_b:
+
+    grad rho_a = sum_b V_b (rho_b - rho_a) grad_a W_ab                   over fluid neighbours b
+    div d_a    = sum_b V_b (d_b - d_a) . grad_a W_ab                     (d_b = 0 for non-fluid b)
+
+``shift_sums`` = (grad C_x, grad C_y, grad rho_x, grad rho_y, div d); fluid particles only, zero for
+the others.
 """
 
 from __future__ import annotations
@@ -73,15 +92,21 @@ _CACHE: dict = {}
 DIFFUSION = {"none": 0, "molteni": 1, "fourtakas": 2}
 
 
-def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False):
+SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
+
+
+def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
+               shifting: bool = False):
     """Compile (once per process and combination) the rates function for a kernel, wall treatment,
-    density-diffusion variant (``none`` compiles no diffusion code at all) and with or without the fused
-    velocity gradient (compiled only for scenes that track particles)."""
-    key = (kernel_name, wall_name, diffusion, bool(gradient))
+    density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
+    velocity gradient (compiled only for scenes that track particles) and with or without the shifting
+    concentration gradient (compiled only for scenes that shift)."""
+    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting))
     if key in _CACHE:
         return _CACHE[key]
     kern = kernels.get(kernel_name)
     dw = kern.dw_s
+    w = kern.w_s
     q_max = kern.q_max
     beta_fn = walls.treatment(wall_name)
     try:
@@ -92,13 +117,15 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     with_diff = diff > 0
     hydrostatic = diff == 2
     with_grad = bool(gradient)
+    with_shift = bool(shifting)
+    shift_r = SHIFT_R
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
     # would add a cache entry each time; it compiles in a few seconds instead (once per process).
     @pjit(cache=False)
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
               h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-              dudx, dudy, dvdx, dvdy):
+              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         eta2 = 0.01 * h * h
@@ -125,6 +152,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 l12 = 0.0
                 l21 = 0.0
                 l22 = 0.0
+                scx = 0.0
+                scy = 0.0
+                sgx = 0.0
+                sgy = 0.0
+                sdiv = 0.0
+                if with_shift:
+                    sdxi = last_shift[0, i]
+                    sdyi = last_shift[1, i]
                 for k in range(offset[i], offset[i + 1]):
                     j = index[k]
                     ddx = xi - x[j]
@@ -178,12 +213,31 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                         l12 -= bx * gvy
                         l21 -= by * gvx
                         l22 -= by * gvy
+                    if with_shift:  # V_b [1 + R (W/W(dx))^4] grad W
+                        wr = w(r, h) / w_dx
+                        wr *= wr
+                        sf = mj * irj * (1.0 + shift_r * wr * wr)
+                        scx += sf * gxk
+                        scy += sf * gyk
+                        if kj == 0:  # density gradient (fluid neighbours) for the shift's Taylor correction
+                            dro = mj * irj * (rhoj - rhoi)
+                            sgx += dro * gxk
+                            sgy += dro * gyk
+                            sdiv += mj * irj * ((last_shift[0, j] - sdxi) * gxk + (last_shift[1, j] - sdyi) * gyk)
+                        else:
+                            sdiv -= mj * irj * (sdxi * gxk + sdyi * gyk)
                 if with_diff:
                     drho[i] = dr + dcoef * dd
                 else:
                     drho[i] = dr
                 ax[i] = fx + gx
                 ay[i] = fy + gy
+                if with_shift:
+                    shift_sums[0, i] = scx
+                    shift_sums[1, i] = scy
+                    shift_sums[2, i] = sgx
+                    shift_sums[3, i] = sgy
+                    shift_sums[4, i] = sdiv
                 if with_grad:
                     dudx[i] = 0.0
                     dudy[i] = 0.0
@@ -224,6 +278,9 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 drho[i] = dr
                 ax[i] = 0.0
                 ay[i] = 0.0
+                if with_shift:
+                    for q in range(5):
+                        shift_sums[q, i] = 0.0
                 if with_grad:
                     dudx[i] = 0.0
                     dudy[i] = 0.0

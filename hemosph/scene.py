@@ -120,6 +120,13 @@ class Numerics:
                                     "dynamic density only; equal to molteni without a body force)")
     delta: float = _f(0.1, ge=0, le=1, doc="delta of the density diffusion (used only when density_diffusion "
                                            "is not none)")
+    shifting: str = _f("none", choices=("none", "fickian"),
+                       doc="particle shifting after each step: none (the paper) or fickian (Lind et al. 2012, "
+                           "D = A h |v| dt, Skillen et al. 2013; hemosph.shifting): regularises the particles, "
+                           "at the price of paths that are no longer exactly material")
+    shift_coefficient: float = _f(2.0, gt=0, le=10, doc="A of the Fickian shifting D = A h |v| dt (used only "
+                                                         "when shifting is not none)")
+    shift_max: float = _f(0.1, gt=0, le=1, doc="cap of one step's shift, in units of dx")
     wall_layers: int = _f(3, ge=1, le=8, doc="ghost layers outside each wall")
     beta_max: float = _f(1.5, ge=1, doc="cap of Morris' extrapolation factor beta")
     neighbors: str = _f("cell_list", choices=("cell_list", "all_pairs"), doc="neighbour search")

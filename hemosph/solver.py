@@ -46,6 +46,7 @@ from .openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_a
 from .particles import Kind, Particles
 from .rates import make_rates
 from .scene import Scene, SceneError, dump_scene
+from .shifting import shift
 from .tracking import Tracker
 from .walls import make_wall_extrapolation, visc_velocity_source
 
@@ -76,6 +77,12 @@ class Simulation:
         num = scene.numerics
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion)
+        # particle shifting: its concentration gradient comes out of the corrector's rates pass
+        self._shifting = num.shifting != "none"
+        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, shifting=True)
+                            if self._shifting else self._rates)
+        self._w_dx = float(self.kernel.w(np.array([num.dx]), self.h)[0])
+        self.max_shift = 0.0  # largest shift of the last step, m
         self._eos = eos.pressure(num.eos)
         # p_ref = P(rho0) of the EOS: the wall extrapolation inverts the (linear) EOS around it
         self._p_ref = float(self._eos_at(self.rho0))
@@ -94,7 +101,7 @@ class Simulation:
         self._x_built = None
         self._y_built = None
         self.timers = {"neighbors": 0.0, "rates": 0.0, "integrate": 0.0, "guards": 0.0, "openbc": 0.0,
-                       "shear": 0.0}
+                       "shear": 0.0, "shifting": 0.0}
         # shear history: only assembled when particles are tracked; the velocity gradient at t^n comes
         # out of the predictor's rates pass (a variant compiled for tracked scenes only)
         self._rates_grad = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=True)
@@ -175,6 +182,8 @@ class Simulation:
             arr[:] = arr[order]
         for arr in (self.drho, self.ax, self.ay):
             arr[:] = arr[order]
+        if self._shifting:
+            self._last_shift[:] = self._last_shift[:, order]
 
     # --- open boundaries ----------------------------------------------------------------------
     def fluid_mass(self) -> float:
@@ -353,6 +362,10 @@ class Simulation:
     def _resize(self):
         n = self.P.n
         self._L = [np.zeros(n) for _ in range(4)]
+        # shifting: the corrector's sums (grad C, grad rho, div of the last shift) and the last shift (lost,
+        # i.e. one step without the volume correction, when open boundaries add or remove particles)
+        self._shift_sums = np.zeros((5, n) if self._shifting else (5, 0))
+        self._last_shift = np.zeros((2, n) if self._shifting else (2, 0))
         self.drho = np.zeros(n)
         self.ax = np.zeros(n)
         self.ay = np.zeros(n)
@@ -377,9 +390,10 @@ class Simulation:
             return self.gx + fl.force_amplitude * math.cos(2 * math.pi * fl.force_frequency * t), self.gy
         return self.gx, self.gy
 
-    def _eval_rates(self, t: float, gradient: bool = False):
+    def _eval_rates(self, t: float, gradient: bool = False, corrector: bool = False):
         """drho, ax, ay at time t from the current state; with ``gradient`` also the velocity gradient
-        (into ``self._L``, tracked scenes only)."""
+        (into ``self._L``, tracked scenes only); the ``corrector`` pass also the shifting concentration
+        sums (into ``self._shift_sums``, shifting scenes only)."""
         t0 = time.perf_counter()
         P, nl = self.P, self.nl
         gx, gy = self.body_force(t)
@@ -390,11 +404,11 @@ class Simulation:
             uw, vw = self._ug, self._vg  # Adami: the viscous term sees the dummy velocity 2 v_w - v~
         else:
             uw, vw = P.uw, P.vw
-        rates = self._rates_grad if gradient else self._rates
+        rates = self._rates_grad if gradient else (self._rates_corr if corrector else self._rates)
         rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
               nl.offset, nl.index, self.h, self.nu, num.beta_max,
               gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
-              *self._L)
+              *self._L, self._w_dx, self._last_shift, self._shift_sums)
         if self._outlets:
             self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
@@ -424,10 +438,15 @@ class Simulation:
             self._outlet_density()
         self._pressure(self.t + 0.5 * dt)
         self.timers["integrate"] += time.perf_counter() - t0
-        self._eval_rates(self.t + 0.5 * dt)
+        self._eval_rates(self.t + 0.5 * dt, corrector=True)
         t0 = time.perf_counter()
         correct(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
+        if self._shifting:
+            t1 = time.perf_counter()
+            self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
+                                   dt, num.shift_coefficient, num.shift_max * num.dx)
+            self.timers["shifting"] += time.perf_counter() - t1
         if self.period_x > 0:
             wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
         if self.openings:
@@ -575,6 +594,8 @@ class Simulation:
                     arrays[f"sim_op{op.index}_{name}"] = val
         if self.tracker is not None:
             arrays.update({f"trk_{k}": v for k, v in self.tracker.state().items()})
+        if self._shifting:
+            arrays["sim_last_shift"] = self._last_shift.copy()
         L = self.ledger
         state = {"t": self.t, "step": self.step_count, "next_id": self.next_id, "n_builds": self.n_builds,
                  "last_dt": self.last_dt, "max_density_variation": float(getattr(self, "max_density_variation", 0.0)),
@@ -605,6 +626,8 @@ class Simulation:
             self.tracker.restore({k[4:]: v for k, v in arrays.items() if k.startswith("trk_")})
         self._resize()  # work arrays; recomputes p from the EOS without the wall extrapolation...
         self.P.p[:] = arrays["p"]  # ...so take the pressure as it was
+        if self._shifting and "sim_last_shift" in arrays:
+            self._last_shift[:] = arrays["sim_last_shift"]
         self.rebuild_neighbors()
 
     def rebuild_neighbors(self) -> None:

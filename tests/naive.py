@@ -190,3 +190,39 @@ def velocity_gradient(P, h, kernel="quartic", beta_max=1.5, wall="morris"):
             for b in range(2):
                 out[2 * a + b][i] = L[a][0] * inv[0][b] + L[a][1] * inv[1][b]
     return out
+
+
+def shifting_sums(P, h, kernel, w_dx, last, r_factor=0.2):
+    """The particle-shifting sums of hemosph.rates (``shifting=True``) for every fluid particle i, by loops
+    over all particles (V_j = m_j / rho_j; ``last`` = (dx_j, dy_j) the previous step's shifts, zero for
+    non-fluid j):
+
+        grad C_i   = sum_j V_j [1 + R (W_ij / W(dx))^4] grad_i W_ij          (every neighbour; Lind et al. 2012)
+        grad rho_i = sum_j V_j (rho_j - rho_i) grad_i W_ij                   (fluid neighbours)
+        div d_i    = sum_j V_j (d_j - d_i) . grad_i W_ij                     (every neighbour)
+
+    Returns a (5, n) list of lists: grad C x, y, grad rho x, y, div d (zero rows for non-fluid i)."""
+    k = kernels.get(kernel)
+    w, dw = k.w_s.py_func, k.dw_s.py_func
+    n = len(P["x"])
+    out = [[0.0] * n for _ in range(5)]
+    for i in range(n):
+        if P["kind"][i] != 0:
+            continue
+        for j in range(n):
+            rx = P["x"][i] - P["x"][j]
+            ry = P["y"][i] - P["y"][j]
+            r = math.hypot(rx, ry)
+            if i == j or r >= k.q_max * h:
+                continue
+            gwx, gwy = dw(r, h) * rx / r, dw(r, h) * ry / r
+            vol = P["m"][j] / P["rho"][j]
+            f = vol * (1.0 + r_factor * (w(r, h) / w_dx) ** 4)
+            out[0][i] += f * gwx
+            out[1][i] += f * gwy
+            dj = (last[0][j], last[1][j]) if P["kind"][j] == 0 else (0.0, 0.0)
+            if P["kind"][j] == 0:
+                out[2][i] += vol * (P["rho"][j] - P["rho"][i]) * gwx
+                out[3][i] += vol * (P["rho"][j] - P["rho"][i]) * gwy
+            out[4][i] += vol * ((dj[0] - last[0][i]) * gwx + (dj[1] - last[1][i]) * gwy)
+    return out

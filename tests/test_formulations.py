@@ -39,7 +39,8 @@ def _rates(P, kernel, wall, diffusion, h, nl, uw=None, vw=None, g=G, delta=DELTA
     make_rates(kernel, wall, diffusion, gradient)(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind,
                                                   P.uw if uw is None else uw, P.vw if vw is None else vw,
                                                   P.nx, P.ny, P.dwall, nl.offset, nl.index, h, NU, BETA_MAX,
-                                                  g[0], g[1], 0.0, 0.0, c, RHO0, delta, drho, ax, ay, *grad)
+                                                  g[0], g[1], 0.0, 0.0, c, RHO0, delta, drho, ax, ay, *grad,
+                                                  1.0, grad[0], grad[0])
     if gradient:
         return drho, ax, ay, grad
     assert all(np.isnan(a).all() for a in grad)  # the variant without the gradient never writes it

@@ -27,7 +27,7 @@ def test_compiled_rates_match_naive_reference(kernel):
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
     make_rates(kernel, "morris")(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall,
                                  nl.offset, nl.index, h, 0.01, 1.5, 0.1, -0.2, 0.0, 0.0, 1.0, 1.0, 0.1,
-                                 drho, ax, ay, drho, drho, drho, drho)  # no gradient: the last 4 untouched
+                                 drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)  # no gradient, no shift
     ref = naive_rates(P.arrays(), h, 0.01, kernel, 1.5, (0.1, -0.2))
     for got, want in zip((drho, ax, ay), ref):
         want = np.asarray(want)

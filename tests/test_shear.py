@@ -27,7 +27,7 @@ def test_gradient_exact_for_a_linear_field_on_a_disturbed_cloud(compiled):
     scratch = [np.zeros(P.n) for _ in range(3)]
     make_rates("quartic", "morris", "none", gradient=True)(
         P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-        sim.h, 0.01, 1.5, 0.0, 0.0, 0.0, 0.0, sim.c, 1.0, 0.1, *scratch, *out)
+        sim.h, 0.01, 1.5, 0.0, 0.0, 0.0, 0.0, sim.c, 1.0, 0.1, *scratch, *out, 1.0, *scratch[:2])
     interior = f & (P.x > 0.25) & (P.x < 0.75) & (P.y > 0.25) & (P.y < 0.75)
     for k, (a, b) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
         assert np.max(np.abs(out[k][interior] - A[a, b])) < 1e-10

@@ -1,0 +1,56 @@
+"""Fickian particle shifting: a small displacement of each fluid particle down its concentration gradient
+after every step, which keeps the particle distribution regular where the Lagrangian motion alone lets
+particles pair up (clumping under the lid of the cavity, validation/stability).
+
+Contract: :func:`shift` moves fluid particles (kind 0) only, in place, by
+
+    d_a = - D_a grad C_a,   D_a = A h |v_a| dt,   |d_a| <= cap        (Lind et al. 2012; Skillen et al. 2013)
+
+with the sums of the corrector's rates pass (:mod:`hemosph.rates`, ``shifting=True``): grad C_a =
+sum_b V_b [1 + R (W_ab/W(dx))^4] grad_a W_ab, the density gradient and the divergence of the previous
+step's shift.  A shift moves a particle relative to the flow, which the continuity equation does not see,
+so the density is corrected in update form (the terms of Sun et al. 2019's consistent delta+-SPH):
+
+    rho_a <- rho_a (1 - div d^{n-1}_a) + d_a . grad rho_a
+
+the first term for the volume the previous step's shifts opened or closed around a (without it the mean
+density of a closed cavity drifts by ~0.1 % per L/U: the fluid is shifted towards the walls and the pressure
+pushes it back), the second a Taylor step of the density to the new position.  Velocity is not
+re-interpolated (|d| is O(h |v| dt |grad C|), a small fraction of the step's own displacement); mass is
+unchanged.  A shifted particle no longer follows the flow exactly, so shifting is off by default and meant
+for scenes whose particles are not read as material paths (the cavity).  It returns the largest |d_a| (m)
+and writes d into ``last`` for the next step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._numba import jit
+
+
+@jit
+def shift(x, y, u, v, rho, kind, sums, last, h, dt, coefficient, cap):
+    """d_a = -A h |v_a| dt grad C_a (|d_a| <= cap) and the density corrections above; returns max |d_a|."""
+    big = 0.0
+    for i in range(x.shape[0]):
+        if kind[i] != 0:
+            last[0, i] = 0.0
+            last[1, i] = 0.0
+            continue
+        d = coefficient * h * np.sqrt(u[i] * u[i] + v[i] * v[i]) * dt
+        sx = -d * sums[0, i]
+        sy = -d * sums[1, i]
+        s = np.sqrt(sx * sx + sy * sy)
+        if s > cap:
+            sx *= cap / s
+            sy *= cap / s
+            s = cap
+        x[i] += sx
+        y[i] += sy
+        rho[i] += -rho[i] * sums[4, i] + sx * sums[2, i] + sy * sums[3, i]
+        last[0, i] = sx
+        last[1, i] = sy
+        if s > big:
+            big = s
+    return big
