@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 
-.PHONY: install run test validate validate-lv bench bench-pysph notebooks lint clean
+.PHONY: install run test validate validate-lv validate-fv bench bench-pysph notebooks lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -30,7 +30,19 @@ validate: install
 	$(BIN)/python validation/cavity_ghia.py
 
 validate-lv: install
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0007 0.0005 --t-end 0.6 --tag molteni-
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag c20-
+
+# the finite-volume reference (OpenFOAM pimpleFoam, three meshes), installing Debian's openfoam if missing,
+# then the SPH comparison against it from the finished SPH runs (validate-lv makes those)
+validate-fv: install
+	@if ! command -v pimpleFoam >/dev/null 2>&1 && [ ! -f /usr/share/openfoam/etc/bashrc ]; then \
+	  echo "OpenFOAM missing: apt-get install -y openfoam"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y openfoam || \
+	  { echo "make validate-fv: could not install OpenFOAM (Debian package openfoam; needs root and the network)"; exit 2; }; \
+	fi
+	$(BIN)/python validation/lv_simplified_fv.py --cells 50 100 200 --t-end 0.6
+	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag c20-
 
 bench-pysph: install
 	$(BIN)/python benchmarks/pysph_cavity.py --nx 40 60 --tf 30
