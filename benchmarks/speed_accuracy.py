@@ -41,15 +41,18 @@ from _machine import commit, cpu_name
 
 ROOT = Path(__file__).resolve().parent.parent
 RES = ROOT / "benchmarks" / "results"
-SWEEPS = [ROOT / "runs" / "sweeps" / "speed_accuracy", ROOT / "runs" / "sweeps" / "speed_accuracy_fine"]
+SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_accuracy_fine",
+                                                        "speed_accuracy_shifting")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
            "adami+molteni": ("D", "tab:purple"), "wendland+adami+molteni": ("P", "tab:orange"),
+           "adami+molteni+shifting": ("X", "tab:cyan"),
            "PySPH TVF": ("*", "black")}
 LABELS = {"paper": "paper: P = c^2 rho, Morris walls", "default": "P = c^2 (rho - rho0), Morris walls (default)",
           "molteni": "default + Molteni delta-SPH", "adami+molteni": "Adami walls + Molteni, p_b = 1",
           "wendland+adami+molteni": "Wendland C2 + Adami walls + Molteni, p_b = 1",
+          "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -57,6 +60,8 @@ def formulation(ov: dict) -> str:
     """Name of the formulation of one sweep task from its overrides."""
     if ov.get("numerics.eos") == "absolute":
         return "paper"
+    if ov.get("numerics.shifting", "none") != "none":
+        return formulation({k: v for k, v in ov.items() if k != "numerics.shifting"}) + "+shifting"
     if ov.get("numerics.kernel") == "wendland_c2":
         return "wendland+" + formulation({k: v for k, v in ov.items() if k != "numerics.kernel"})
     adami = ov.get("numerics.wall") == "adami"

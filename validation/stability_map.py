@@ -72,6 +72,11 @@ FORMULATIONS = {
                                     "numerics.density_diffusion": "molteni", "numerics.background_pressure": 1.0},
                                    "relative EOS, Wendland C2 (h = 1.25 dx), Adami walls, Molteni delta = 0.1, "
                                    "p_b = 1 Pa"),
+        # added after the Wendland map: Fickian particle shifting against the quartic kernel's disorder
+        "adami+molteni+shifting": ({"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
+                                    "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"},
+                                   "relative EOS, quartic, Adami walls, Molteni delta = 0.1, p_b = 1 Pa, Fickian "
+                                   "shifting (Lind 2012, A = 2, with the volume correction)"),
     },
     "lv_simplified": {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
@@ -84,7 +89,7 @@ FORMULATIONS = {
                               "extrapolated (Adami) wall pressure, Molteni delta = 0.1"),
     },
 }
-FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni")
+FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
