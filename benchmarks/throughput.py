@@ -24,7 +24,7 @@ from hemosph._numba import get_threads, set_threads
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
           "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
-          "t_shear"]
+          "t_shear", "t_shifting"]
 
 
 def measure(ndx: int, steps: int, warm: int = 20) -> dict:
