@@ -1,11 +1,14 @@
-"""Cost per step of each formulation choice (wall treatment, density diffusion) on the same machine.
+"""Cost per step of each formulation choice (wall treatment, density diffusion, particle shifting) on the
+same machine.
 
     python benchmarks/formulations_cost.py [--dx 40] [--steps 300] [--rounds 3] [--threads N]
 
 Runs the cavity (Re = 1000) with each formulation for ``steps`` steps after 20 start-up steps, in
 ``rounds`` interleaved rounds (A B C D A B C D ...) so that a change of machine load hits every variant
 alike, and reports the median ms per step and its ratio to the scene default (Morris walls, no
-diffusion), with the rates and the rest of the step apart.  Writes benchmarks/results/formulations_cost.md.
+diffusion), with the rates and the rest of the step apart, and the CPU time per step beside the wall time
+(steadier on a shared machine).  Every variant runs at the scene's c and cfl, so the cost is per step, not
+per simulated time.  Writes benchmarks/results/formulations_cost.md.
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ VARIANTS = {
     "morris + molteni": {"numerics.density_diffusion": "molteni"},
     "adami": {"numerics.wall": "adami"},
     "adami + molteni": {"numerics.wall": "adami", "numerics.density_diffusion": "molteni"},
+    "adami + molteni + shifting": {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
+                                   "numerics.shifting": "fickian"},
 }
 
 
@@ -50,12 +55,13 @@ def main(argv=None):
         for name, sim in sims.items():
             for k in sim.timers:
                 sim.timers[k] = 0.0
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(a.steps):
                 sim.step()
-            wall = time.perf_counter() - t0
-            res[name].append((wall / a.steps, sim.timers["rates"] / a.steps))
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            res[name].append((wall / a.steps, sim.timers["rates"] / a.steps, cpu / a.steps))
     base = np.median([r[0] for r in res["morris (default)"]])
+    base_cpu = np.median([r[2] for r in res["morris (default)"]])
     load = os.getloadavg()
     cmd = "python benchmarks/formulations_cost.py " + " ".join(argv if argv is not None else sys.argv[1:])
     n = sims["morris (default)"].P.n
@@ -68,16 +74,17 @@ def main(argv=None):
         "particles at equal dx. The rates include the Adami extrapolation only where it runs inside them",
         "(after a neighbour rebuild); the extrapolation after each half step is in the rest.", "",
         "| formulation | particles (fluid) | ms per step | rates ms per step | rest ms per step | cost / default "
-        "| cost per particle-step / default |",
-        "|---|---|---|---|---|---|---|",
+        "| cost per particle-step / default | CPU ms per step | CPU cost / default |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in res.items():
         step = float(np.median([x[0] for x in r]))
         rates = float(np.median([x[1] for x in r]))
+        cpu = float(np.median([x[2] for x in r]))
         P = sims[name].P
         nf = int(np.sum(P.kind == 0))
         lines.append(f"| {name} | {P.n} ({nf}) | {1e3 * step:.2f} | {1e3 * rates:.2f} | {1e3 * (step - rates):.2f} "
-                     f"| {step / base:.2f} | {step / P.n / (base / n):.2f} |")
+                     f"| {step / base:.2f} | {step / P.n / (base / n):.2f} | {1e3 * cpu:.2f} | {cpu / base_cpu:.2f} |")
     OUT.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
