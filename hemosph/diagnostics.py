@@ -35,6 +35,8 @@ HINTS = {
                   "or numerics.force_factor, or raise numerics.c_factor less aggressively",
     "density": "the flow is too compressible: raise numerics.c_factor (c / U_max) or lower numerics.cfl",
     "penetration": "particles crossed a wall: refine numerics.dx, lower numerics.cfl, or raise c_factor",
+    "spread": "particles flew far outside the domain between two guard checks (the run blew up): lower "
+              "numerics.cfl or numerics.force_factor, or check guards.check_every",
     "clumping": "particles pair up or clump (tensile instability where the pressure is negative, or a too "
                 "large time step): raise numerics.background_pressure so that the pressure stays positive, "
                 "add numerics.density_diffusion = molteni, use numerics.kernel = wendland_c2 (no pairing), "

@@ -110,9 +110,21 @@ def _prefix(counts):
     return off
 
 
+class SpreadError(ValueError):
+    """The particles span far more cells than there are particles (a run that has blown up): the cell grid
+    would not fit in memory."""
+
+
+MAX_CELLS_PER_PARTICLE = 64  # a grid of more cells than this per particle (plus 10^6) is refused
+
+
 def build_cell_list(x, y, radius, period_x=0.0) -> NeighborList:
-    """Cell-linked-list neighbour lists (see module docstring)."""
+    """Cell-linked-list neighbour lists (see module docstring).  Raises :class:`SpreadError` when the
+    particles' bounding box needs more than ``MAX_CELLS_PER_PARTICLE * n + 10^6`` cells (or holds a
+    non-finite coordinate) instead of allocating a grid that cannot fit in memory."""
     n = x.shape[0]
+    if n and not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise SpreadError("a particle coordinate is not finite")
     if period_x > 0 and radius > 0.5 * period_x:
         raise ValueError(f"neighbour radius {radius:g} exceeds half the x period {period_x:g}: the minimum image "
                          "would miss neighbours; make the periodic domain at least two kernel supports long")
@@ -131,7 +143,11 @@ def build_cell_list(x, y, radius, period_x=0.0) -> NeighborList:
         wrap = False
         xs = x
     ymin = float(y.min()) - 1e-9
-    ncy = int((float(y.max()) - ymin) / radius) + 1  # cells are at least the radius tall, whatever the period
+    span_y = (float(y.max()) - ymin) / radius
+    if float(ncx) * (span_y + 1) > MAX_CELLS_PER_PARTICLE * n + 1e6:
+        raise SpreadError(f"the particles span {float(x.max()) - float(x.min()):.3g} x {float(y.max()) - ymin:.3g} m, "
+                          f"{float(ncx) * (span_y + 1):.3g} cells of {radius:.3g} m for {n} particles")
+    ncy = int(span_y) + 1  # cells are at least the radius tall, whatever the period
     cell = _cells(xs, y, cs, radius, xmin, ymin, ncx)
     np.clip(cell, 0, ncx * ncy - 1, out=cell)
     start, order = _counting_sort(cell, ncx * ncy)

@@ -167,8 +167,14 @@ class Simulation:
         every = self.scene.numerics.reorder_every
         if every and self.n_builds % every == 0:
             self._reorder()
-        self.nl = neighbors.build(self.scene.numerics.neighbors, P.x, P.y, self.support + self.skin,
-                                  self.period_x)
+        try:
+            self.nl = neighbors.build(self.scene.numerics.neighbors, P.x, P.y, self.support + self.skin,
+                                      self.period_x)
+        except neighbors.SpreadError as e:  # blew up between two guard checks: say which guard, else why
+            self.nl = None
+            self.check_guards()
+            raise Unstable("spread", self.step_count, self.t, -1, f"no neighbour list can be built: {e}",
+                           HINTS["spread"]) from None
         self._x_built = P.x.copy()
         self._y_built = P.y.copy()
         self.n_builds += 1

@@ -120,3 +120,23 @@ def test_clumping_guard_names_the_closest_pair(compiled):
             sim.check_guards()
         assert e.value.pid in ids and "0.2 dx apart" in str(e.value)
         assert sim.min_pair_distance == pytest.approx(0.2)
+
+
+def test_particle_flung_far_away_stops_with_a_guard(compiled):
+    """A fluid particle thrown 1e8 m away between two guard checks: the next neighbour build stops the run
+    with a guard (penetration, seen by the guard scan it triggers), not a MemoryError."""
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01})
+    sim = hemosph.Simulation(scene)
+    sim.step()
+    f = np.flatnonzero(sim.P.kind == 0)[0]
+    sim.P.x[f] = 1e8
+    with pytest.raises(Unstable) as e:
+        sim.step()
+    assert e.value.guard == "penetration"
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "guards.penetration": False})
+    sim = hemosph.Simulation(scene)
+    sim.step()
+    sim.P.x[f] = 1e8
+    with pytest.raises(Unstable, match="no neighbour list") as e:
+        sim.step()
+    assert e.value.guard == "spread"

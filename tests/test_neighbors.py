@@ -1,6 +1,7 @@
 """Tier 2: the cell list against all-pairs and a brute-force reference on random clouds."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import neighbour_sets
@@ -61,3 +62,14 @@ def test_unknown_method_named():
 
     with pytest.raises(ValueError, match="unknown neighbour search 'kd'"):
         neighbors.build("kd", np.zeros(2), np.zeros(2), 1.0)
+
+
+def test_cell_list_refuses_a_blown_up_spread_instead_of_running_out_of_memory():
+    """Regression: a run that blew up between two guard checks had particles ~1e8 m apart and the cell grid
+    of build_cell_list took all memory (the CLI died with SIGKILL instead of exiting with code 3)."""
+    x = np.array([0.0, 0.1, 1e8])
+    y = np.array([0.0, 0.1, -1e8])
+    with pytest.raises(neighbors.SpreadError, match="cells"):
+        neighbors.build_cell_list(x, y, 0.01)
+    with pytest.raises(neighbors.SpreadError, match="not finite"):
+        neighbors.build_cell_list(np.array([0.0, np.nan]), np.zeros(2), 0.01)
