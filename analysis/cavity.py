@@ -13,6 +13,8 @@ Contract
   x = 0.9063, v = -0.23827) so strict pointwise checks can skip it.
 * :func:`errors_at_ghia` compares profiles at Ghia's 17 points (in units of U);
   :func:`primary_vortex_centre` locates the primary vortex from the stream function.
+* :data:`MORRIS_C10` and :data:`SHIFT_C20`: the scene overrides of the cavity's formulation until and since
+  2026-12-16, for scripts whose results must keep meaning the same formulation when the default changes.
 
 This module never imports the solver.
 """
@@ -40,6 +42,16 @@ __all__ = [
 ]
 
 GHIA_RE = (100, 400, 1000)
+
+# the cavity scene's numerics until 2026-12-16: relative EOS with p_b = 0, Morris walls, no diffusion, no
+# shifting, c = 10 U, cfl = 0.25 (the benchmarks' history rows and the validation's older cases)
+MORRIS_C10 = {"numerics.wall": "morris", "numerics.density_diffusion": "none", "numerics.shifting": "none",
+              "numerics.background_pressure": 0.0, "numerics.c_factor": 10.0, "numerics.cfl": 0.25,
+              "numerics.force_factor": 0.25, "numerics.visc_factor": 0.125}
+# since 2026-12-16 (geometries/cavity.toml): the stability map's cheapest safe setting
+SHIFT_C20 = {"numerics.wall": "adami", "numerics.density_diffusion": "molteni", "numerics.shifting": "fickian",
+             "numerics.background_pressure": 1.0, "numerics.c_factor": 20.0, "numerics.cfl": 0.375,
+             "numerics.force_factor": 0.375, "numerics.visc_factor": 0.1875}
 
 #: Known misprints in Ghia et al. (1982): {Re: {"u" or "v": [coordinate in units of L]}}.
 #: Table II, Re = 400, x = 0.9063 prints v = -0.23827, which breaks the monotone run between its

@@ -41,6 +41,7 @@ import numpy as np
 from _machine import commit, cpu_name
 
 import hemosph
+from analysis.cavity import MORRIS_C10
 from hemosph import kernels
 from hemosph._numba import get_threads, set_threads
 
@@ -92,7 +93,8 @@ def main(argv=None) -> None:
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     set_threads(a.threads)
-    scene = hemosph.load_scene("cavity", {"numerics.dx": 1.0 / a.dx, "numerics.threads": a.threads})
+    scene = hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / a.dx,
+                                          "numerics.threads": a.threads})  # the Morris rates variant
     sim = hemosph.Simulation(scene)
     for _ in range(20):
         sim.step()

@@ -5,10 +5,12 @@ same machine.
 
 Runs the cavity (Re = 1000) with each formulation for ``steps`` steps after 20 start-up steps, in
 ``rounds`` interleaved rounds (A B C D A B C D ...) so that a change of machine load hits every variant
-alike, and reports the median ms per step and its ratio to the scene default (Morris walls, no
-diffusion), with the rates and the rest of the step apart, and the CPU time per step beside the wall time
-(steadier on a shared machine).  Every variant runs at the scene's c and cfl, so the cost is per step, not
-per simulated time.  Writes benchmarks/results/formulations_cost.md.
+alike, and reports the median ms per step and its ratio to the Morris formulation (Morris walls, no
+diffusion: the default until 2026-12-16, :data:`analysis.cavity.MORRIS_C10`, on which every variant adds its
+overrides), with the rates and the rest of the step apart, and the CPU time per step beside the wall time
+(steadier on a shared machine).  Every variant runs at c = 10 U and cfl = 0.25, so the cost is per step,
+not per simulated time (the default's c = 20 U, cfl = 0.375 takes 1.33x the steps).  Writes
+benchmarks/results/formulations_cost.md.
 """
 
 from __future__ import annotations
@@ -24,17 +26,21 @@ import numpy as np
 from _machine import commit, cpu_name
 
 import hemosph
+from analysis.cavity import MORRIS_C10
 from hemosph._numba import get_threads, set_threads
 
 OUT = Path(__file__).resolve().parent / "results" / "formulations_cost.md"
 VARIANTS = {
-    "morris (default)": {},
+    "morris (default until 2026-12-16)": {},
     "morris + molteni": {"numerics.density_diffusion": "molteni"},
     "adami": {"numerics.wall": "adami"},
     "adami + molteni": {"numerics.wall": "adami", "numerics.density_diffusion": "molteni"},
-    "adami + molteni + shifting": {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
+    "adami + molteni + shifting (default)": {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
                                    "numerics.shifting": "fickian"},
 }
+
+
+BASE = "morris (default until 2026-12-16)"  # every variant is MORRIS_C10 plus its overrides; ratios to this
 
 
 def main(argv=None):
@@ -47,7 +53,7 @@ def main(argv=None):
     set_threads(a.threads)
     sims = {}
     for name, ov in VARIANTS.items():
-        sims[name] = hemosph.Simulation(hemosph.load_scene("cavity", {"numerics.dx": 1.0 / a.dx, **ov}))
+        sims[name] = hemosph.Simulation(hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / a.dx, **ov}))
         for _ in range(20):
             sims[name].step()
     res = {name: [] for name in VARIANTS}
@@ -60,11 +66,11 @@ def main(argv=None):
                 sim.step()
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             res[name].append((wall / a.steps, sim.timers["rates"] / a.steps, cpu / a.steps))
-    base = np.median([r[0] for r in res["morris (default)"]])
-    base_cpu = np.median([r[2] for r in res["morris (default)"]])
+    base = np.median([r[0] for r in res[BASE]])
+    base_cpu = np.median([r[2] for r in res[BASE]])
     load = os.getloadavg()
     cmd = "python benchmarks/formulations_cost.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    n = sims["morris (default)"].P.n
+    n = sims[BASE].P.n
     lines = [
         "# Cost per step of the formulation choices", "",
         f"Made by: `{cmd}` on {datetime.date.today()} (commit {commit()}, {cpu_name()}, {get_threads()} "

@@ -41,6 +41,7 @@ import numpy as np
 from _machine import commit, cpu_name
 
 import hemosph
+from analysis.cavity import MORRIS_C10
 from hemosph import builders
 from hemosph._numba import get_threads, set_threads
 
@@ -138,7 +139,7 @@ def scaling(ndxs, ap_max: float, blocks: int, budget_s: float, log) -> list[dict
     rows = []
     for ndx in ndxs:
         t0 = time.perf_counter()
-        over = {"numerics.dx": 1.0 / ndx, "fluid.nu": 1e-3}
+        over = {**MORRIS_C10, "numerics.dx": 1.0 / ndx, "fluid.nu": 1e-3}  # the formulation of the committed rows
         n_est = (ndx + 7) ** 2
         methods = METHODS if n_est <= ap_max * 1.1 else ("cell_list",)
         sims = _sims("cavity", over, methods)

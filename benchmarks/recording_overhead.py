@@ -34,12 +34,16 @@ import numpy as np
 from _machine import commit, cpu_name, write_history
 
 import hemosph
+from analysis.cavity import MORRIS_C10
 from hemosph._numba import get_threads, set_threads
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "config",
           "select", "sample_every", "store", "repeat", "wall_s", "ratio", "sample_rows", "sample_steps",
-          "bytes_per_sample", "cpu_s", "cpu_ratio"]
+          "bytes_per_sample", "cpu_s", "cpu_ratio", "formulation"]
+# --formulation: the scene's own numerics, or (cavity) its numerics until 2026-12-16, which every row of the
+# history before that date used
+FORMULATIONS = {"scene": {}, "morris-c10": MORRIS_C10}
 
 
 def configs(n_fluid: int) -> list[dict]:
@@ -81,11 +85,13 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int)
+    ap.add_argument("--formulation", choices=list(FORMULATIONS), default="scene",
+                    help="scene: the scene's defaults; morris-c10: the cavity's numerics until 2026-12-16")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)
     dx = 1.0 / a.dx if a.dx > 1 else a.dx
-    base = {"numerics.dx": dx, "output.progress": False}
+    base = {**FORMULATIONS[a.formulation], "numerics.dx": dx, "output.progress": False}
     if a.threads:
         base["numerics.threads"] = a.threads
     sim = hemosph.Simulation(hemosph.load_scene(a.scene, base))
@@ -131,7 +137,7 @@ def main(argv=None):
                      "ratio": round(w / ref, 4), "sample_rows": n_rows,
                      "sample_steps": steps_of.get(c["config"], 0),
                      "bytes_per_sample": round(bytes_of[c["config"]] / n_rows, 1) if n_rows else "",
-                     "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4)})
+                     "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4), "formulation": a.formulation})
     RESULTS.mkdir(parents=True, exist_ok=True)
     csv_path = RESULTS / "recording_overhead.csv"
     write_history(csv_path, FIELDS, rows)
@@ -142,7 +148,8 @@ def main(argv=None):
              f"Machine: {stamp['cpu']}, {os.cpu_count()} cores, {stamp['threads']} numba thread(s); shared with "
              "other jobs, so the wall times are medians and only indicative; the ratios come from one process, "
              "the configurations interleaved round by round.", "",
-             f"Scene: {a.scene} at dx = {rows[0]['dx']} ({n_all} particles, {n_fluid} fluid), {a.steps} steps "
+             f"Scene: {a.scene} ({a.formulation} numerics) at dx = {rows[0]['dx']} ({n_all} particles, {n_fluid} "
+             f"fluid), {a.steps} steps "
              f"(dt = {dt:.4g} s), {a.repeat} rounds; every run writes a store (frames at t = 0 and the end, "
              "globals every 10 steps) unless marked \"no store\".", "",
              "| configuration | sample rows | steps sampled | wall (median) | ratio to none | CPU (median) "

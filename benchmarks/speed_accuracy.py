@@ -49,10 +49,10 @@ MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": (
            "adami+molteni": ("D", "tab:purple"), "wendland+adami+molteni": ("P", "tab:orange"),
            "adami+molteni+shifting": ("X", "tab:cyan"),
            "PySPH TVF": ("*", "black")}
-LABELS = {"paper": "paper: P = c^2 rho, Morris walls", "default": "P = c^2 (rho - rho0), Morris walls (default)",
+LABELS = {"paper": "paper: P = c^2 rho, Morris walls", "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
           "molteni": "default + Molteni delta-SPH", "adami+molteni": "Adami walls + Molteni, p_b = 1",
           "wendland+adami+molteni": "Wendland C2 + Adami walls + Molteni, p_b = 1",
-          "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U",
+          "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U (default)",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 

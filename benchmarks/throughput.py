@@ -5,7 +5,9 @@
 One predictor-corrector step (two rate evaluations) counts once; particle-steps count every particle
 the step computes (fluid + wall + ghost), and the fluid-only figure is printed beside it.  Each row is
 appended to benchmarks/results/throughput.csv with the git commit, CPU, thread count and date, so the
-file keeps the history and a slowdown shows.
+file keeps the history and a slowdown shows.  Every row is the same formulation, the cavity's numerics
+until 2026-12-16 (:data:`analysis.cavity.MORRIS_C10`: Morris walls, no diffusion, no shifting); the default
+since (Adami + Molteni + shifting) costs about 1.5x per step (benchmarks/results/formulations_cost.md).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from _machine import commit, cpu_name, write_history
 
 import hemosph
+from analysis.cavity import MORRIS_C10
 from hemosph._numba import get_threads, set_threads
 
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
@@ -28,7 +31,7 @@ FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_f
 
 
 def measure(ndx: int, steps: int, warm: int = 20) -> dict:
-    scene = hemosph.load_scene("cavity", {"numerics.dx": 1.0 / ndx})
+    scene = hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / ndx})
     sim = hemosph.Simulation(scene)
     for _ in range(warm):  # compile (or load from cache) and settle the start-up transient
         sim.step()

@@ -207,7 +207,7 @@ def test_adami_simulation_sets_dummy_state(compiled):
     sim.advance(0.2)
     P = sim.P
     w = (P.kind == 1) | (P.kind == 2)
-    assert np.allclose(P.rho[w], RHO0 + P.p[w] / sim.c**2, rtol=0, atol=1e-14)
+    assert np.allclose(P.rho[w], RHO0 + (P.p[w] - sim._p_ref) / sim.c**2, rtol=0, atol=1e-14)  # p_ref = p_b
     lid = w & (P.uw > 0) & (P.y < 1.0 + 0.5 * scene.numerics.dx + 1e-9)  # the first dummy row above the lid
     assert lid.sum() == 20 and np.all(sim._ug[lid] > 1.0)  # 2 U - u~ with 0 < u~ < U
     assert sim.kinetic_energy() > 0 and sim.max_density_variation < 0.05

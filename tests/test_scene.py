@@ -10,11 +10,14 @@ from hemosph.scene import SceneError, dump_scene, load_scene
 
 
 def test_builtin_cavity_has_the_papers_values():
+    """The paper's case (geometry, Re, dx, kernel, h) with the stability map's cheapest safe numerics."""
     s = load_scene("cavity")
     assert s.geometry.length == 1.0 and s.lid.u == 1.0 and s.fluid.rho0 == 1.0
     assert s.fluid.nu == pytest.approx(1e-3) and s.numerics.dx == pytest.approx(1 / 80)
-    assert s.numerics.h_factor == 1.25 and s.numerics.c_factor == 10 and s.numerics.cfl == 0.25
-    assert s.numerics.kernel == "quartic" and s.h == pytest.approx(1.25 / 80) and s.c == pytest.approx(10.0)
+    assert s.numerics.kernel == "quartic" and s.numerics.h_factor == 1.25 and s.h == pytest.approx(1.25 / 80)
+    # validation/stability: Adami + Molteni + shifting at c/U = 20, f = 1.5
+    assert s.numerics.c_factor == 20 and s.numerics.cfl == 0.375 and s.c == pytest.approx(20.0)
+    assert (s.numerics.wall, s.numerics.density_diffusion, s.numerics.shifting) == ("adami", "molteni", "fickian")
 
 
 def test_overrides_and_round_trip(tmp_path):

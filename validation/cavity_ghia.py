@@ -44,37 +44,49 @@ OUT = ROOT / "cavity"
 RUNS = ROOT.parent / "runs" / "validation"
 T_AVG = 5.0
 
-# name -> (Re, 1/dx, t_end, overrides, label)
-_MOLTENI = {"numerics.density_diffusion": "molteni"}
-_ADAMI = {"numerics.wall": "adami"}
+# name -> (Re, 1/dx, t_end, overrides, label).  Every case pins its formulation, so that a change of the
+# scene's defaults does not relabel finished runs: _MORRIS is the cavity default until 2026-12-16 (relative
+# EOS with p_b = 0, Morris walls, no diffusion, no shifting, c = 10 U, cfl = 0.25), _SHIFT the default since
+# (the stability map's cheapest safe setting: Adami walls, Molteni, p_b = 1, Fickian shifting, c = 20 U,
+# cfl = 0.375).
+_MORRIS = C.MORRIS_C10
+_SHIFT = C.SHIFT_C20
+_MOLTENI = {**_MORRIS, "numerics.density_diffusion": "molteni"}
+_ADAMI = {**_MORRIS, "numerics.wall": "adami"}
+_ADAMI_MOLTENI = {**_MORRIS, "numerics.wall": "adami", "numerics.density_diffusion": "molteni"}
+_OLD = "relative EOS, Morris walls, c = 10 U (default until 2026-12-16)"
+_NEW = "Adami + Molteni + shifting, c = 20 U, cfl = 0.375 (default since 2026-12-16)"
 CASES = {
-    "re1000-dx80-paper": (1000, 80, 60.0, {"numerics.eos": "absolute"}, "paper: P = c^2 rho"),
-    "re1000-dx80": (1000, 80, 60.0, {}, "scene default"),
-    "re100-dx80": (100, 80, 30.0, {}, "scene default"),
-    "re400-dx80": (400, 80, 30.0, {}, "scene default"),
-    "re1000-dx40": (1000, 40, 60.0, {}, "scene default"),
+    "re1000-dx80-paper": (1000, 80, 60.0, {**_MORRIS, "numerics.eos": "absolute"}, "paper: P = c^2 rho"),
+    "re1000-dx80": (1000, 80, 60.0, _MORRIS, _OLD),
+    "re100-dx80": (100, 80, 30.0, _MORRIS, _OLD),
+    "re400-dx80": (400, 80, 30.0, _MORRIS, _OLD),
+    "re1000-dx40": (1000, 40, 60.0, _MORRIS, _OLD),
     # 1/120 to t = 40 (the 1/80 kinetic energy is on its plateau from t ~ 30): about 36 min here
-    "re1000-dx120": (1000, 120, 40.0, {}, "scene default"),
+    "re1000-dx120": (1000, 120, 40.0, _MORRIS, _OLD),
     # formulations (issue 7); the clumping guard is off so that the closest pair can be measured
     "re1000-dx40-molteni": (1000, 40, 60.0, _MOLTENI, "relative EOS, Morris walls, Molteni delta = 0.1"),
     "re1000-dx40-adami": (1000, 40, 60.0, _ADAMI, "relative EOS, Adami walls"),
-    "re1000-dx40-adami-molteni": (1000, 40, 60.0, {**_ADAMI, **_MOLTENI},
+    "re1000-dx40-adami-molteni": (1000, 40, 60.0, _ADAMI_MOLTENI,
                                   "relative EOS, Adami walls, Molteni delta = 0.1"),
     "re1000-dx40-paper-adami": (1000, 40, 60.0, {"numerics.eos": "absolute", **_ADAMI},
                                 "P = c^2 rho, Adami walls"),
     "re1000-dx40-paper-molteni": (1000, 40, 60.0, {"numerics.eos": "absolute", **_MOLTENI},
                                   "P = c^2 rho, Morris walls, Molteni delta = 0.1"),
-    "re1000-dx60": (1000, 60, 40.0, {}, "scene default"),
+    "re1000-dx60": (1000, 60, 40.0, _MORRIS, _OLD),
     "re1000-dx60-molteni": (1000, 60, 40.0, _MOLTENI, "relative EOS, Morris walls, Molteni delta = 0.1"),
     "re1000-dx60-adami": (1000, 60, 40.0, _ADAMI, "relative EOS, Adami walls"),
-    "re1000-dx60-adami-molteni": (1000, 60, 40.0, {**_ADAMI, **_MOLTENI},
+    "re1000-dx60-adami-molteni": (1000, 60, 40.0, _ADAMI_MOLTENI,
                                   "relative EOS, Adami walls, Molteni delta = 0.1"),
-    # the stability map's only stable-and-accurate cavity region (validation/stability): Wendland C2 at
-    # c = 20 U; cfl = 0.5 gives the same step as the default's c = 10 U, cfl = 0.25
-    "re1000-dx80-wendland-c20": (1000, 80, 60.0, {"numerics.kernel": "wendland_c2", **_ADAMI, **_MOLTENI,
+    # the stability map's only stable-and-accurate cavity region without shifting (validation/stability):
+    # Wendland C2 at c = 20 U; cfl = 0.5 gives the same step as the old default's c = 10 U, cfl = 0.25
+    "re1000-dx80-wendland-c20": (1000, 80, 60.0, {**_ADAMI_MOLTENI, "numerics.kernel": "wendland_c2",
                                                   "numerics.background_pressure": 1.0, "numerics.c_factor": 20.0,
                                                   "numerics.cfl": 0.5},
                                  "Wendland C2, c = 20 U, cfl = 0.5, Adami walls, Molteni delta = 0.1, p_b = 1"),
+    # the scene default since 2026-12-16
+    "re1000-dx80-shifting": (1000, 80, 60.0, _SHIFT, _NEW),
+    "re1000-dx40-shifting": (1000, 40, 60.0, _SHIFT, _NEW),
 }
 
 
