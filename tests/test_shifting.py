@@ -11,6 +11,7 @@ from states import disturbed_cavity
 
 import hemosph
 from hemosph import builders, kernels, neighbors
+from hemosph.diagnostics import closest_fluid_pair
 from hemosph.particles import Kind
 from hemosph.rates import make_rates
 from hemosph.shifting import shift
@@ -87,3 +88,23 @@ def test_shifting_mean_density_drift(compiled):
     f = sim.P.kind == Kind.fluid
     assert sim.max_shift > 0
     assert abs(np.mean(sim.P.rho[f]) - 1.0) < 1e-3
+
+
+def test_cavity_default_stays_on_the_safe_side_of_the_stability_map(compiled):
+    """validation/stability: the cavity's default (Adami + Molteni + shifting, c = 20 U, cfl = 0.375) keeps
+    max |rho - rho0|/rho0 below 1 % and every fluid pair at least 0.5 dx apart (the map, to t = 4 L/U: 0.22 %
+    and 0.558 dx at 1/20); here at 1/20 over twice the map's run, t = 8 L/U.  Without shifting the closest pair
+    falls to 0.004-0.13 dx by t = 4."""
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 1 / 20, "guards.min_pair_distance": 0.0})
+    sim = hemosph.Simulation(scene)
+    seen = {"drho": 0.0, "pair": np.inf}
+
+    def watch(s):
+        if s.step_count % 10 == 0:
+            seen["drho"] = max(seen["drho"], s.max_density_variation)  # set by the guard check of this step
+            d, _, _ = closest_fluid_pair(s.P.x, s.P.y, s.P.kind, s.nl.offset, s.nl.index, s.period_x)
+            seen["pair"] = min(seen["pair"], d / scene.numerics.dx)
+
+    sim.advance(8.0, on_step=watch)
+    assert seen["drho"] < 0.01, f"max density variation {100 * seen['drho']:.2f} %"
+    assert seen["pair"] >= 0.5, f"closest fluid pair {seen['pair']:.3f} dx"
