@@ -42,14 +42,15 @@ from _machine import commit, cpu_name
 ROOT = Path(__file__).resolve().parent.parent
 RES = ROOT / "benchmarks" / "results"
 SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_accuracy_fine",
-                                                        "speed_accuracy_shifting")]
+                                                        "speed_accuracy_shifting", "speed_accuracy_t30")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
            "adami+molteni": ("D", "tab:purple"), "wendland+adami+molteni": ("P", "tab:orange"),
            "adami+molteni+shifting": ("X", "tab:cyan"),
            "PySPH TVF": ("*", "black")}
-LABELS = {"paper": "paper: P = c^2 rho, Morris walls", "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
+LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
+          "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
           "molteni": "default + Molteni delta-SPH", "adami+molteni": "Adami walls + Molteni, p_b = 1",
           "wendland+adami+molteni": "Wendland C2 + Adami walls + Molteni, p_b = 1",
           "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U (default)",
@@ -167,7 +168,8 @@ def chart(df: pd.DataFrame, front: pd.DataFrame, tcol: str, path: Path) -> None:
         ax.scatter(g[tcol], g["rms"], marker=m, color=c, s=110 if m == "*" else 55, label=LABELS.get(name, name),
                    zorder=3)
         for _, r in g.iterrows():
-            ax.annotate(f"1/{1 / r['dx']:.0f}", (r[tcol], r["rms"]), textcoords="offset points", xytext=(6, 3),
+            tag = f"1/{1 / r['dx']:.0f}" + ("" if r["code"] == "PySPH" or r["t_end"] > 59 else f", t={r['t_end']:.0f}")
+            ax.annotate(tag, (r[tcol], r["rms"]), textcoords="offset points", xytext=(6, 3),
                         fontsize=8, color=c)
     if len(front) > 1:
         ax.plot(front[tcol], front["rms"], "-", color="0.4", lw=1.2, zorder=2, label="Pareto front (hemosph)")
@@ -207,8 +209,9 @@ def main(argv=None) -> None:
              "the table beside it.", "",
              "Error: RMS over Ghia's 17 points per centreline of the strip profiles averaged over the last 5 L/U, "
              "units of U; `rms` = sqrt((rms_u^2 + rms_v^2)/2).  Our runs go to t = 60 L/U (the cavity settles "
-             "slowly; `dKE/KE` = relative change of kinetic energy over the last L/U), PySPH's to t = 30 (its "
-             "example's transport-velocity scheme is within ~0.05 U by then).", "",
+             "slowly; `dKE/KE` = relative change of kinetic energy over the last L/U) and the default's also to "
+             "t = 30 (`speed_accuracy_t30.toml`, the chart marks them t=30), PySPH's to t = 30 (its example's "
+             "transport-velocity scheme is within ~0.05 U by then).", "",
              "![chart](speed_accuracy.png)", "",
              "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s "
              "| Mpps (CPU) | status |",
@@ -223,18 +226,28 @@ def main(argv=None) -> None:
     lines += ["", "Pareto front (ours, by increasing time): " + (", ".join(
         f"{r.formulation} 1/{1 / r.dx:.0f} ({r[tcol]:.0f} s, {r.rms:.4f})" for _, r in front.iterrows()) or "none"), ""]
     lines += ["## Ratio to PySPH at equal accuracy", "",
-              "| PySPH point | PySPH error | PySPH time s | our cheapest point at <= that error | its time s | ratio "
-              "| front interpolated time s | ratio | our point nearest in error (its time s, PySPH time / ours) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "Two readings: against our runs to PySPH's own end time (the issue's comparison; our front among those "
+              "runs), and against all our runs (most of them to t = 60, twice PySPH's end time).", "",
+              "| PySPH point | our runs | PySPH error | PySPH time s | our cheapest point at <= that error "
+              "| its time s | ratio | front interpolated time s | ratio "
+              "| our point nearest in error (its time s, PySPH time / ours) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for _, p in df[df.code == "PySPH"].dropna(subset=[tcol]).iterrows():
-        ok = mine[mine.rms <= p.rms].dropna(subset=[tcol])
-        best = ok.loc[ok[tcol].idxmin()] if len(ok) else None
-        ti = time_at_error(front, p.rms, tcol)
-        lines.append(f"| 1/{1 / p.dx:.0f}, t = {p.t_end:.0f} | {p.rms:.4f} | {p[tcol]:.0f} | "
-                     + (f"{best.formulation} 1/{1 / best.dx:.0f} ({best.rms:.4f}) | {best[tcol]:.0f} | "
-                        f"{p[tcol] / best[tcol]:.2f}" if best is not None else "not reached | | ")
-                     + f" | {f(ti, '.0f')} | {f(p[tcol] / ti if ti == ti else math.nan, '.2f')} | "
-                     + _nearest(mine, p, tcol) + " |")
+        same = mine[(mine.t_end - p.t_end).abs() < 0.5]
+        for scope, pool in (("same end time", same), ("all", mine)):
+            if not len(pool):
+                lines.append(f"| 1/{1 / p.dx:.0f}, t = {p.t_end:.0f} | {scope} | {p.rms:.4f} | {p[tcol]:.0f} "
+                             "| no run of ours | | | | | |")
+                continue
+            ok = pool[pool.rms <= p.rms].dropna(subset=[tcol])
+            best = ok.loc[ok[tcol].idxmin()] if len(ok) else None
+            ti = time_at_error(pareto(pool, tcol), p.rms, tcol)
+            lines.append(f"| 1/{1 / p.dx:.0f}, t = {p.t_end:.0f} | {scope} | {p.rms:.4f} | {p[tcol]:.0f} | "
+                         + (f"{best.formulation} 1/{1 / best.dx:.0f} t = {best.t_end:.0f} ({best.rms:.4f}) | "
+                            f"{best[tcol]:.0f} | {p[tcol] / best[tcol]:.2f}" if best is not None
+                            else "not reached | | ")
+                         + f" | {f(ti, '.0f')} | {f(p[tcol] / ti if ti == ti else math.nan, '.2f')} | "
+                         + _nearest(pool, p, tcol) + " |")
     missing = [p for p in (RES / "pysph_cavity.csv",) if not p.is_file()]
     if missing:
         lines += ["", "PySPH: no results table (benchmarks/pysph_cavity.py not run or PySPH could not be installed)."]
