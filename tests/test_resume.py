@@ -171,3 +171,24 @@ def test_resume_without_a_store_or_checkpoint_starts_afresh(tmp_path):
     assert len(st.samples()) == rows and not st.samples().duplicated(["id", "step"]).any()
     assert st.particles().id.is_unique
     assert isinstance(Path(out), Path)
+
+
+def test_checkpoint_restores_a_shifting_run_bit_for_bit(compiled):
+    """The cavity's default shifts particles and corrects the density with the previous step's shift: the
+    checkpoint carries that shift (sim_last_shift), so the continuation is bit for bit, reorders included."""
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "numerics.reorder_every": 2})
+    assert scene.numerics.shifting == "fickian"
+    a = hemosph.Simulation(scene)
+    a.advance(0.3)
+    arrays, state = a.checkpoint_state()
+    assert np.abs(arrays["sim_last_shift"]).max() > 0
+    arrays = {k: np.array(v) for k, v in arrays.items()}
+    state = json.loads(json.dumps(state))
+    a.rebuild_neighbors()
+    b = hemosph.Simulation(scene)
+    b.restore(arrays, state)
+    for sim in (a, b):
+        sim.advance(0.6)
+    assert a.step_count == b.step_count and a.t == b.t
+    for k, v in a.P.arrays().items():
+        np.testing.assert_array_equal(getattr(b.P, k), v, err_msg=k)
