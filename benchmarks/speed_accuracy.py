@@ -211,7 +211,8 @@ def main(argv=None) -> None:
              "units of U; `rms` = sqrt((rms_u^2 + rms_v^2)/2).  Our runs go to t = 60 L/U (the cavity settles "
              "slowly; `dKE/KE` = relative change of kinetic energy over the last L/U) and the default's also to "
              "t = 30 (`speed_accuracy_t30.toml`, the chart marks them t=30), PySPH's to t = 30 (its example's "
-             "transport-velocity scheme is within ~0.05 U by then).", "",
+             "transport-velocity scheme is within ~0.05 U by then) and at 1/40 also to t = 60 "
+             "(`benchmarks/pysph_cavity.py --nx 40 --tf 60`).", "",
              "![chart](speed_accuracy.png)", "",
              "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s "
              "| Mpps (CPU) | status |",
