@@ -276,6 +276,10 @@ def main(argv=None):
     if prev.exists() and not a.quick:
         have = {r["case"] for r in rows}
         old = [dict(r, kept=True) for r in json.loads(prev.read_text()) if r["case"] not in have]
+        for r in old:  # the label of the case as it is pinned now (a kept row may predate the label)
+            base = r["case"].split("+")[0]
+            if base in CASES:
+                r["formulation"] = CASES[base][4]
         rows = sorted(old + rows, key=lambda r: (order.get(r["case"].split("+")[0], 99), r["case"]))
     report(rows, "python validation/cavity_ghia.py " + " ".join(argv if argv is not None else sys.argv[1:]))
     (OUT / "summary.json").write_text(json.dumps(rows, indent=1, default=float))
