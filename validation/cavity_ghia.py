@@ -87,6 +87,8 @@ CASES = {
     # the scene default since 2026-12-16
     "re1000-dx80-shifting": (1000, 80, 60.0, _SHIFT, _NEW),
     "re1000-dx40-shifting": (1000, 40, 60.0, _SHIFT, _NEW),
+    "re100-dx80-shifting": (100, 80, 30.0, _SHIFT, _NEW),
+    "re400-dx80-shifting": (400, 80, 30.0, _SHIFT, _NEW),
 }
 
 
