@@ -17,8 +17,9 @@ the first term for the volume the previous step's shifts opened or closed around
 density of a closed cavity drifts by ~0.1 % per L/U: the fluid is shifted towards the walls and the pressure
 pushes it back), the second a Taylor step of the density to the new position.  Velocity is not
 re-interpolated (|d| is O(h |v| dt |grad C|), a small fraction of the step's own displacement); mass is
-unchanged.  A shifted particle no longer follows the flow exactly, so shifting is off by default and meant
-for scenes whose particles are not read as material paths (the cavity).  It returns the largest |d_a| (m)
+unchanged.  A shifted particle no longer follows the flow exactly, so shifting is off by default
+(``numerics.shifting = "none"``) and on only in scenes whose particles are not read as material paths (the
+cavity, geometries/cavity.toml).  It returns the largest |d_a| (m)
 and writes d into ``last`` for the next step.
 """
 
