@@ -137,16 +137,23 @@ def test_resume_refuses_another_scene(killed, capsys):
     assert "fluid.nu" in capsys.readouterr().err
 
 
-def test_checkpoint_state_restores_the_simulation_bit_for_bit():
-    scene = hemosph.load_scene("duct", {**SET, "numerics.reorder_every": 3})
+def _checkpointed_twin(scene, t):
+    """A run advanced to t, and a fresh Simulation restored from its checkpoint (through a JSON round trip
+    of the state, as the store keeps it): (a, b, arrays)."""
     a = hemosph.Simulation(scene)
-    a.advance(0.004)
+    a.advance(t)
     arrays, state = a.checkpoint_state()
     arrays = {k: np.array(v) for k, v in arrays.items()}
     state = json.loads(json.dumps(state))
     a.rebuild_neighbors()
     b = hemosph.Simulation(scene)
     b.restore(arrays, state)
+    return a, b, arrays
+
+
+def test_checkpoint_state_restores_the_simulation_bit_for_bit():
+    scene = hemosph.load_scene("duct", {**SET, "numerics.reorder_every": 3})
+    a, b, _ = _checkpointed_twin(scene, 0.004)
     for sim in (a, b):
         sim.events = []
         sim.advance(0.008)
@@ -178,15 +185,8 @@ def test_checkpoint_restores_a_shifting_run_bit_for_bit(compiled):
     checkpoint carries that shift (sim_last_shift), so the continuation is bit for bit, reorders included."""
     scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "numerics.reorder_every": 2})
     assert scene.numerics.shifting == "fickian"
-    a = hemosph.Simulation(scene)
-    a.advance(0.3)
-    arrays, state = a.checkpoint_state()
+    a, b, arrays = _checkpointed_twin(scene, 0.3)
     assert np.abs(arrays["sim_last_shift"]).max() > 0
-    arrays = {k: np.array(v) for k, v in arrays.items()}
-    state = json.loads(json.dumps(state))
-    a.rebuild_neighbors()
-    b = hemosph.Simulation(scene)
-    b.restore(arrays, state)
     for sim in (a, b):
         sim.advance(0.6)
     assert a.step_count == b.step_count and a.t == b.t
