@@ -86,7 +86,7 @@ def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offs
                     xx = xx % ncx
                 c = yy * ncx + xx
                 for s in range(start[c], start[c + 1]):
-                    j = order[s]
+                    j = np.uint32(order[s])  # unsigned: no negative-index wrap-around code per read
                     if j == i:
                         continue
                     ddx = x[i] - x[j]

@@ -78,6 +78,13 @@ here in update form) the density gradient and the divergence of the previous ste
 
 ``shift_sums`` = (grad C_x, grad C_y, grad rho_x, grad rho_y, div d); fluid particles only, zero for
 the others.
+
+Cost (the pair loop is bound by its instruction count, not by its divisions or memory; A/B of the
+compiled passes at the cavity's dx = 1/80, benchmarks/results/throughput.csv): the minimum image in x is
+compiled only into periodic scenes (``periodic``; the run-time test alone cost a quarter of the pass),
+neighbour indices are read as unsigned (no negative-index wrap-around code per array read, -9 %), and
+the kernel is evaluated as norm / h^k * f(r * (1/h)) with one division per pair for both 1/r and
+1/(r^2 + eta^2) (-9 %).  These change results at round-off only (relative 1e-14 on the rates).
 """
 
 from __future__ import annotations
@@ -95,18 +102,37 @@ DIFFUSION = {"none": 0, "molteni": 1, "fourtakas": 2}
 SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
 
 
+PERIOD_ARG = 20  # position of period_x in the rates arguments
+
+
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
-               shifting: bool = False):
+               shifting: bool = False, periodic: bool | None = None):
     """Compile (once per process and combination) the rates function for a kernel, wall treatment,
     density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
     velocity gradient (compiled only for scenes that track particles) and with or without the shifting
-    concentration gradient (compiled only for scenes that shift)."""
-    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting))
+    concentration gradient (compiled only for scenes that shift).
+
+    ``periodic``: True compiles the minimum image in x (``period_x`` > 0), False a variant without it that
+    refuses ``period_x`` > 0 (ValueError); the test "periodic?" inside the pair loop alone cost a quarter
+    of the pass (benchmarks/results/throughput.csv, 2026-12-16).  None (the default) returns a Python
+    function that calls the one or the other by ``period_x`` (each compiled on its first call); the
+    solver asks for its variant directly."""
+    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic)
     if key in _CACHE:
         return _CACHE[key]
+    if periodic is None:
+        flat = make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False)
+        per = make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True)
+
+        def rates_any(*args):
+            return (per if args[PERIOD_ARG] > 0.0 else flat)(*args)
+
+        _CACHE[key] = rates_any
+        return rates_any
     kern = kernels.get(kernel_name)
-    dw = kern.dw_s
-    w = kern.w_s
+    dwq = kern.dwq_s
+    wq = kern.wq_s
+    norm = kern.norm
     q_max = kern.q_max
     beta_fn = walls.treatment(wall_name)
     try:
@@ -118,6 +144,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     hydrostatic = diff == 2
     with_grad = bool(gradient)
     with_shift = bool(shifting)
+    wrap = bool(periodic)
     shift_r = SHIFT_R
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
@@ -126,12 +153,17 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
               h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
               dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
+        if not wrap and period_x > 0.0:
+            raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         eta2 = 0.01 * h * h
         dmin = 0.1 * h
         dcoef = 2.0 * delta * h * c
         hcoef = rho0 / (c * c)
+        ih = 1.0 / h
+        cdw = norm * ih * ih * ih  # dW/dr = cdw * dwq(r / h)
+        cw = norm * ih * ih / w_dx  # W / W(dx) = cw * wq(r / h)
         for i in prange(n):
             xi = x[i]
             yi = y[i]
@@ -161,16 +193,18 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     sdxi = last_shift[0, i]
                     sdyi = last_shift[1, i]
                 for k in range(offset[i], offset[i + 1]):
-                    j = index[k]
+                    j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per array read
                     ddx = xi - x[j]
-                    if period_x > 0.0:
+                    if wrap:
                         ddx -= period_x * np.rint(ddx / period_x)
                     ddy = yi - y[j]
                     r2 = ddx * ddx + ddy * ddy
                     if r2 >= s2:
                         continue
                     r = np.sqrt(r2)
-                    dwr = dw(r, h) / r
+                    e2 = r2 + eta2
+                    rec = 1.0 / (r * e2)  # one division for 1/r = rec e2 and 1/(r^2 + eta^2) = rec r
+                    dwr = cdw * dwq(r * ih) * (rec * e2)
                     gxk = dwr * ddx
                     gyk = dwr * ddy
                     rhoj = rho[j]
@@ -187,7 +221,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                         bx = dux
                         by = duy
                     dr += mj * (dux * gxk + duy * gyk)
-                    fr = dwr * r2 / (r2 + eta2)  # r_ab . grad_a W_ab / (r_ab^2 + eta^2)  (dwr r^2 = r . grad W)
+                    fr = dwr * r2 * (rec * r)  # r_ab . grad_a W_ab / (r_ab^2 + eta^2)  (dwr r^2 = r . grad W)
                     if with_diff:
                         if kj == 0:  # delta-SPH, fluid-fluid pairs only
                             drh = rhoi - rhoj
@@ -214,7 +248,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                         l21 -= by * gvx
                         l22 -= by * gvy
                     if with_shift:  # V_b [1 + R (W/W(dx))^4] grad W
-                        wr = w(r, h) / w_dx
+                        wr = cw * wq(r * ih)
                         wr *= wr
                         sf = mj * irj * (1.0 + shift_r * wr * wr)
                         scx += sf * gxk
@@ -262,18 +296,18 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 vi = v[i]
                 dr = 0.0
                 for k in range(offset[i], offset[i + 1]):
-                    j = index[k]
+                    j = np.uint32(index[k])
                     if wall_i and (kind[j] == 1 or kind[j] == 2):
                         continue  # both at rest: no contribution
                     ddx = xi - x[j]
-                    if period_x > 0.0:
+                    if wrap:
                         ddx -= period_x * np.rint(ddx / period_x)
                     ddy = yi - y[j]
                     r2 = ddx * ddx + ddy * ddy
                     if r2 >= s2:
                         continue
                     r = np.sqrt(r2)
-                    dwr = dw(r, h) / r
+                    dwr = cdw * dwq(r * ih) / r
                     dr += m[j] * ((ui - u[j]) * dwr * ddx + (vi - v[j]) * dwr * ddy)
                 drho[i] = dr
                 ax[i] = 0.0

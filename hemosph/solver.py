@@ -76,10 +76,11 @@ class Simulation:
         self.gx, self.gy = (float(g) for g in scene.fluid.body_force)
         num = scene.numerics
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
-        self._rates = make_rates(num.kernel, num.wall, num.density_diffusion)
+        per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
+        self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per)
         # particle shifting: its concentration gradient comes out of the corrector's rates pass
         self._shifting = num.shifting != "none"
-        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, shifting=True)
+        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, shifting=True, periodic=per)
                             if self._shifting else self._rates)
         self._w_dx = float(self.kernel.w(np.array([num.dx]), self.h)[0])
         self.max_shift = 0.0  # largest shift of the last step, m
@@ -89,7 +90,7 @@ class Simulation:
         # Adami dummies: extrapolated pressure and the dummy velocity 2 v_w - v~ of the viscous term
         self._dummy_velocity = visc_velocity_source(num.wall) == "dummy"
         extrapolated = num.wall_pressure == "extrapolated" or (num.wall_pressure == "auto" and num.wall == "adami")
-        self._wall_p = (make_wall_extrapolation(num.kernel, velocity=self._dummy_velocity)
+        self._wall_p = (make_wall_extrapolation(num.kernel, velocity=self._dummy_velocity, periodic=per)
                         if extrapolated else None)
         self._ug = self._vg = self._aw = None  # dummy velocities, wall accelerations (allocated when used)
         self._extrap_nl = None  # the neighbour list the last extrapolation used
@@ -104,7 +105,7 @@ class Simulation:
                        "shear": 0.0, "shifting": 0.0}
         # shear history: only assembled when particles are tracked; the velocity gradient at t^n comes
         # out of the predictor's rates pass (a variant compiled for tracked scenes only)
-        self._rates_grad = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=True)
+        self._rates_grad = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=True, periodic=per)
                             if scene.tracking.select != "none" else None)
         # open boundaries: only assembled when the scene has openings
         self.openings = list(getattr(lay, "openings", []) or [])

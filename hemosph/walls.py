@@ -90,11 +90,13 @@ def visc_velocity_source(name: str) -> str:
 _EXTRAP_CACHE: dict = {}
 
 
-def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
+def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: bool | None = None):
     """Compiled Shepard extrapolation of the fluid onto the dummies (Adami, Hu & Adams 2012, eqs. 22-28).
 
     Returns ``extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c,
-    p_ref, period_x, ug, vg)`` which, for every wall and ghost particle w (kinds 1, 2), writes
+    p_ref, period_x, ug, vg)`` (``periodic`` True / False: the variant with / without the minimum image
+    in x, the latter refusing ``period_x`` > 0; None: a function calling either by ``period_x``) which, for
+    every wall and ghost particle w (kinds 1, 2), writes
 
         p[w]   = ( sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf ) / sum_f W_wf
         rho[w] = rho0 + (p[w] - p_ref) / c^2
@@ -109,23 +111,36 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
     is the wall's acceleration (zero for walls at rest or moving at a constant velocity).  Without fluid
     neighbours: p = p_ref, rho = rho0, (ug, vg) = v_w.
     """
-    key = (kernel_name, bool(velocity))
+    key = (kernel_name, bool(velocity), periodic)
     if key in _EXTRAP_CACHE:
         return _EXTRAP_CACHE[key]
+    if periodic is None:  # either variant, by period_x (argument 19), as hemosph.rates.make_rates
+        flat = make_wall_extrapolation(kernel_name, velocity, periodic=False)
+        per = make_wall_extrapolation(kernel_name, velocity, periodic=True)
+
+        def extrapolate_any(*args):
+            return (per if args[19] > 0.0 else flat)(*args)
+
+        _EXTRAP_CACHE[key] = extrapolate_any
+        return extrapolate_any
     from . import kernels
 
     kern = kernels.get(kernel_name)
-    w = kern.w_s
+    wq = kern.wq_s  # W = norm / h^2 wq(r / h); the norm cancels in the Shepard ratios below
     q_max = kern.q_max
     with_velocity = bool(velocity)
+    wrap = bool(periodic)
 
     # cache=False: a closure over the kernel is recompiled once per process (see hemosph.rates)
     @pjit(cache=False)
     def extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c, p_ref,
                     period_x, ug, vg):
+        if not wrap and period_x > 0.0:
+            raise ValueError("period_x > 0 given to the non-periodic wall extrapolation (periodic=True)")
         n = x.shape[0]
         s2 = (q_max * h) ** 2
         c2 = c * c
+        ih = 1.0 / h
         for i in prange(n):
             if kind[i] != 1 and kind[i] != 2:
                 continue
@@ -136,17 +151,17 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False):
             su = 0.0
             sv = 0.0
             for k in range(offset[i], offset[i + 1]):
-                j = index[k]
+                j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per read
                 if kind[j] == 1 or kind[j] == 2:  # fluid and open-boundary buffers contribute
                     continue
                 ddx = x[i] - x[j]
-                if period_x > 0.0:
+                if wrap:
                     ddx -= period_x * np.rint(ddx / period_x)
                 ddy = y[i] - y[j]
                 r2 = ddx * ddx + ddy * ddy
                 if r2 >= s2:
                     continue
-                wij = w(np.sqrt(r2), h)
+                wij = wq(np.sqrt(r2) * ih)
                 sw += wij
                 sp += (p[j] + rho[j] * (ex * ddx + ey * ddy)) * wij
                 if with_velocity:
