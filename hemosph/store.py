@@ -180,12 +180,22 @@ def _part_name(tbl: pa.Table, listed) -> tuple[str, tuple[int, int] | None]:
     return name, rng
 
 
+def _dictionary_columns(tbl: pa.Table) -> list[str]:
+    """The columns worth Parquet's dictionary encoding: strings (event names, origins, openings).  The
+    numeric columns are written plain: their dictionaries overflow (unique floats) and only cost time; on
+    a cavity store, plain numeric columns wrote samples 2.4x faster and 23 % smaller (82 -> 63 bytes per
+    sample, benchmarks/results/recording_overhead.md)."""
+    return [f.name for f in tbl.schema if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)
+            or pa.types.is_dictionary(f.type)]
+
+
 def _write_parquet_atomic(path: Path, tbl: pa.Table, row_group: int | None) -> None:
     """zstd Parquet to a hidden temp file, fsync'd, renamed to ``path`` (its folder fsync'd)."""
     path.parent.mkdir(exist_ok=True)
     tmp = _tmp_name(path)
     with open(tmp, "wb") as f:
-        pq.write_table(tbl, f, compression="zstd", row_group_size=row_group)
+        pq.write_table(tbl, f, compression="zstd", row_group_size=row_group,
+                       use_dictionary=_dictionary_columns(tbl) or False)
         f.flush()
         os.fsync(f.fileno())
     _commit_tmp(tmp, path)
