@@ -1,13 +1,15 @@
 """Throughput of the solver: particle-steps per second on the cavity, compile time excluded.
 
-    python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
+    python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N] [--formulation morris-c10|scene]
 
 One predictor-corrector step (two rate evaluations) counts once; particle-steps count every particle
 the step computes (fluid + wall + ghost), and the fluid-only figure is printed beside it.  Each row is
 appended to benchmarks/results/throughput.csv with the git commit, CPU, thread count and date, so the
-file keeps the history and a slowdown shows.  Every row is the same formulation, the cavity's numerics
-until 2026-12-16 (:data:`analysis.cavity.MORRIS_C10`: Morris walls, no diffusion, no shifting); the default
-since (Adami + Molteni + shifting) costs about 1.5x per step (benchmarks/results/formulations_cost.md).
+file keeps the history and a slowdown shows.  The history's formulation (the default, and every row
+without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``morris-c10``,
+:data:`analysis.cavity.MORRIS_C10`: Morris walls, no diffusion, no shifting); ``--formulation scene``
+measures the cavity's own default since (Adami + Molteni + shifting, about 1.5x the cost per step,
+benchmarks/results/formulations_cost.md).
 """
 
 from __future__ import annotations
@@ -27,11 +29,12 @@ from hemosph._numba import get_threads, set_threads
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
           "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
-          "t_shear", "t_shifting"]
+          "t_shear", "t_shifting", "formulation"]
+FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}}
 
 
-def measure(ndx: int, steps: int, warm: int = 20) -> dict:
-    scene = hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / ndx})
+def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10") -> dict:
+    scene = hemosph.load_scene("cavity", {**FORMULATIONS[formulation], "numerics.dx": 1.0 / ndx})
     sim = hemosph.Simulation(scene)
     for _ in range(warm):  # compile (or load from cache) and settle the start-up transient
         sim.step()
@@ -47,7 +50,7 @@ def measure(ndx: int, steps: int, warm: int = 20) -> dict:
     return {"scene": "cavity", "dx": f"1/{ndx}", "n_particles": sim.P.n, "n_fluid": nf, "steps": steps,
             "wall_s": round(wall, 4), "Mpps_all": round(sim.P.n * steps / wall / 1e6, 4),
             "Mpps_fluid": round(nf * steps / wall / 1e6, 4), "ms_per_step": round(wall / steps * 1e3, 4),
-            **{f"t_{k}": round(v / steps * 1e3, 4) for k, v in sim.timers.items()}}
+            **{f"t_{k}": round(v / steps * 1e3, 4) for k, v in sim.timers.items()}, "formulation": formulation}
 
 
 def main(argv=None):
@@ -55,18 +58,20 @@ def main(argv=None):
     ap.add_argument("--dx", type=int, nargs="+", default=[40, 80, 160], help="1/dx values")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--threads", type=int)
+    ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
+                    help="morris-c10: the history's numerics (default); scene: the cavity's defaults")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)
     base = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
             "threads": get_threads()}
     for ndx in a.dx:
-        row = {**base, **measure(ndx, a.steps)}
+        row = {**base, **measure(ndx, a.steps, formulation=a.formulation)}
         write_history(OUT, FIELDS, [row])  # each row as it is measured
         print(f"cavity dx=1/{ndx}: {row['n_particles']} particles, {row['Mpps_all']:.2f} M particle-steps/s "
               f"({row['Mpps_fluid']:.2f} M fluid), {row['ms_per_step']:.2f} ms/step "
               f"[neighbours {row['t_neighbors']:.2f}, rates {row['t_rates']:.2f}, integrate "
-              f"{row['t_integrate']:.2f} ms] on {base['threads']} threads, {base['cpu']}")
+              f"{row['t_integrate']:.2f} ms] on {base['threads']} threads, {base['cpu']}, {a.formulation} numerics")
 
 
 if __name__ == "__main__":
