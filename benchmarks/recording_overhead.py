@@ -11,7 +11,7 @@ whole ``simulate`` call (set-up and the store's final commit included), and its 
 ``none`` (nothing tracked, the same store otherwise).  The process's CPU time (``time.process_time``, all
 its threads) is measured around the same call and reported beside it: on a shared machine it is the steadier
 of the two, while the wall time also holds what the CPU waits for (the store's fsync).
-``tracking.select = all`` also switches on the shear history (velocity gradient, fused into the predictor's
+``tracking.select = all`` also switches on the shear history (velocity gradient, fused into the corrector's
 rates pass, and the integrals at every step), so "all, no store" shows that part alone.
 
 Writes benchmarks/results/recording_overhead.csv (rows appended with date, commit, CPU and threads) and

@@ -236,10 +236,11 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     vf = mj * nu * (iri + irj) * fr  # m (mu_a + mu_b) / (rho_a rho_b) = m nu (1/rho_a + 1/rho_b)
                     fx += -pf * gxk + vf * bx
                     fy += -pf * gyk + vf * by
-                    if with_grad:  # V_b grad W; v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy); M symmetric
+                    if with_grad or with_shift:  # V_b grad_a W_ab, shared by the two sums below
                         vol = mj * irj
                         gvx = vol * gxk
                         gvy = vol * gyk
+                    if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy); M symmetric
                         m11 -= ddx * gvx
                         m12 -= ddx * gvy
                         m22 -= ddy * gvy
@@ -250,16 +251,16 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     if with_shift:  # V_b [1 + R (W/W(dx))^4] grad W
                         wr = cw * wq(r * ih)
                         wr *= wr
-                        sf = mj * irj * (1.0 + shift_r * wr * wr)
-                        scx += sf * gxk
-                        scy += sf * gyk
+                        sf = 1.0 + shift_r * wr * wr
+                        scx += sf * gvx
+                        scy += sf * gvy
                         if kj == 0:  # density gradient (fluid neighbours) for the shift's Taylor correction
-                            dro = mj * irj * (rhoj - rhoi)
-                            sgx += dro * gxk
-                            sgy += dro * gyk
-                            sdiv += mj * irj * ((last_shift[0, j] - sdxi) * gxk + (last_shift[1, j] - sdyi) * gyk)
+                            dro = rhoj - rhoi
+                            sgx += dro * gvx
+                            sgy += dro * gvy
+                            sdiv += (last_shift[0, j] - sdxi) * gvx + (last_shift[1, j] - sdyi) * gvy
                         else:
-                            sdiv -= mj * irj * (sdxi * gxk + sdyi * gyk)
+                            sdiv -= sdxi * gvx + sdyi * gvy
                 if with_diff:
                     drho[i] = dr + dcoef * dd
                 else:

@@ -78,10 +78,13 @@ class Simulation:
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per)
-        # particle shifting: its concentration gradient comes out of the corrector's rates pass
+        # particle shifting: its concentration gradient comes out of the corrector's rates pass; so does the
+        # velocity gradient of the shear history (tracked scenes only; the variant shares V_b grad W)
         self._shifting = num.shifting != "none"
-        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, shifting=True, periodic=per)
-                            if self._shifting else self._rates)
+        self._tracked = scene.tracking.select != "none"
+        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=self._tracked,
+                                       shifting=self._shifting, periodic=per)
+                            if self._shifting or self._tracked else self._rates)
         self._w_dx = float(self.kernel.w(np.array([num.dx]), self.h)[0])
         self.max_shift = 0.0  # largest shift of the last step, m
         self._eos = eos.pressure(num.eos)
@@ -103,10 +106,6 @@ class Simulation:
         self._y_built = None
         self.timers = {"neighbors": 0.0, "rates": 0.0, "integrate": 0.0, "guards": 0.0, "openbc": 0.0,
                        "shear": 0.0, "shifting": 0.0}
-        # shear history: only assembled when particles are tracked; the velocity gradient at t^n comes
-        # out of the predictor's rates pass (a variant compiled for tracked scenes only)
-        self._rates_grad = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=True, periodic=per)
-                            if scene.tracking.select != "none" else None)
         # open boundaries: only assembled when the scene has openings
         self.openings = list(getattr(lay, "openings", []) or [])
         self._outlets = [op for op in self.openings if op.kind == Kind.outlet]
@@ -381,8 +380,9 @@ class Simulation:
         self._pressure()
 
     def _shear(self, dt: float):
-        """The shear integrals over [t^n, t^n + dt] (rectangle rule) from the velocity gradient at t^n
-        (written into ``self._L`` by the predictor's rates pass)."""
+        """The shear integrals over [t^n, t^n + dt] (midpoint rule) from the velocity gradient at the
+        half step t^n + dt/2 (written into ``self._L`` by the corrector's rates pass, which sees the
+        predicted state): tau, omega of a sample are those of the step that ended at its time."""
         t0 = time.perf_counter()
         P = self.P
         thr = self.scene.tracking.thresholds
@@ -397,10 +397,10 @@ class Simulation:
             return self.gx + fl.force_amplitude * math.cos(2 * math.pi * fl.force_frequency * t), self.gy
         return self.gx, self.gy
 
-    def _eval_rates(self, t: float, gradient: bool = False, corrector: bool = False):
-        """drho, ax, ay at time t from the current state; with ``gradient`` also the velocity gradient
-        (into ``self._L``, tracked scenes only); the ``corrector`` pass also the shifting concentration
-        sums (into ``self._shift_sums``, shifting scenes only)."""
+    def _eval_rates(self, t: float, corrector: bool = False):
+        """drho, ax, ay at time t from the current state; the ``corrector`` pass also the velocity gradient
+        (into ``self._L``, tracked scenes only) and the shifting concentration sums (into
+        ``self._shift_sums``, shifting scenes only)."""
         t0 = time.perf_counter()
         P, nl = self.P, self.nl
         gx, gy = self.body_force(t)
@@ -411,7 +411,7 @@ class Simulation:
             uw, vw = self._ug, self._vg  # Adami: the viscous term sees the dummy velocity 2 v_w - v~
         else:
             uw, vw = P.uw, P.vw
-        rates = self._rates_grad if gradient else (self._rates_corr if corrector else self._rates)
+        rates = self._rates_corr if corrector else self._rates
         rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
               nl.offset, nl.index, self.h, self.nu, num.beta_max,
               gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
@@ -428,12 +428,9 @@ class Simulation:
         if self.openings:
             self._set_buffer_velocities(self.t)
         P = self.P
-        tracked = self._rates_grad is not None
-        self._eval_rates(self.t, gradient=tracked)
+        self._eval_rates(self.t)
         dt = time_step(self.ax, self.ay, P.kind, self.h, self.c, self.nu, num.cfl, num.force_factor,
                        num.visc_factor)
-        if tracked:
-            self._shear(dt)
         t0 = time.perf_counter()
         old = self._old
         for k in _STATE:
@@ -446,6 +443,8 @@ class Simulation:
         self._pressure(self.t + 0.5 * dt)
         self.timers["integrate"] += time.perf_counter() - t0
         self._eval_rates(self.t + 0.5 * dt, corrector=True)
+        if self._tracked:
+            self._shear(dt)
         t0 = time.perf_counter()
         correct(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
