@@ -11,10 +11,12 @@ counts 2, as in the peak figures):
 
 * per candidate pair in the neighbour list (the Verlet list holds pairs out to support + skin): the
   distance test, ``ddx, ddy, r2`` = 5;
-* per pair inside the support, the quartic ``dW/dr``: 6 (``q = r/h``, ``2.5 - q``, ``-4 a^3``, the scale)
-  + 5 per further active range (``q < 1.5``, ``q < 0.5``; the pairs in each range are counted);
-* per pair inside the support, fluid particle i: ``sqrt`` 1, ``dwr`` 1, the gradient 2, ``1/rho_j`` 1,
-  ``dux, duy`` 2, continuity 5, ``fr`` 3, pressure 4, viscosity 4, the two force accumulations 10: 33;
+* per pair inside the support, the quartic's shape derivative ``dwq``: 5 (``q = r (1/h)``, ``2.5 - q``,
+  ``-4 a^3``) + 5 per further active range (``q < 1.5``, ``q < 0.5``; the pairs in each range are counted);
+* per pair inside the support, fluid particle i: ``sqrt`` 1, ``r^2 + eta^2`` 1, the shared reciprocal
+  ``1/(r (r^2 + eta^2))`` 2, ``dwr`` 3, the gradient 2, ``1/rho_j`` 1, ``dux, duy`` 2, continuity 5, ``fr``
+  3, pressure 4, viscosity 4, the two force accumulations 10: 38 (33 before 2026-12-16, when ``q = r/h``
+  and ``dW/dr / r`` were divisions and ``fr`` had its own);
 * per pair of a wall, ghost or buffer particle i: continuity only, 11;
 * wall-neighbour pairs add Morris' beta (about 9) for fluid i.
 
@@ -79,9 +81,9 @@ def pair_counts(sim) -> dict:
 
 
 def flop_count(c: dict) -> tuple[float, dict]:
-    kern = 6 * c["inside"] + 5 * c["q_lt_1.5"] + 5 * c["q_lt_0.5"]  # q, a, -4a^3, scale; + each active range
+    kern = 5 * c["inside"] + 5 * c["q_lt_1.5"] + 5 * c["q_lt_0.5"]  # q, a, -4a^3; + each active range
     parts = {"distance tests": 5 * c["candidates"], "kernel derivative": kern,
-             "fluid pair terms": 33 * c["fluid_inside"], "Morris beta": 9 * c["fluid_wall_inside"],
+             "fluid pair terms": 38 * c["fluid_inside"], "Morris beta": 9 * c["fluid_wall_inside"],
              "wall/ghost continuity": 11 * c["other_inside"]}
     return float(sum(parts.values())), parts
 
@@ -138,10 +140,11 @@ def main(argv=None) -> None:
               f"**{100 * gflops / sca:.0f} %** |",
               f"| peak, AVX-512 FMA ({PEAK_VECTOR} flop/cycle/core x {threads}) | {vec:.1f} GFLOP/s: "
               f"**{100 * gflops / vec:.1f} %** |", "",
-              "Reading: the loop is scalar and latency-bound (a square root and two divisions per pair, the "
-              "kernel's range branches, gathers of eight arrays per neighbour), so it reaches a fraction of the "
-              "scalar peak; the vector peak would need the pairs batched into SIMD lanes (e.g. a cell-pair "
-              "kernel over sorted particles), which this code does not do."]
+              "Reading: the loop is scalar and bound by its instruction count (a square root and two divisions "
+              "per pair, the kernel's range branches, gathers of eight arrays per neighbour, index and branch "
+              "bookkeeping: removing a never-taken test from the pair loop made it 25 % faster), so it reaches a "
+              "fraction of the scalar peak; the vector peak would need the pairs batched into SIMD lanes (e.g. a "
+              "cell-pair kernel over sorted particles), which this code does not do."]
     RES.mkdir(parents=True, exist_ok=True)
     (RES / "flops.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

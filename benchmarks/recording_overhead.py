@@ -8,9 +8,11 @@ this one process: first a short warm-up of every configuration (numba compiles, 
 ``--repeat`` rounds that run the configurations one after the other, so a change in the machine's load
 hits them all alike.  The wall time of a configuration is the median over the rounds, measured around the
 whole ``simulate`` call (set-up and the store's final commit included), and its ratio is to the baseline
-``none`` (nothing tracked, the same store otherwise).  The process's CPU time (``time.process_time``, all
-its threads) is measured around the same call and reported beside it: on a shared machine it is the steadier
-of the two, while the wall time also holds what the CPU waits for (the store's fsync).
+``none`` (nothing tracked, the same store otherwise), a ratio of medians.  The process's CPU time
+(``time.process_time``, all its threads) is measured around the same call and reported beside it: on a
+shared machine it is the steadier of the two, while the wall time also holds what the CPU waits for (the
+store's fsync).  For CPU time the table also gives the "paired" ratio: the median over the rounds of the
+ratio within a round, so that a change in load between rounds cancels.
 ``tracking.select = all`` also switches on the shear history (velocity gradient, fused into the corrector's
 rates pass, and the integrals at every step), so "all, no store" shows that part alone.
 
@@ -40,7 +42,7 @@ from hemosph._numba import get_threads, set_threads
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "config",
           "select", "sample_every", "store", "repeat", "wall_s", "ratio", "sample_rows", "sample_steps",
-          "bytes_per_sample", "cpu_s", "cpu_ratio", "formulation"]
+          "bytes_per_sample", "cpu_s", "cpu_ratio", "formulation", "cpu_ratio_paired"]
 # --formulation: the scene's own numerics, or (cavity) its numerics until 2026-12-16, which every row of the
 # history before that date used
 FORMULATIONS = {"scene": {}, "morris-c10": MORRIS_C10}
@@ -126,6 +128,7 @@ def main(argv=None):
              "threads": get_threads()}
     ref = statistics.median(walls[cfgs[0]["config"]])
     ref_cpu = statistics.median(cpus[cfgs[0]["config"]])
+    base_cpu = cpus[cfgs[0]["config"]]
     rows = []
     for c in cfgs:
         w = statistics.median(walls[c["config"]])
@@ -137,7 +140,9 @@ def main(argv=None):
                      "ratio": round(w / ref, 4), "sample_rows": n_rows,
                      "sample_steps": steps_of.get(c["config"], 0),
                      "bytes_per_sample": round(bytes_of[c["config"]] / n_rows, 1) if n_rows else "",
-                     "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4), "formulation": a.formulation})
+                     "cpu_s": round(cp, 4), "cpu_ratio": round(cp / ref_cpu, 4), "formulation": a.formulation,
+                     "cpu_ratio_paired": round(statistics.median(
+                         [x / b for x, b in zip(cpus[c["config"]], base_cpu)]), 4)})
     RESULTS.mkdir(parents=True, exist_ok=True)
     csv_path = RESULTS / "recording_overhead.csv"
     write_history(csv_path, FIELDS, rows)
@@ -153,17 +158,20 @@ def main(argv=None):
              f"(dt = {dt:.4g} s), {a.repeat} rounds; every run writes a store (frames at t = 0 and the end, "
              "globals every 10 steps) unless marked \"no store\".", "",
              "| configuration | sample rows | steps sampled | wall (median) | ratio to none | CPU (median) "
-             "| CPU ratio | bytes per sample |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| CPU ratio | CPU ratio, paired | bytes per sample |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['config']} | {r['sample_rows']:,} | {r['sample_steps']} | {r['wall_s']:.3f} s | "
-                     f"{r['ratio']:.3f} | {r['cpu_s']:.3f} s | {r['cpu_ratio']:.3f} | {r['bytes_per_sample']} |")
+                     f"{r['ratio']:.3f} | {r['cpu_s']:.3f} s | {r['cpu_ratio']:.3f} | {r['cpu_ratio_paired']:.3f} | "
+                     f"{r['bytes_per_sample']} |")
     every100 = next(r for r in rows if r["config"] == "all, every 100 steps")
     shear_only = next(r for r in rows if r["config"].startswith("all, no store"))
     bare = next(r for r in rows if r["config"] == "none, no store")
     lines += ["", f"Recording every fluid particle every 100th step costs {100 * (every100['ratio'] - 1):.1f} % "
-              f"extra wall time ({100 * (every100['cpu_ratio'] - 1):.1f} % extra CPU time; issue 4 asks for at "
-              "most 10 % on the cavity at dx = 1/80), shear history included.",
+              f"extra wall time ({100 * (every100['cpu_ratio'] - 1):.1f} % extra CPU time, "
+              f"{100 * (every100['cpu_ratio_paired'] - 1):.1f} % paired; issue 4 asks for at "
+              "most 10 % on the cavity at dx = 1/80), shear history included.  Noise: `none, no store` "
+              f"against `none` (the same solver work) reads {100 * (bare['cpu_ratio_paired'] - 1):+.1f} % paired.",
               f"Of that, sampling and writing alone (`all, every 100 steps` against `all, no store`) cost "
               f"{100 * (every100['ratio'] / shear_only['ratio'] - 1):.1f} % wall / "
               f"{100 * (every100['cpu_ratio'] / shear_only['cpu_ratio'] - 1):.1f} % CPU, and the shear history "
