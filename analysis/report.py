@@ -581,9 +581,21 @@ def _piece_periodicity(ctx: _Context, piece: Piece) -> None:
     piece.files.append("periodicity.csv")
     k = ctx.cycle_index
     piece.markdown = (f"Velocity field of cycle {k} against cycle {k - 1} at equal phases (grid 2 dx, fluid "
-                      f"only): RMS difference / RMS speed, mean {df['rel_rms'].mean():.3g}, largest "
-                      f"{df['rel_rms'].max():.3g} (at phase {df.loc[df['rel_rms'].idxmax(), 'phase_s']:.3g} s). "
-                      f"Data: [periodicity.csv](periodicity.csv).\n\n{_md_table(df)}")
+                      f"only): over the whole cycle (space-time) the RMS difference is {cycle_rel_rms(df):.3g} of "
+                      f"the RMS speed ({df['rms_diff_m_s'].mean():.3g} m/s on average, against "
+                      f"{np.sqrt((df['rms_speed_m_s'] ** 2).mean()):.3g} m/s); frame by frame, RMS difference / RMS "
+                      f"speed has mean {df['rel_rms'].mean():.3g} and largest {df['rel_rms'].max():.3g} (at phase "
+                      f"{df.loc[df['rel_rms'].idxmax(), 'phase_s']:.3g} s), the largest where the flow is slow (the "
+                      f"frame's RMS speed is the denominator). Data: [periodicity.csv](periodicity.csv).\n\n"
+                      f"{_md_table(df)}")
+
+
+def cycle_rel_rms(df: pd.DataFrame) -> float:
+    """Space-time cycle-to-cycle difference: sqrt(sum_frames rms_diff^2 / sum_frames rms_speed^2) over the
+    frames of :func:`cycle_difference` (each frame weighs alike).  Unlike the mean of the frames' ratios it
+    is not dominated by the slow phases, where a small absolute difference over a small speed reads large."""
+    den = float((df["rms_speed_m_s"] ** 2).sum())
+    return float(np.sqrt((df["rms_diff_m_s"] ** 2).sum() / den)) if den > 0 else float("nan")
 
 
 def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:

@@ -174,6 +174,15 @@ def test_periodicity_of_a_steady_flow_is_zero(duct, tmp_path):
     df = pd.read_csv(rep.out / "periodicity.csv")
     assert len(df) >= 2 and np.allclose(df["t"] - df["t_previous"], 0.05)
     assert df["rel_rms"].max() < 1e-9
+    assert R.cycle_rel_rms(df) < 1e-9
+
+
+def test_cycle_rel_rms_weighs_frames_by_their_speed():
+    """The space-time figure is sqrt(sum diff^2 / sum speed^2): a slow frame with a small absolute
+    difference (ratio 1.0) barely moves it, while the mean of the frames' ratios doubles."""
+    df = pd.DataFrame({"rms_diff_m_s": [0.1, 0.1, 0.01], "rms_speed_m_s": [1.0, 1.0, 0.01]})
+    assert R.cycle_rel_rms(df) == pytest.approx(np.sqrt(0.0201 / 2.0001))
+    assert (df.rms_diff_m_s / df.rms_speed_m_s).mean() == pytest.approx(0.4)
 
 
 def test_periodicity_needs_a_previous_cycle(duct, tmp_path):
