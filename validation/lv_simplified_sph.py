@@ -135,10 +135,10 @@ def main(argv=None) -> int:
                 fig.savefig(RESULTS / f"sph_vs_fv_{a.tag}dx{dx * 1e3:g}mm_t{t:g}.png", dpi=110)
     if not all_cmp:
         return 1
-    _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
+    profs = _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
     table = _merge(RESULTS / "sph_vs_fv.csv", pd.concat(all_cmp), ["variant", "dx"])
     runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
-    _write_md(table, runs, " ".join(sys.argv))
+    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs))
     print(table.to_string(index=False))
     return 0
 
@@ -154,7 +154,29 @@ def _merge(path: Path, new: pd.DataFrame, keys) -> pd.DataFrame:
     return new
 
 
-def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str) -> None:
+WALL_BANDS = (0.0, 0.002, 0.005)  # m: points closer than this to a side wall (x = 0 or 0.05 m) left out
+
+
+def wall_layers(profs: pd.DataFrame, line: str = "y=-0.02", t: float = 0.3) -> pd.DataFrame:
+    """RMS of SPH - FV on one horizontal line without the points within each of :data:`WALL_BANDS` of the
+    side walls (fractions of the inlet peak): how much of the difference sits in the wall layers, which
+    FV resolves (a separated layer with counter-flow along the left wall under the inlet) and where the
+    SPH interpolation, a Shepard sum over fluid particles, reads the nearest particles' velocity rather
+    than the no-slip value."""
+    fv = fv_compare.read_fv(RESULTS, FV_N, [t])
+    rows = []
+    for (variant, dx), g in profs[(profs["line"] == line) & np.isclose(profs["time"], t)].groupby(["variant", "dx"]):
+        g = g[np.isfinite(g["u"]) & np.isfinite(g["v"])]
+        for band in WALL_BANDS:
+            keep = (g["s"] >= band) & (g["s"] <= 0.05 - band)
+            cmp = fv_compare.compare_profiles(g[keep], fv)
+            if len(cmp):
+                rows.append({"variant": variant, "dx": dx, "band_mm": band * 1e3, "n": int(cmp["n"].iloc[0]),
+                             "rms_u": float(cmp["rms_u_frac"].iloc[0]), "rms_v": float(cmp["rms_v_frac"].iloc[0])})
+    return pd.DataFrame(rows)
+
+
+def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataFrame | None = None) -> None:
     lines = ["# Simplified LV: SPH against finite volume (OpenFOAM pimpleFoam, N = 200)", "",
              f"Made by `{cmd}` (the latest call; rows of other variants/dx are kept from earlier calls).", "",
              "Differences SPH - FV in units of the inlet peak velocity 0.4 m/s. t = 0.3 s: every line; "
@@ -164,6 +186,15 @@ def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str) -> None:
     for r in table.itertuples():
         lines.append(f"| {r.variant} | {r.dx * 1e3:g} | {r.time:g} | {r.line} | {r.n} | {r.rms_u_frac:.3f} | "
                      f"{r.max_u_frac:.3f} | {r.rms_v_frac:.3f} | {r.max_v_frac:.3f} |")
+    if walls is not None and len(walls):
+        lines += ["", "## Where the difference on y = -0.02 m sits (t = 0.3 s)", "",
+                  "RMS of SPH - FV (fractions of 0.4 m/s) with the points closer than the band to a side wall "
+                  "left out (`wall_layers`): along the left wall under the inlet FV resolves a separated layer "
+                  "(v from 0 through +0.04 m/s to -0.33 m/s within 4 mm), while the SPH profile, a Shepard sum "
+                  "over fluid particles, reads the nearest particles' -0.18 to -0.28 m/s there (0.35 and 1 mm).", "",
+                  "| variant | dx mm | band mm | n | RMS u | RMS v |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r.variant} | {r.dx * 1e3:g} | {r.band_mm:g} | {r.n} | {r.rms_u:.3f} | {r.rms_v:.3f} |"
+                  for r in walls.itertuples()]
     lines += ["", "## Runs", "", "| " + " | ".join(runs.columns) + " |", "|" + "---|" * len(runs.columns)]
     lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |"
               for r in runs.itertuples(index=False)]
