@@ -31,6 +31,8 @@ validate: install
 
 validate-lv: install
 	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag c20-
+	# 0.25 mm (about 80,000 fluid particles, 41,000 steps, some 50 minutes on one core) to t = 0.3 s only
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag c20-
 
 # the finite-volume reference (OpenFOAM pimpleFoam, three meshes), installing Debian's openfoam if missing,
 # then the SPH comparison against it from the finished SPH runs (validate-lv makes those)

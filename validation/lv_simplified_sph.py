@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     all_prof, all_cmp, info = [], [], []
     for dx in a.dx:
-        meta = {} if a.skip_run else run(dx, a.t_end, a.tag, extra)
+        meta = _earlier_meta(a.tag or "default", dx) if a.skip_run else run(dx, a.t_end, a.tag, extra)
         store = open_store(run_dir(a.tag, dx))
         prof = profiles(store)
         if prof.empty:
@@ -141,6 +141,18 @@ def main(argv=None) -> int:
     _write_md(table, runs, " ".join(sys.argv), wall_layers(profs))
     print(table.to_string(index=False))
     return 0
+
+
+def _earlier_meta(variant: str, dx: float) -> dict:
+    """wall_s, steps, n_fluid of the run as an earlier call recorded them (a --skip-run call keeps them)."""
+    path = RESULTS / "sph_runs.csv"
+    if not path.exists():
+        return {}
+    old = pd.read_csv(path)
+    row = old[(old["variant"] == variant) & np.isclose(old["dx"], dx)]
+    if row.empty:
+        return {}
+    return {k: row.iloc[0][k] for k in ("wall_s", "steps", "n_fluid") if k in row and pd.notna(row.iloc[0][k])}
 
 
 def _merge(path: Path, new: pd.DataFrame, keys) -> pd.DataFrame:
