@@ -76,6 +76,15 @@ def formulation(ov: dict) -> str:
     return "default"
 
 
+def _run_created(run_dir: Path) -> str:
+    """When a sweep task's run was made (its store manifest's ``created``, UTC, to the minute; "" if
+    unknown): the sweep tables record no commit, and the engine changed speed between runs."""
+    try:
+        return json.loads((run_dir / "manifest.json").read_text())["created"][:16]
+    except (OSError, KeyError, ValueError):
+        return ""
+
+
 def ours(dirs: list[Path]) -> pd.DataFrame:
     rows = []
     for d in dirs:
@@ -91,8 +100,8 @@ def ours(dirs: list[Path]) -> pd.DataFrame:
                          "rms": r.get("ghia_rms"), "max_u": r.get("ghia_max_u"), "max_v": r.get("ghia_max_v"),
                          "ke_rel_change": r.get("ke_rel_change"), "wall_s": r.get("wall_s"),
                          "cpu_s": r.get("cpu_s"), "Mpps": r.get("particle_steps_per_s", math.nan) / 1e6,
-                         "status": r.get("status"), "date": datetime.date.today().isoformat(),
-                         "commit": commit(), "source": str(f.relative_to(ROOT))})
+                         "status": r.get("status"), "date": _run_created(ROOT / str(r.get("run_dir", ""))),
+                         "commit": "", "source": str(f.relative_to(ROOT))})
     return pd.DataFrame(rows, columns=COLS)
 
 
@@ -213,17 +222,22 @@ def main(argv=None) -> None:
              "t = 30 (`speed_accuracy_t30.toml`, the chart marks them t=30), PySPH's to t = 30 (its example's "
              "transport-velocity scheme is within ~0.05 U by then) and at 1/40 also to t = 60 "
              "(`benchmarks/pysph_cavity.py --nx 40 --tf 60`).", "",
+             "Engine versions: `run at` is when each run was made (its store's creation, UTC; PySPH: the "
+             "date of its row).  The default's rows (`speed_accuracy_shifting.toml`, `speed_accuracy_t30.toml`) "
+             "were rerun after the faster pair loops (commit 515a1a6, 2026-12-16 14:2x UTC: 1.45-1.55x less CPU "
+             "per step, results equal to round-off, which moves the unsteady runs' errors by up to 0.006 U); the "
+             "other formulations' rows ran before it and would take about 1.5x less CPU now.", "",
              "![chart](speed_accuracy.png)", "",
              "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s "
-             "| Mpps (CPU) | status |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| Mpps (CPU) | status | run at |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     f = lambda v, fmt: "" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)  # noqa: E731
     for _, r in df.iterrows():
         lines.append(f"| {r.code} | {LABELS.get(r.formulation, r.formulation)} | 1/{1 / r.dx:.0f} "
                      f"| {f(r.t_end, '.0f')} | {f(r.steps, '.0f')} | {f(r.rms_u, '.4f')} | {f(r.rms_v, '.4f')} "
                      f"| {f(r.rms, '.4f')} "
                      f"| {f(r.ke_rel_change, '.1e')} | {f(r.cpu_s, '.0f')} | {f(r.wall_s, '.0f')} "
-                     f"| {f(r.n_particles * r.steps / r.cpu_s / 1e6, '.2f')} | {r.status} |")
+                     f"| {f(r.n_particles * r.steps / r.cpu_s / 1e6, '.2f')} | {r.status} | {r.date} |")
     lines += ["", "Pareto front (ours, by increasing time): " + (", ".join(
         f"{r.formulation} 1/{1 / r.dx:.0f} ({r[tcol]:.0f} s, {r.rms:.4f})" for _, r in front.iterrows()) or "none"), ""]
     lines += ["## Ratio to PySPH at equal accuracy", "",
