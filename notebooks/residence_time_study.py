@@ -420,5 +420,5 @@ print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 #   two cycles at t = 2.4 s, and the centroid of the blood older than one cycle sits at y = -0.045 m.
 #
 # The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.21 of the RMS speed over the cycle, 0.61 frame by frame on average), so these are the
+# cycles 2 and 1 is 0.25 of the RMS speed over the cycle, 0.62 frame by frame on average), so these are the
 # numbers of a developing flow.

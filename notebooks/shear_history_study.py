@@ -339,5 +339,5 @@ print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 #   a second before they leave; their peak stress is at that junction (x, y = 0.017, 0.009 m).
 #
 # The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.21 of the RMS speed over the cycle, 0.61 frame by frame on average), so these are the
+# cycles 2 and 1 is 0.25 of the RMS speed over the cycle, 0.62 frame by frame on average), so these are the
 # numbers of a developing flow.

@@ -143,3 +143,38 @@ def test_lv_default_stays_on_the_safe_side_of_the_stability_map(lv_cycle):
     _, _, seen = lv_cycle
     assert seen["drho"] < 0.01, f"max density variation {100 * seen['drho']:.2f} %"
     assert seen["pair"] >= 0.5, f"closest fluid pair {seen['pair']:.3f} dx"
+
+
+@pytest.fixture(scope="module")
+def lv_realistic_store(compiled, tmp_path_factory):
+    """The realistic LV (its default numerics, particle shifting included) at a coarse 2.5 mm for 0.02 s of
+    the E wave with every particle tracked."""
+    scene = hemosph.load_scene("lv_realistic", {"numerics.dx": 0.0025, "tracking.select": "all",
+                                                "tracking.interval": 0.002, "output.frame_interval": 0.005,
+                                                "output.progress": False})
+    assert scene.numerics.shifting == "fickian"
+    out = tmp_path_factory.mktemp("lv_realistic") / "run"
+    res = hemosph.simulate(scene, out=out, t_end=0.02)
+    return res, hemosph.open_store(out)
+
+
+def test_lv_realistic_runs_a_few_steps_into_a_store(lv_realistic_store):
+    """End to end: the store opens and passes the history checks."""
+    from hemosph import testing as T
+
+    res, st = lv_realistic_store
+    assert st.status == "finished" and res.steps > 100
+    assert st.samples(columns=["step"]).step.nunique() >= 10
+    assert st.globals()["mass_in"].iloc[-1] > 0  # the E wave has started filling
+    T.assert_mass_ledger(st)
+    T.assert_ids_unique(st)
+    T.assert_no_wall_crossing(st)
+
+
+@pytest.mark.xfail(strict=True, reason="known defect (2026-12-16): in the realistic LV a few particles that came "
+                   "in through the inlet miss one step of age between two samples (6 of 9,008 sample pairs at "
+                   "2.5 mm, deficit = one dt); not yet diagnosed")
+def test_lv_realistic_age_grows_at_unit_rate(lv_realistic_store):
+    from hemosph import testing as T
+
+    T.assert_age_rate(lv_realistic_store[1])
