@@ -97,7 +97,11 @@ def wrap_x(x, kind, x0, period):
 
 @pjit
 def accumulate_age(age, kind, dt):
-    """Residence time dT/dt = 1 for fluid particles, integrated with the solver's step."""
+    """Residence time dT/dt = 1 for fluid and outlet-buffer particles (kinds 0 and 4), integrated with the
+    solver's step.  Outlet buffers count: a particle that crosses the outlet and comes back (reverse flow,
+    or the outlet plane's flicker at start-up) keeps ageing through its excursion, as the analysis's
+    residence time runs from first entry to final exit; a particle created at the outlet for reverse flow
+    ages from its creation.  Inlet buffers do not: the age is set to 0 when they enter."""
     for i in prange(age.shape[0]):
-        if kind[i] == 0:
+        if kind[i] == 0 or kind[i] == 4:
             age[i] += dt

@@ -171,10 +171,15 @@ def test_lv_realistic_runs_a_few_steps_into_a_store(lv_realistic_store):
     T.assert_no_wall_crossing(st)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (2026-12-16): in the realistic LV a few particles that came "
-                   "in through the inlet miss one step of age between two samples (6 of 9,008 sample pairs at "
-                   "2.5 mm, deficit = one dt); not yet diagnosed")
-def test_lv_realistic_age_grows_at_unit_rate(lv_realistic_store):
+def test_age_keeps_growing_through_an_outlet_excursion(lv_realistic_store):
+    """Regression: particles next to the realistic LV's outlet flicker across its plane at start-up
+    (fluid -> outlet buffer -> fluid, one step each, up to ~20 times in 2.5 ms at 2.5 mm) and their age
+    stopped for every step in the buffer (6 of 9,008 sample pairs one dt short).  Age now grows in outlet
+    buffers too, as analysis.residence counts a residence time from first entry to final exit."""
     from hemosph import testing as T
 
-    T.assert_age_rate(lv_realistic_store[1])
+    res, st = lv_realistic_store
+    ev = st.events()
+    back = ev[(ev["event"] == "entered") & (ev["opening"] == 1)]
+    assert len(back) > 0  # the excursions this test is about do happen
+    T.assert_age_rate(st)
