@@ -31,6 +31,16 @@ def pjit(fn=None, **kw):
 prange = numba.prange
 
 
+def by_period(flat, periodic, arg: int):
+    """A function calling ``periodic`` when its argument number ``arg`` (a period, 0 for none) is > 0,
+    else ``flat``: for callers that do not pick the compiled variant of a pair loop themselves."""
+
+    def either(*args):
+        return (periodic if args[arg] > 0.0 else flat)(*args)
+
+    return either
+
+
 def set_threads(n: int | None) -> int:
     """Set the number of worker threads (None: leave as is); returns the number in force."""
     if n is not None:

@@ -166,9 +166,9 @@ class Kernel:
     w: Callable
     dwdr: Callable
     reference: str
-    norm: float = 1.0  # W = norm / h^2 * wq(r / h), dW/dr = norm / h^3 * dwq(r / h)
-    wq_s: Callable | None = None
-    dwq_s: Callable | None = None
+    norm: float  # W = norm / h^2 * wq(r / h), dW/dr = norm / h^3 * dwq(r / h)
+    wq_s: Callable
+    dwq_s: Callable
 
     def support(self, h: float) -> float:
         """Support radius in metres for smoothing length h."""
@@ -182,7 +182,7 @@ def _ufunc(f):
 REGISTRY: dict[str, Kernel] = {}
 
 
-def register(name, q_max, w_s, dw_s, reference, norm=1.0, wq_s=None, dwq_s=None):
+def register(name, q_max, w_s, dw_s, reference, norm, wq_s, dwq_s):
     REGISTRY[name] = Kernel(name, q_max, w_s, dw_s, _ufunc(w_s), _ufunc(dw_s), reference, norm, wq_s, dwq_s)
 
 

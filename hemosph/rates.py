@@ -92,7 +92,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels, walls
-from ._numba import pjit, prange
+from ._numba import by_period, pjit, prange
 
 _CACHE: dict = {}
 
@@ -121,14 +121,10 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     if key in _CACHE:
         return _CACHE[key]
     if periodic is None:
-        flat = make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False)
-        per = make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True)
-
-        def rates_any(*args):
-            return (per if args[PERIOD_ARG] > 0.0 else flat)(*args)
-
-        _CACHE[key] = rates_any
-        return rates_any
+        _CACHE[key] = by_period(make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False),
+                                make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True),
+                                PERIOD_ARG)
+        return _CACHE[key]
     kern = kernels.get(kernel_name)
     dwq = kern.dwq_s
     wq = kern.wq_s

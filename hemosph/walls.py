@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit, pjit, prange
+from ._numba import by_period, jit, pjit, prange
 
 
 @jit(inline="always")
@@ -115,14 +115,9 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     if key in _EXTRAP_CACHE:
         return _EXTRAP_CACHE[key]
     if periodic is None:  # either variant, by period_x (argument 19), as hemosph.rates.make_rates
-        flat = make_wall_extrapolation(kernel_name, velocity, periodic=False)
-        per = make_wall_extrapolation(kernel_name, velocity, periodic=True)
-
-        def extrapolate_any(*args):
-            return (per if args[19] > 0.0 else flat)(*args)
-
-        _EXTRAP_CACHE[key] = extrapolate_any
-        return extrapolate_any
+        _EXTRAP_CACHE[key] = by_period(make_wall_extrapolation(kernel_name, velocity, periodic=False),
+                                       make_wall_extrapolation(kernel_name, velocity, periodic=True), 19)
+        return _EXTRAP_CACHE[key]
     from . import kernels
 
     kern = kernels.get(kernel_name)
