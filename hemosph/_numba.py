@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import numba
 
-FASTMATH = False  # keep IEEE semantics: results must be bit-identical for any thread count
+# Floating point: IEEE semantics except that a multiply followed by an add may be fused into one FMA
+# instruction (LLVM's "contract" flag alone; the default of GCC and of most C/Fortran compilers).  FMA
+# rounds once where mul + add rounds twice, so results move at round-off, and the pair loops, built of
+# multiply-adds, run 12-15 % faster (the rates pass at the cavity's dx = 1/80: 2.78 -> 2.45 ms, with the
+# shear history's velocity gradient 3.24 -> 2.76 ms; benchmarks/results/throughput.csv, 2026-12-16).  No
+# reassociation, no approximate reciprocals, no finite-math assumptions: the order of every sum is the
+# source's, so results stay bit-identical for any thread count.  They may differ in the last bits between
+# CPUs with and without FMA units.
+FASTMATH = {"contract"}
 CACHE = True
 
 

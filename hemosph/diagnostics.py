@@ -132,13 +132,24 @@ def outside_region(x, y, kind, mask, x0, y0, cell):
     return -1
 
 
-@pjit
 def accumulate_shear(kind, dudx, dudy, dvdx, dvdy, mu, dt, exponent, thr1, thr2,
-                     tau, omega, sacc, dose, above1, above2):
+                     tau, omega, sacc, dose, above1, above2, work=None):
     """tau = mu sqrt(2 D:D) (2-D incompressible: the maximum shear stress, = Bludszuweit's scalar
     stress; von Mises is sqrt(3) tau), omega = dv/dx - du/dy, and the along-path integrals with the
     solver's step: sacc += tau dt, dose += tau^(alpha/beta) dt (Grigioni et al. 2005 accumulation of
-    Giersiepen et al. 1990), above_k += dt where tau > threshold_k."""
+    Giersiepen et al. 1990), above_k += dt where tau > threshold_k; fluid particles (kind 0) only.
+
+    The power tau^(alpha/beta) is numpy's (``np.power`` over the whole array, into ``work`` when
+    given): numpy evaluates it with SIMD instructions where the CPU has them (AVX-512: 16 us for 6,400
+    values against 77 us for the scalar libm call inside a compiled loop; within 1 ulp of it), and it
+    was half the cost of this function (benchmarks/results/recording_overhead.md)."""
+    _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, above1, above2)
+    _add_dose(kind, np.power(tau, exponent, out=work), dt, dose)
+
+
+@pjit
+def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, above1, above2):
+    """tau, omega, sacc and the time above the thresholds of :func:`accumulate_shear`."""
     for i in prange(kind.shape[0]):
         if kind[i] != 0:
             continue
@@ -148,8 +159,15 @@ def accumulate_shear(kind, dudx, dudy, dvdx, dvdy, mu, dt, exponent, thr1, thr2,
         tau[i] = t
         omega[i] = dvdx[i] - dudy[i]
         sacc[i] += t * dt
-        dose[i] += t**exponent * dt
         if t > thr1:
             above1[i] += dt
         if t > thr2:
             above2[i] += dt
+
+
+@pjit
+def _add_dose(kind, tau_pow, dt, dose):
+    """dose += tau^(alpha/beta) dt for the fluid particles (``tau_pow`` holds the power)."""
+    for i in prange(kind.shape[0]):
+        if kind[i] == 0:
+            dose[i] += tau_pow[i] * dt
