@@ -142,7 +142,8 @@ def main(argv=None) -> None:
               f"**{100 * gflops / vec:.1f} %** |", "",
               "Reading: the loop is scalar and bound by its instruction count (a square root and two divisions "
               "per pair, the kernel's range branches, gathers of eight arrays per neighbour, index and branch "
-              "bookkeeping: removing a never-taken test from the pair loop made it 25 % faster), so it reaches a "
+              "bookkeeping: removing a never-taken test from the pair loop made it 25 % faster; letting LLVM fuse "
+              "multiply-adds into FMA instructions, hemosph._numba.FASTMATH, 11 % faster), so it reaches a "
               "fraction of the scalar peak; the vector peak would need the pairs batched into SIMD lanes (e.g. a "
               "cell-pair kernel over sorted particles), which this code does not do."]
     RES.mkdir(parents=True, exist_ok=True)
