@@ -10,15 +10,23 @@ from __future__ import annotations
 
 import numba
 
-# Floating point: IEEE semantics except that a multiply followed by an add may be fused into one FMA
-# instruction (LLVM's "contract" flag alone; the default of GCC and of most C/Fortran compilers).  FMA
-# rounds once where mul + add rounds twice, so results move at round-off, and the pair loops, built of
-# multiply-adds, run 12-15 % faster (the rates pass at the cavity's dx = 1/80: 2.78 -> 2.45 ms, with the
-# shear history's velocity gradient 3.24 -> 2.76 ms; benchmarks/results/throughput.csv, 2026-12-16).  No
-# reassociation, no approximate reciprocals, no finite-math assumptions: the order of every sum is the
-# source's, so results stay bit-identical for any thread count.  They may differ in the last bits between
-# CPUs with and without FMA units.
-FASTMATH = {"contract"}
+# Floating point.  Everything compiled with jit/pjit keeps IEEE semantics (FASTMATH = False).  The pair loops
+# built by closures (hemosph.rates.make_rates, hemosph.walls.make_wall_extrapolation,
+# hemosph.openbc.make_outlet_acceleration) are compiled with PAIR_FASTMATH: a multiply followed by an add may
+# be fused into one FMA instruction (LLVM's "contract" flag alone; GCC's default too).  FMA rounds once where
+# mul + add rounds twice, so results move at round-off, and the pair loops, built of multiply-adds, run
+# 11-15 % faster (the corrector's rates pass at the cavity's dx = 1/80: 2.78 -> 2.45 ms, with the shear
+# history's velocity gradient 3.24 -> 2.76 ms; 2026-12-16).  No reassociation, no approximate reciprocals, no
+# finite-math assumptions: every sum keeps the source's order, so results stay bit-identical for any thread
+# count; they may differ in the last bits between CPUs with and without FMA units.
+# Why not everywhere: the integrator, EOS and the other loops gain nothing measurable from it, and with it
+# everywhere the simplified LV's closest fluid pair over a cycle at 2.5 mm fell from 0.51 to 0.39 dx
+# (tests/test_openbc.py::test_lv_default_stays_on_the_safe_side_of_the_stability_map): that statistic is
+# a round-off-sensitive extreme with a thin margin over the map's 0.5 dx threshold.
+# Caution: numba's on-disk cache key holds no compile flags; after changing these, delete the
+# __pycache__ folders (or set NUMBA_CACHE_DIR) or cached functions keep the old arithmetic.
+FASTMATH = False
+PAIR_FASTMATH = {"contract"}
 CACHE = True
 
 

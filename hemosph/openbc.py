@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
-from ._numba import pjit, prange
+from ._numba import PAIR_FASTMATH, pjit, prange
 from .particles import Particles
 
 
@@ -194,7 +194,7 @@ def make_outlet_acceleration(kernel_name: str):
     dw = kern.dw_s
     q_max = kern.q_max
 
-    @pjit(cache=False)
+    @pjit(cache=False, fastmath=PAIR_FASTMATH)
     def outlet_acceleration(sel, x, y, rho, p, m, offset, index, h, period_x, gx, gy, ax, ay):
         s2 = (q_max * h) ** 2
         for a in prange(sel.shape[0]):

@@ -92,7 +92,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels, walls
-from ._numba import by_period, pjit, prange
+from ._numba import PAIR_FASTMATH, by_period, pjit, prange
 
 _CACHE: dict = {}
 
@@ -145,7 +145,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
     # would add a cache entry each time; it compiles in a few seconds instead (once per process).
-    @pjit(cache=False)
+    @pjit(cache=False, fastmath=PAIR_FASTMATH)
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
               h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
               dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):

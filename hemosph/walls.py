@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import by_period, jit, pjit, prange
+from ._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
 
 
 @jit(inline="always")
@@ -127,7 +127,7 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     wrap = bool(periodic)
 
     # cache=False: a closure over the kernel is recompiled once per process (see hemosph.rates)
-    @pjit(cache=False)
+    @pjit(cache=False, fastmath=PAIR_FASTMATH)
     def extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c, p_ref,
                     period_x, ug, vg):
         if not wrap and period_x > 0.0:
