@@ -367,7 +367,8 @@ class Simulation:
 
     def _resize(self):
         n = self.P.n
-        self._L = [np.zeros(n) for _ in range(5)]  # du/dx, du/dy, dv/dx, dv/dy; work for tau^(alpha/beta)
+        self._L = [np.zeros(n) for _ in range(4)]  # du/dx, du/dy, dv/dx, dv/dy
+        self._tau_pow = np.zeros(n)  # work array of accumulate_shear: tau^(alpha/beta)
         # shifting: the corrector's sums (grad C, grad rho, div of the last shift) and the last shift (lost,
         # i.e. one step without the volume correction, when open boundaries add or remove particles)
         self._shift_sums = np.zeros((5, n) if self._shifting else (5, 0))
@@ -386,8 +387,8 @@ class Simulation:
         t0 = time.perf_counter()
         P = self.P
         thr = self.scene.tracking.thresholds
-        accumulate_shear(P.kind, *self._L[:4], self.rho0 * self.nu, dt, GIERSIEPEN_EXPONENT, thr[0], thr[1],
-                         P.tau, P.omega, P.sacc, P.dose, P.above1, P.above2, self._L[4])
+        accumulate_shear(P.kind, *self._L, self.rho0 * self.nu, dt, GIERSIEPEN_EXPONENT, thr[0], thr[1],
+                         P.tau, P.omega, P.sacc, P.dose, P.above1, P.above2, self._tau_pow)
         self.timers["shear"] += time.perf_counter() - t0
 
     def body_force(self, t: float) -> tuple[float, float]:
@@ -415,7 +416,7 @@ class Simulation:
         rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
               nl.offset, nl.index, self.h, self.nu, num.beta_max,
               gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
-              *self._L[:4], self._w_dx, self._last_shift, self._shift_sums)
+              *self._L, self._w_dx, self._last_shift, self._shift_sums)
         if self._outlets:
             self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
