@@ -31,6 +31,15 @@ Equations (Shahriari et al. 2010, eqs. 5 and 6; Monaghan 1992; Morris et al. 199
                 + sum_b m_b (mu_a + mu_b) (r_ab . grad_a W_ab) / (rho_a rho_b (r_ab^2 + 0.01 h^2)) v_ab
                 + g
 
+Tensile instability control (``numerics.tensile_control = "sun2017"``, a compile-time variant; Sun,
+Colagrossi, Marrone & Zhang 2017, the delta-plus-SPH model, eq. 13): a fluid particle a with P_a < 0
+takes the pressure bracket P_b/rho_b^2 - P_a/rho_a^2 (= P_b/rho_b^2 + |P_a|/rho_a^2), so that two
+particles at equal negative pressure no longer attract each other (the tensile instability, which clumps
+them).  This lets a scene run without a background pressure p_b, which is what keeps P > 0 otherwise and
+which, added to every particle's pressure, gives the particle lattice a shear rigidity: the rows of a
+thin wall layer lock into one block (tests/test_wall_layer.py).  The price: the pair force is no longer
+antisymmetric where P_a < 0, so momentum is conserved only to the size of those pressures.
+
 and, when ``numerics.alpha`` > 0 (not in the paper), Monaghan's (1992) artificial viscosity
 Pi_ab = -alpha c h (v_ab . r_ab) / (rho_ab (r_ab^2 + 0.01 h^2)) for approaching pairs added to the
 pressure bracket; with mu = rho nu, and for a wall/ghost neighbour b, v_ab = beta (v_a - v_b^visc) in
@@ -97,6 +106,7 @@ from ._numba import PAIR_FASTMATH, by_period, pjit, prange
 _CACHE: dict = {}
 
 DIFFUSION = {"none": 0, "molteni": 1, "fourtakas": 2}
+TENSILE = {"none": False, "sun2017": True}
 
 
 SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
@@ -106,7 +116,7 @@ PERIOD_ARG = 20  # position of period_x in the rates arguments
 
 
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
-               shifting: bool = False, periodic: bool | None = None):
+               shifting: bool = False, periodic: bool | None = None, tensile: str = "none"):
     """Compile (once per process and combination) the rates function for a kernel, wall treatment,
     density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
     velocity gradient (compiled only for scenes that track particles) and with or without the shifting
@@ -117,12 +127,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     of the pass (benchmarks/results/throughput.csv, 2026-12-16).  None (the default) returns a Python
     function that calls the one or the other by ``period_x`` (each compiled on its first call); the
     solver asks for its variant directly."""
-    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic)
+    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic, tensile)
     if key in _CACHE:
         return _CACHE[key]
     if periodic is None:
-        _CACHE[key] = by_period(make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False),
-                                make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True),
+        _CACHE[key] = by_period(make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False,
+                                           tensile=tensile),
+                                make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True,
+                                           tensile=tensile),
                                 PERIOD_ARG)
         return _CACHE[key]
     kern = kernels.get(kernel_name)
@@ -140,6 +152,10 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     hydrostatic = diff == 2
     with_grad = bool(gradient)
     with_shift = bool(shifting)
+    try:
+        tic = TENSILE[tensile]
+    except KeyError:
+        raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
     wrap = bool(periodic)
     shift_r = SHIFT_R
 
@@ -168,7 +184,10 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                 vi = v[i]
                 rhoi = rho[i]
                 iri = 1.0 / rhoi
-                pri = p[i] * iri * iri
+                if tic:  # Sun et al. (2017): p_b - p_a instead of p_b + p_a where p_a < 0
+                    pri = abs(p[i]) * iri * iri
+                else:
+                    pri = p[i] * iri * iri
                 dr = 0.0
                 dd = 0.0
                 fx = 0.0

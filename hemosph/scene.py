@@ -105,6 +105,10 @@ class Numerics:
     eos: str = _f("relative", choices=("absolute", "relative"),
                   doc="absolute: P = c^2 rho (the paper); relative: P = c^2 (rho - rho0) + p_b")
     background_pressure: float = _f(0.0, doc="p_b of the relative EOS, Pa")
+    tensile_control: str = _f("none", choices=("none", "sun2017"),
+                              doc="tensile instability control: none, or sun2017 (Sun et al. 2017: a fluid "
+                                  "particle at negative pressure takes P_b - P_a in its pressure force, so "
+                                  "that no background pressure is needed against clumping; hemosph.rates)")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
     wall: str = _f("morris", choices=("morris", "adami"),
                    doc="wall treatment: morris (the paper: extrapolated ghost velocity along the wall normal, "

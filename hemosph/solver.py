@@ -77,13 +77,14 @@ class Simulation:
         num = scene.numerics
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
-        self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per)
+        self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per,
+                                 tensile=num.tensile_control)
         # particle shifting: its concentration gradient comes out of the corrector's rates pass; so does the
         # velocity gradient of the shear history (tracked scenes only; the variant shares V_b grad W)
         self._shifting = num.shifting != "none"
         self._tracked = scene.tracking.select != "none"
         self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=self._tracked,
-                                       shifting=self._shifting, periodic=per)
+                                       shifting=self._shifting, periodic=per, tensile=num.tensile_control)
                             if self._shifting or self._tracked else self._rates)
         self._w_dx = float(self.kernel.w(np.array([num.dx]), self.h)[0])
         self.max_shift = 0.0  # largest shift of the last step, m

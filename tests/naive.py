@@ -39,7 +39,7 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dj, beta_max, dmin):
 
 
 def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris", diffusion="none", delta=0.1,
-          c=1.0, rho0=1.0):
+          c=1.0, rho0=1.0, tensile="none"):
     """drho, ax, ay from the paper's eqs. (5) and (6) by double loop over all pairs, with the wall
     treatment ``wall`` and the density diffusion ``diffusion`` (hemosph.rates' module docstring).
 
@@ -51,6 +51,8 @@ def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris",
     2019 with the hydrostatic density difference rho0 g . r_ij / c^2 removed):
         D_i = delta h c sum_j psi_ji . grad_i W_ij m_j/rho_j,
         psi_ji = 2 (rho_j - rho_i)^dyn (r_j - r_i)/(r^2 + 0.01 h^2)
+    Tensile control ``sun2017`` (Sun et al. 2017): a fluid particle i with p_i < 0 takes the pressure
+    bracket p_j/rho_j^2 - p_i/rho_i^2 instead of p_j/rho_j^2 + p_i/rho_i^2.
     """
     k = kernels.get(kernel)
     dw = k.dw_s.py_func
@@ -93,7 +95,8 @@ def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris",
                 psix = 2.0 * drho_ji * (-rx) / (r * r + 0.01 * h * h)
                 psiy = 2.0 * drho_ji * (-ry) / (r * r + 0.01 * h * h)
                 drho[i] += delta * h * c * (psix * gwx + psiy * gwy) * P["m"][j] / P["rho"][j]
-            pterm = P["p"][i] / P["rho"][i] ** 2 + P["p"][j] / P["rho"][j] ** 2
+            sign_i = -1.0 if (tensile == "sun2017" and P["p"][i] < 0) else 1.0
+            pterm = sign_i * P["p"][i] / P["rho"][i] ** 2 + P["p"][j] / P["rho"][j] ** 2
             mu_i, mu_j = P["rho"][i] * nu, P["rho"][j] * nu
             visc = (mu_i + mu_j) * (rx * gwx + ry * gwy) / (P["rho"][i] * P["rho"][j] * (r * r + 0.01 * h * h))
             ax[i] += -P["m"][j] * pterm * gwx + P["m"][j] * visc * bx

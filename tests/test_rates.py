@@ -36,6 +36,33 @@ def test_compiled_rates_match_naive_reference(kernel):
     assert np.any(ax[(P.kind == 0) & (P.y > 0.85)] > 0)
 
 
+def test_tensile_control_matches_naive_reference():
+    """Sun et al. (2017) tensile control against the slow reference, on a state with pressures of both
+    signs (the relative EOS without background pressure around rho0); the particles at p >= 0 get the
+    same rates as without the control, those at p < 0 different ones."""
+    scene, P = _disturbed_cavity("wendland_c2", seed=3)
+    h = scene.h
+    nl = neighbors.build("cell_list", P.x, P.y, kernels.get("wendland_c2").support(h) * 1.1)
+    fluid = P.kind == 0
+    assert np.any(P.p[fluid] < 0) and np.any(P.p[fluid] > 0)
+    out = {}
+    for tc in ("none", "sun2017"):
+        drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
+        make_rates("wendland_c2", "morris", tensile=tc)(
+            P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
+            h, 0.01, 1.5, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.1, drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)
+        ref = naive_rates(P.arrays(), h, 0.01, "wendland_c2", 1.5, (0.0, 0.0), tensile=tc)
+        for got, want in zip((drho, ax, ay), ref):
+            want = np.asarray(want)
+            assert np.max(np.abs(got - want)) <= 1e-11 * max(1.0, np.abs(want).max())
+        out[tc] = (ax, ay)
+    neg = fluid & (P.p < 0)
+    assert np.array_equal(out["none"][0][~neg], out["sun2017"][0][~neg])
+    assert not np.allclose(out["none"][0][neg], out["sun2017"][0][neg])
+    with pytest.raises(ValueError, match="tensile control"):
+        make_rates("wendland_c2", "morris", tensile="xyz")
+
+
 def _free_cloud(n_side=12, seed=1):
     """A block of fluid with no walls at all (nothing else in the domain)."""
     scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01, "guards.penetration": False})
