@@ -55,7 +55,7 @@ STEP_CAP = 400_000
 WALL_CAP_S = 300.0  # per run
 
 # the scene's own setting, for the "cheapest safe" paragraph
-SCENE_DEFAULT = {"cavity": ("relative+morris", 10.0, 1.0), "lv_simplified": ("adami+molteni", 10.0, 1.0)}
+SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5), "lv_simplified": ("adami+molteni+shifting", 20.0, 1.5)}
 
 # name -> (overrides, description), per scene
 FORMULATIONS = {
@@ -82,11 +82,18 @@ FORMULATIONS = {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
                    "numerics.wall_pressure": "auto", "numerics.background_pressure": 0.0},
                   "paper: P = c^2 rho, quartic kernel, Morris walls (continuity wall pressure), no diffusion"),
-        "relative+morris": ({"numerics.density_diffusion": "none"},
-                            "scene default without diffusion: relative EOS, p_b = 1000 Pa, Wendland C2, Morris "
-                            "walls with extrapolated wall pressure"),
-        "adami+molteni": ({}, "scene default: relative EOS, p_b = 1000 Pa, Wendland C2, Morris walls with "
-                              "extrapolated (Adami) wall pressure, Molteni delta = 0.1"),
+        # pinned to the settings they measured (the scene's p_b = 1000 Pa without shifting until 2026-12-16)
+        "relative+morris": ({"numerics.density_diffusion": "none", "numerics.background_pressure": 1000.0,
+                             "numerics.shifting": "none"},
+                            "the scene's numerics until 2026-12-16 without diffusion: relative EOS, p_b = 1000 Pa, "
+                            "Wendland C2, Morris walls with extrapolated wall pressure"),
+        "adami+molteni": ({"numerics.background_pressure": 1000.0, "numerics.shifting": "none"},
+                          "the scene's numerics until 2026-12-16: relative EOS, p_b = 1000 Pa, Wendland C2, Morris "
+                          "walls with extrapolated (Adami) wall pressure, Molteni delta = 0.1"),
+        # the scene default since 2026-12-16 (tests/test_wall_layer.py: p_b = 1000 Pa locked the wall layers)
+        "adami+molteni+shifting": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian"},
+                                   "scene default: relative EOS, p_b = 100 Pa, Wendland C2, Morris walls with "
+                                   "extrapolated wall pressure, Molteni delta = 0.1, Fickian shifting"),
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting")
