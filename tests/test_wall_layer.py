@@ -14,8 +14,10 @@ Pa (the LV scenes' setting until 2026-12-16, 0.37 % of c^2 rho0 but 6 rho U^2) t
 m (p_i/rho_i^2 + p_j/rho_j^2) grad W of the sliding rows gives the lattice a shear rigidity: the rows
 above the first move as one block, the whole velocity jump sits between the first row and the wall
 (second row 0.95 U where the layer has 0.57 U at t = 0.06 s), and in the simplified LV the jet's wall
-layer is missing (validation/lv_simplified).  Measured with p_b = 0 / 100 / 300 / 1000 Pa: the largest
-deviation over the first eight rows at t = 0.06 s is 0.02 / 0.02 / 0.03 / 0.38 U.
+layer is missing (validation/lv_simplified).  Measured with the simplified LV's numerics without shifting and
+p_b = 0 / 100 / 300 / 1000 Pa: the largest deviation over the first eight rows at t = 0.06 s is 0.02 / 0.02 /
+0.03 / 0.38 U; its default since 2026-12-16 (p_b = 300 Pa with Fickian shifting) 0.028 U at t = 0.03 s and
+0.027 U at 0.06 s.  The realistic LV's numerics (p_b = 1000 Pa, shifting): up to 0.22 U; without shifting 0.06 U.
 """
 
 import numpy as np
@@ -51,9 +53,9 @@ def rayleigh_layer(scene_name: str, times=(0.03, 0.06)):
 
 
 REALISTIC_LOCKED = pytest.mark.xfail(strict=True, reason=(
-    "known defect: lv_realistic keeps p_b = 1000 Pa (with 100 Pa a void opens in diastasis and the density "
-    "guard stops it at t = 0.48 s, 1 mm; fluid mass 0.84 of the initial at 0.45 s), and with its shifting "
-    "the lattice locks: row deviations up to 0.2 U"))
+    "known defect: lv_realistic keeps p_b = 1000 Pa (with 100 or 300 Pa a void opens in diastasis: fluid mass "
+    "0.84 / 0.90 of the initial at 0.45 / 0.40 s and the density guard at 0.48 / 0.44 s, 1 mm), and with its "
+    "shifting the lattice locks: row deviations up to 0.2 U"))
 
 
 @pytest.mark.parametrize("scene_name", ["lv_simplified", pytest.param("lv_realistic", marks=REALISTIC_LOCKED)])

@@ -91,12 +91,17 @@ FORMULATIONS = {
                           "the scene's numerics until 2026-12-16: relative EOS, p_b = 1000 Pa, Wendland C2, Morris "
                           "walls with extrapolated (Adami) wall pressure, Molteni delta = 0.1"),
         # the scene default since 2026-12-16 (tests/test_wall_layer.py: p_b = 1000 Pa locked the wall layers)
-        "adami+molteni+shifting": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian"},
-                                   "scene default: relative EOS, p_b = 100 Pa, Wendland C2, Morris walls with "
+        "adami+molteni+shifting": ({"numerics.background_pressure": 300.0, "numerics.shifting": "fickian"},
+                                   "scene default: relative EOS, p_b = 300 Pa, Wendland C2, Morris walls with "
                                    "extrapolated wall pressure, Molteni delta = 0.1, Fickian shifting"),
+        # tried first: stable on the map, but at 0.5 mm the density guard stopped it at the outlet's corner in
+        # the reverse flow (t = 0.58 s)
+        "adami+molteni+shifting-pb100": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian"},
+                                         "the same with p_b = 100 Pa"),
     },
 }
-FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting")
+FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
+              "adami+molteni+shifting-pb100")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
