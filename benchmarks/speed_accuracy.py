@@ -42,18 +42,20 @@ from _machine import commit, cpu_name
 ROOT = Path(__file__).resolve().parent.parent
 RES = ROOT / "benchmarks" / "results"
 SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_accuracy_fine",
-                                                        "speed_accuracy_shifting", "speed_accuracy_t30")]
+                                                        "speed_accuracy_shifting", "speed_accuracy_t30",
+                                                        "speed_accuracy_pb05_t30")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
            "adami+molteni": ("D", "tab:purple"), "wendland+adami+molteni": ("P", "tab:orange"),
-           "adami+molteni+shifting": ("X", "tab:cyan"),
+           "adami+molteni+shifting": ("X", "tab:cyan"), "adami+molteni+shifting, p_b = 0.5": ("v", "tab:brown"),
            "PySPH TVF": ("*", "black")}
 LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
           "molteni": "default + Molteni delta-SPH", "adami+molteni": "Adami walls + Molteni, p_b = 1",
           "wendland+adami+molteni": "Wendland C2 + Adami walls + Molteni, p_b = 1",
           "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U (default)",
+          "adami+molteni+shifting, p_b = 0.5": "the default with p_b = 0.5 rho0 U^2",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -62,7 +64,9 @@ def formulation(ov: dict) -> str:
     if ov.get("numerics.eos") == "absolute":
         return "paper"
     if ov.get("numerics.shifting", "none") != "none":
-        return formulation({k: v for k, v in ov.items() if k != "numerics.shifting"}) + "+shifting"
+        name = formulation({k: v for k, v in ov.items() if k != "numerics.shifting"}) + "+shifting"
+        pb = float(ov.get("numerics.background_pressure", 1.0))
+        return name if pb == 1.0 or not name.startswith("adami") else f"{name}, p_b = {pb:g}"
     if ov.get("numerics.kernel") == "wendland_c2":
         return "wendland+" + formulation({k: v for k, v in ov.items() if k != "numerics.kernel"})
     adami = ov.get("numerics.wall") == "adami"
