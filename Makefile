@@ -30,9 +30,10 @@ validate: install
 	$(BIN)/python validation/cavity_ghia.py
 
 validate-lv: install
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag c20-
-	# 0.25 mm (about 80,000 fluid particles, 41,000 steps, some 50 minutes on one core) to t = 0.3 s only
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag c20-
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag shift-pb300-
+	# the scene default since 2026-12-16 (p_b = 300 Pa, Fickian shifting), tagged by what it changed; 0.25 mm
+	# (about 80,000 fluid particles, 41,000 steps, some 60 minutes on one core) to t = 0.3 s only
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag shift-pb300-
 
 # the finite-volume reference (OpenFOAM pimpleFoam, three meshes), installing Debian's openfoam if missing,
 # then the SPH comparison against it from the finished SPH runs (validate-lv makes those)
@@ -44,7 +45,7 @@ validate-fv: install
 	  { echo "make validate-fv: could not install OpenFOAM (Debian package openfoam; needs root and the network)"; exit 2; }; \
 	fi
 	$(BIN)/python validation/lv_simplified_fv.py --cells 50 100 200 --t-end 0.6
-	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag c20-
+	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag shift-pb300-
 
 bench-pysph: install
 	$(BIN)/python benchmarks/pysph_cavity.py --nx 40 60 --tf 30

@@ -128,7 +128,8 @@ def main(argv=None) -> int:
         g = store.globals()
         info.append({"variant": a.tag or "default", "dx": dx, "status": store.status, **meta,
                      "max_ledger_error": float(np.max(np.abs(g["ledger_error"]))) if "ledger_error" in g else np.nan,
-                     "t_reached": float(g["t"].max()) if len(g) else 0.0})
+                     "t_reached": float(g["t"].max()) if len(g) else 0.0,
+                     "closest_pair_dx": closest_pair(store, dx)})
         for t in fv_compare.TIMES:
             if np.any(np.isclose(prof["time"], t)):
                 fig = fv_compare.overlay_figure(prof, RESULTS, FV_N, t, sph_label=f"SPH dx = {dx * 1e3:g} mm")
@@ -141,6 +142,22 @@ def main(argv=None) -> int:
     _write_md(table, runs, " ".join(sys.argv), wall_layers(profs))
     print(table.to_string(index=False))
     return 0
+
+
+def closest_pair(store, dx: float) -> float:
+    """Smallest distance between two fluid particles over the stored frames, in units of dx: an upper
+    bound of the running minimum the stability map's disorder class (below 0.5 dx) reads every 10 steps."""
+    from scipy.spatial import cKDTree
+
+    best = np.inf
+    for t in store.frames()["t"].to_numpy()[1:]:
+        f = store.snapshot(float(t))
+        f = f[f["kind"] == "fluid"]
+        if len(f) > 1:
+            xy = f[["x", "y"]].to_numpy()
+            d, _ = cKDTree(xy).query(xy, k=2)
+            best = min(best, float(d[:, 1].min()) / dx)
+    return best
 
 
 def _earlier_meta(variant: str, dx: float) -> dict:
