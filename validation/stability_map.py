@@ -55,7 +55,8 @@ STEP_CAP = 400_000
 WALL_CAP_S = 300.0  # per run
 
 # the scene's own setting, for the "cheapest safe" paragraph
-SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5), "lv_simplified": ("adami+molteni+shifting", 20.0, 1.5)}
+SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5),
+                 "lv_simplified": ("adami+molteni+shifting", 20.0, 1.5)}
 
 # name -> (overrides, description), per scene
 FORMULATIONS = {
