@@ -78,6 +78,10 @@ FORMULATIONS = {
                                     "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"},
                                    "relative EOS, quartic, Adami walls, Molteni delta = 0.1, p_b = 1 Pa, Fickian "
                                    "shifting (Lind 2012, A = 2, with the volume correction)"),
+        # added 2026-12-16 evening: half the background pressure (the wall-layer lock, tests/test_wall_layer.py)
+        "adami+molteni+shifting-pb05": ({"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
+                                         "numerics.background_pressure": 0.5, "numerics.shifting": "fickian"},
+                                        "the same with p_b = 0.5 Pa"),
     },
     "lv_simplified": {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
@@ -102,7 +106,7 @@ FORMULATIONS = {
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
-              "adami+molteni+shifting-pb100")
+              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb100")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
