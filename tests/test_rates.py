@@ -17,6 +17,15 @@ def _disturbed_cavity(kernel, seed=0):
     return disturbed_cavity(kernel, seed)
 
 
+def _compiled_rates(P, nl, h, kernel, g, tensile="none"):
+    """drho, ax, ay of the compiled rates (Morris walls, nu = 0.01; no gradient, no shift) on state P."""
+    drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
+    make_rates(kernel, "morris", tensile=tensile)(
+        P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
+        h, 0.01, 1.5, g[0], g[1], 0.0, 0.0, 1.0, 1.0, 0.1, drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)
+    return drho, ax, ay
+
+
 @pytest.mark.parametrize("kernel", kernels.names())
 def test_compiled_rates_match_naive_reference(kernel):
     scene, P = _disturbed_cavity(kernel)
@@ -24,10 +33,7 @@ def test_compiled_rates_match_naive_reference(kernel):
     h = scene.h
     support = kernels.get(kernel).support(h)
     nl = neighbors.build("cell_list", P.x, P.y, support * 1.1)
-    drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
-    make_rates(kernel, "morris")(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall,
-                                 nl.offset, nl.index, h, 0.01, 1.5, 0.1, -0.2, 0.0, 0.0, 1.0, 1.0, 0.1,
-                                 drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)  # no gradient, no shift
+    drho, ax, ay = _compiled_rates(P, nl, h, kernel, (0.1, -0.2))
     ref = naive_rates(P.arrays(), h, 0.01, kernel, 1.5, (0.1, -0.2))
     for got, want in zip((drho, ax, ay), ref):
         want = np.asarray(want)
@@ -47,10 +53,7 @@ def test_tensile_control_matches_naive_reference():
     assert np.any(P.p[fluid] < 0) and np.any(P.p[fluid] > 0)
     out = {}
     for tc in ("none", "sun2017"):
-        drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
-        make_rates("wendland_c2", "morris", tensile=tc)(
-            P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-            h, 0.01, 1.5, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.1, drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)
+        drho, ax, ay = _compiled_rates(P, nl, h, "wendland_c2", (0.0, 0.0), tensile=tc)
         ref = naive_rates(P.arrays(), h, 0.01, "wendland_c2", 1.5, (0.0, 0.0), tensile=tc)
         for got, want in zip((drho, ax, ay), ref):
             want = np.asarray(want)

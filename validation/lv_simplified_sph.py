@@ -36,6 +36,8 @@ sys.path.insert(0, str(ROOT))
 
 import hemosph  # noqa: E402
 from analysis import fields, fv_compare  # noqa: E402
+from hemosph import neighbors  # noqa: E402
+from hemosph.diagnostics import closest_fluid_pair  # noqa: E402
 from hemosph.store import open_store  # noqa: E402
 
 RESULTS = ROOT / "validation" / "lv_simplified"
@@ -145,18 +147,17 @@ def main(argv=None) -> int:
 
 
 def closest_pair(store, dx: float) -> float:
-    """Smallest distance between two fluid particles over the stored frames, in units of dx: an upper
-    bound of the running minimum the stability map's disorder class (below 0.5 dx) reads every 10 steps."""
-    from scipy.spatial import cKDTree
-
+    """Smallest distance between two fluid particles over the stored frames, in units of dx: the solver's
+    clumping measure (:func:`hemosph.diagnostics.closest_fluid_pair`) on each frame, so an upper bound of
+    the running minimum the stability map's disorder class (below 0.5 dx) reads every 10 steps."""
     best = np.inf
     for t in store.frames()["t"].to_numpy()[1:]:
         f = store.snapshot(float(t))
         f = f[f["kind"] == "fluid"]
-        if len(f) > 1:
-            xy = f[["x", "y"]].to_numpy()
-            d, _ = cKDTree(xy).query(xy, k=2)
-            best = min(best, float(d[:, 1].min()) / dx)
+        x, y = f["x"].to_numpy(), f["y"].to_numpy()
+        nl = neighbors.build("cell_list", x, y, 2.0 * dx)  # pairs closer than 2 dx are all that matter
+        d = closest_fluid_pair(x, y, np.zeros(len(f), np.int8), nl.offset, nl.index, 0.0)[0]
+        best = min(best, d / dx)
     return best
 
 

@@ -58,6 +58,10 @@ WALL_CAP_S = 300.0  # per run
 SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5),
                  "lv_simplified": ("adami+molteni+shifting", 20.0, 1.5)}
 
+# the cavity's default since 2026-12-16: Adami walls, Molteni, p_b = rho0 U^2, Fickian shifting
+_CAVITY_SHIFTING = {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
+                    "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"}
+
 # name -> (overrides, description), per scene
 FORMULATIONS = {
     "cavity": {
@@ -74,13 +78,11 @@ FORMULATIONS = {
                                    "relative EOS, Wendland C2 (h = 1.25 dx), Adami walls, Molteni delta = 0.1, "
                                    "p_b = 1 Pa"),
         # added after the Wendland map: Fickian particle shifting against the quartic kernel's disorder
-        "adami+molteni+shifting": ({"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
-                                    "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"},
+        "adami+molteni+shifting": (_CAVITY_SHIFTING,
                                    "relative EOS, quartic, Adami walls, Molteni delta = 0.1, p_b = 1 Pa, Fickian "
                                    "shifting (Lind 2012, A = 2, with the volume correction)"),
         # added 2026-12-16 evening: half the background pressure (the wall-layer lock, tests/test_wall_layer.py)
-        "adami+molteni+shifting-pb05": ({"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
-                                         "numerics.background_pressure": 0.5, "numerics.shifting": "fickian"},
+        "adami+molteni+shifting-pb05": ({**_CAVITY_SHIFTING, "numerics.background_pressure": 0.5},
                                         "the same with p_b = 0.5 Pa"),
     },
     "lv_simplified": {
