@@ -1,9 +1,12 @@
 """Throughput of the solver: particle-steps per second on the cavity, compile time excluded.
 
-    python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N] [--formulation morris-c10|scene]
+    python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
+                                    [--formulation morris-c10|scene|scene-kdk]
 
-One predictor-corrector step (two rate evaluations) counts once; particle-steps count every particle
-the step computes (fluid + wall + ghost), and the fluid-only figure is printed beside it.  Each row is
+One predictor-corrector step (two rate evaluations) counts once, and so does one kick-drift-kick step (one
+evaluation, same dt: ``--formulation scene-kdk``, the cavity's defaults with ``numerics.integrator = "kdk"``);
+particle-steps count every particle the step computes (fluid + wall + ghost), and the fluid-only figure is
+printed beside it.  Each row is
 appended to benchmarks/results/throughput.csv with the git commit, CPU, thread count and date, so the
 file keeps the history and a slowdown shows.  The history's formulation (the default, and every row
 without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``morris-c10``,
@@ -30,7 +33,7 @@ OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
           "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
           "t_shear", "t_shifting", "formulation"]
-FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}}
+FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"}}
 
 
 def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10") -> dict:
@@ -59,7 +62,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--threads", type=int)
     ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
-                    help="morris-c10: the history's numerics (default); scene: the cavity's defaults")
+                    help="morris-c10: the history's numerics (default); scene: the cavity's defaults; "
+                         "scene-kdk: those with kick-drift-kick integration")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)

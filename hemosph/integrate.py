@@ -9,11 +9,23 @@ see :mod:`hemosph.openbc`) follow the scheme below; inlet buffer particles (kind
 velocity the inlet prescribes (x^{n+1} = x^n + dt v^{n+1/2}); wall and ghost particles keep their
 positions and velocities.  Every density is integrated by the same scheme.
 
+``numerics.integrator = "kdk"`` replaces 2.-3. by ``kick_drift(...)`` and, after one rates evaluation at
+the drifted positions, ``final_kick(...)``; the rates of the step's end are those of the next step's start.
+
 Scheme (Monaghan 1989; Morris et al. 1997, the paper's "predictor-corrector"):
     predictor:  phi^{n+1/2} = phi^n + dt/2 (dphi/dt)^n                    for phi in (rho, v)
                 x^{n+1/2}   = x^n + dt/2 v^n
     corrector:  phi^c = phi^n + dt/2 (dphi/dt)^{n+1/2},  x^c = x^n + dt/2 v^c
     final:      phi^{n+1} = 2 phi^c - phi^n,  x^{n+1} = 2 x^c - x^n
+
+Kick-drift-kick (velocity Verlet; Verlet 1967, Swope et al. 1982; in SPH e.g. the single-evaluation
+integrators of PySPH and DualSPHysics' Verlet scheme), one rates evaluation per step:
+    kick:       phi^{n+1/2} = phi^n + dt/2 (dphi/dt)^n                    for phi in (rho, v)
+    drift:      x^{n+1} = x^n + dt v^{n+1/2}
+    evaluate:   (dphi/dt)^{n+1} at x^{n+1}, with the predicted phi* = phi^{n+1/2} + dt/2 (dphi/dt)^n
+    kick:       phi^{n+1} = phi^{n+1/2} + dt/2 (dphi/dt)^{n+1}
+Second order for forces of position only; the viscous and density rates see the predicted phi*, an
+O(dt^2) departure.
 """
 
 from __future__ import annotations
@@ -105,3 +117,32 @@ def accumulate_age(age, kind, dt):
     for i in prange(age.shape[0]):
         if kind[i] == 0 or kind[i] == 4:
             age[i] += dt
+
+
+@pjit
+def kick_drift(uh, vh, rhoh, x, y, u, v, rho, drho, ax, ay, kind, dt):
+    """First kick and drift: phi^{n+1/2} = phi^n + dt/2 dphi^n into (uh, vh, rhoh), x^{n+1} = x^n + dt v^{n+1/2}
+    into (x, y), and the predicted phi* = phi^{n+1/2} + dt/2 dphi^n into (u, v, rho) for the evaluation.
+    Fluid particles (kind 0) move; every density is integrated; walls keep positions and velocities."""
+    hdt = 0.5 * dt
+    for i in prange(x.shape[0]):
+        rhoh[i] = rho[i] + hdt * drho[i]
+        rho[i] = rhoh[i] + hdt * drho[i]
+        if kind[i] == 0:
+            uh[i] = u[i] + hdt * ax[i]
+            vh[i] = v[i] + hdt * ay[i]
+            x[i] += dt * uh[i]
+            y[i] += dt * vh[i]
+            u[i] = uh[i] + hdt * ax[i]
+            v[i] = vh[i] + hdt * ay[i]
+
+
+@pjit
+def final_kick(uh, vh, rhoh, u, v, rho, drho, ax, ay, kind, dt):
+    """Second kick: phi^{n+1} = phi^{n+1/2} + dt/2 dphi^{n+1} (fluid velocities, every density)."""
+    hdt = 0.5 * dt
+    for i in prange(u.shape[0]):
+        rho[i] = rhoh[i] + hdt * drho[i]
+        if kind[i] == 0:
+            u[i] = uh[i] + hdt * ax[i]
+            v[i] = vh[i] + hdt * ay[i]

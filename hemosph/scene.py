@@ -109,6 +109,11 @@ class Numerics:
                               doc="tensile instability control: none, or sun2017 (Sun et al. 2017: a fluid "
                                   "particle at negative pressure takes P_b - P_a in its pressure force, so "
                                   "that no background pressure is needed against clumping; hemosph.rates)")
+    integrator: str = _f("pc", choices=("pc", "kdk"),
+                         doc="time integration: pc, the paper's predictor-corrector (two rates evaluations per "
+                             "step), or kdk, kick-drift-kick velocity Verlet (one evaluation per step, the rates "
+                             "of the step's end reused at the next step's start; scenes without open "
+                             "boundaries; hemosph.integrate)")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
     wall: str = _f("morris", choices=("morris", "adami"),
                    doc="wall treatment: morris (the paper: extrapolated ghost velocity along the wall normal, "
@@ -444,6 +449,10 @@ def _check_scene(s: Scene) -> None:
                       "particles take the extrapolated fluid pressure; use auto or extrapolated")
     support = 2.5 * s.h if s.numerics.kernel == "quartic" else 2.0 * s.h
     if s.scene.type == "vessel":
+        if s.numerics.integrator == "kdk":
+            errors.append("numerics.integrator = kdk supports scenes without open boundaries (cavity, channel, "
+                          "duct): its rates are reused across steps, and the inlet and outlet change the "
+                          "particle set between them; use pc")
         _check_vessel(s, support, errors)
         if errors:
             raise SceneError("invalid scene:\n  " + "\n  ".join(errors))

@@ -40,7 +40,7 @@ from .diagnostics import (
     guard_scan,
     outside_region,
 )
-from .integrate import accumulate_age, correct, predict, time_step, wrap_x
+from .integrate import accumulate_age, correct, final_kick, kick_drift, predict, time_step, wrap_x
 from .kernels import get as get_kernel
 from .openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
 from .particles import Kind, Particles
@@ -187,7 +187,7 @@ class Simulation:
         order = neighbors.cell_order(P.x, P.y, self.support + self.skin, self.period_x)
         for arr in P.arrays().values():
             arr[:] = arr[order]
-        for arr in (self.drho, self.ax, self.ay):
+        for arr in (self.drho, self.ax, self.ay, *self._old.values()):
             arr[:] = arr[order]
         if self._shifting:
             self._last_shift[:] = self._last_shift[:, order]
@@ -378,6 +378,7 @@ class Simulation:
         self.ax = np.zeros(n)
         self.ay = np.zeros(n)
         self._old = {k: np.empty(n) for k in _STATE}
+        self._kdk_rates = False  # kick-drift-kick: no rates of the current state yet
         self.nl = None
         self._pressure()
 
@@ -424,8 +425,11 @@ class Simulation:
 
     # --- one step -----------------------------------------------------------------------------
     def step(self) -> float:
-        """One predictor-corrector step; returns dt."""
+        """One predictor-corrector step (or, with ``numerics.integrator = "kdk"``, one kick-drift-kick
+        step); returns dt."""
         num = self.scene.numerics
+        if num.integrator == "kdk":
+            return self._step_kdk()
         self._neighbors(force=self.nl is None)
         if self.openings:
             self._set_buffer_velocities(self.t)
@@ -470,6 +474,50 @@ class Simulation:
             self._open_boundaries(dt)
         if self.tracker is not None:
             self.tracker.after_step(self, self.events[n_ev:] if self.openings else [])
+        return dt
+
+    def _step_kdk(self) -> float:
+        """Kick-drift-kick (hemosph.integrate): one rates evaluation per step, at the drifted positions; its
+        rates start the next step.  They are evaluated afresh when none are valid (the first step, after a
+        restore or a resize)."""
+        num = self.scene.numerics
+        P = self.P
+        if not self._kdk_rates:
+            self._neighbors(force=self.nl is None)
+            self._pressure(self.t)
+            self._eval_rates(self.t, corrector=True)
+            self._kdk_rates = True
+        dt = time_step(self.ax, self.ay, P.kind, self.h, self.c, self.nu, num.cfl, num.force_factor,
+                       num.visc_factor)
+        t0 = time.perf_counter()
+        old = self._old  # the half-step state (u, v, rho)^{n+1/2}
+        kick_drift(old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho, self.drho, self.ax, self.ay,
+                   P.kind, dt)
+        if self.period_x > 0:
+            wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
+        self.timers["integrate"] += time.perf_counter() - t0
+        self._neighbors()  # the evaluation is at x^{n+1}: the skin check comes before it
+        self._pressure(self.t + dt)
+        self._eval_rates(self.t + dt, corrector=True)
+        if self._tracked:
+            self._shear(dt)
+        t0 = time.perf_counter()
+        final_kick(old["u"], old["v"], old["rho"], P.u, P.v, P.rho, self.drho, self.ax, self.ay, P.kind, dt)
+        if self._shifting:
+            t1 = time.perf_counter()
+            self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
+                                   dt, num.shift_coefficient, num.shift_max * num.dx)
+            self.timers["shifting"] += time.perf_counter() - t1
+            if self.period_x > 0:
+                wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
+        self._pressure(self.t + dt)
+        self.timers["integrate"] += time.perf_counter() - t0
+        self.t += dt
+        self.step_count += 1
+        self.last_dt = dt
+        accumulate_age(P.age, P.kind, dt)
+        if self.tracker is not None:
+            self.tracker.after_step(self, [])
         return dt
 
     def check_guards(self) -> float:
@@ -604,6 +652,9 @@ class Simulation:
             arrays.update({f"trk_{k}": v for k, v in self.tracker.state().items()})
         if self._shifting:
             arrays["sim_last_shift"] = self._last_shift.copy()
+        if self._kdk_rates:  # kick-drift-kick: the rates the next step starts from
+            arrays.update({"sim_kdk_drho": self.drho.copy(), "sim_kdk_ax": self.ax.copy(),
+                           "sim_kdk_ay": self.ay.copy()})
         L = self.ledger
         state = {"t": self.t, "step": self.step_count, "next_id": self.next_id, "n_builds": self.n_builds,
                  "last_dt": self.last_dt, "max_density_variation": float(getattr(self, "max_density_variation", 0.0)),
@@ -636,6 +687,9 @@ class Simulation:
         self.P.p[:] = arrays["p"]  # ...so take the pressure as it was
         if self._shifting and "sim_last_shift" in arrays:
             self._last_shift[:] = arrays["sim_last_shift"]
+        if "sim_kdk_drho" in arrays:
+            self.drho[:], self.ax[:], self.ay[:] = arrays["sim_kdk_drho"], arrays["sim_kdk_ax"], arrays["sim_kdk_ay"]
+            self._kdk_rates = True
         self.rebuild_neighbors()
 
     def rebuild_neighbors(self) -> None:
