@@ -17,7 +17,9 @@ above the first move as one block, the whole velocity jump sits between the firs
 layer is missing (validation/lv_simplified).  Measured with the simplified LV's numerics without shifting and
 p_b = 0 / 100 / 300 / 1000 Pa: the largest deviation over the first eight rows at t = 0.06 s is 0.02 / 0.02 /
 0.03 / 0.38 U; its default since 2026-12-16 (p_b = 300 Pa with Fickian shifting) 0.028 U at t = 0.03 s and
-0.027 U at 0.06 s.  The realistic LV's numerics (p_b = 1000 Pa, shifting): up to 0.22 U; without shifting 0.06 U.
+0.027 U at 0.06 s.  The realistic LV's numerics with p_b = 1000 Pa and shifting (its default until 2026-12-16):
+up to 0.22 U (without shifting 0.06 U); its default since, p_b = 300 Pa with the Sun et al. (2017) tensile
+control that keeps its diastolic suction from opening a void, 0.019 U.
 """
 
 import numpy as np
@@ -27,7 +29,7 @@ from scipy.special import erf
 import hemosph
 
 KEYS = ("kernel", "h_factor", "wall", "wall_pressure", "density_diffusion", "shifting", "background_pressure",
-        "c_factor", "cfl", "u_max")
+        "c_factor", "cfl", "u_max", "tensile_control")
 
 
 def rayleigh_layer(scene_name: str, times=(0.03, 0.06)):
@@ -52,13 +54,7 @@ def rayleigh_layer(scene_name: str, times=(0.03, 0.06)):
     return out
 
 
-REALISTIC_LOCKED = pytest.mark.xfail(strict=True, reason=(
-    "known defect: lv_realistic keeps p_b = 1000 Pa (with 100 or 300 Pa a void opens in diastasis: fluid mass "
-    "0.84 / 0.90 of the initial at 0.45 / 0.40 s and the density guard at 0.48 / 0.44 s, 1 mm), and with its "
-    "shifting the lattice locks: row deviations up to 0.2 U"))
-
-
-@pytest.mark.parametrize("scene_name", ["lv_simplified", pytest.param("lv_realistic", marks=REALISTIC_LOCKED)])
+@pytest.mark.parametrize("scene_name", ["lv_simplified", "lv_realistic"])
 def test_lv_wall_layer_not_locked_by_background_pressure(compiled, scene_name):
     for t, dev, drho in rayleigh_layer(scene_name):
         assert np.all(dev < 0.06), f"t = {t:.3f} s: row deviations {np.round(dev, 3)} of U"
