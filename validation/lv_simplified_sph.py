@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     profs = _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
     table = _merge(RESULTS / "sph_vs_fv.csv", pd.concat(all_cmp), ["variant", "dx"])
     runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
-    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs))
+    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs), against_meshes(profs))
     print(table.to_string(index=False))
     return 0
 
@@ -206,7 +206,24 @@ def wall_layers(profs: pd.DataFrame, line: str = "y=-0.02", t: float = 0.3) -> p
     return pd.DataFrame(rows)
 
 
-def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataFrame | None = None) -> None:
+def against_meshes(profs: pd.DataFrame, t: float = 0.3) -> pd.DataFrame:
+    """RMS of SPH - FV per line at ``t`` against every FV mesh with profiles in validation/lv_simplified/
+    (``fv_N{N}_t{t}.csv``), fractions of the inlet peak: how much of the SPH - FV figure is the reference's
+    own mesh dependence.  One row per (variant, dx, N, line)."""
+    meshes = sorted(int(f.stem.split("_t")[0][4:]) for f in RESULTS.glob(f"fv_N*_t{t:g}.csv"))
+    at = profs[np.isclose(profs["time"], t) & np.isfinite(profs["u"]) & np.isfinite(profs["v"])]
+    rows = []
+    for N in meshes:
+        fv = fv_compare.read_fv(RESULTS, N, [t])
+        for (variant, dx), g in at.groupby(["variant", "dx"]):
+            for r in fv_compare.compare_profiles(g, fv).itertuples():
+                rows.append({"variant": variant, "dx": dx, "N": N, "line": r.line,
+                             "rms_u": r.rms_u_frac, "rms_v": r.rms_v_frac})
+    return pd.DataFrame(rows)
+
+
+def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataFrame | None = None,
+              meshes: pd.DataFrame | None = None) -> None:
     lines = ["# Simplified LV: SPH against finite volume (OpenFOAM pimpleFoam, N = 200)", "",
              f"Made by `{cmd}` (the latest call; rows of other variants/dx are kept from earlier calls).", "",
              "Differences SPH - FV in units of the inlet peak velocity 0.4 m/s. t = 0.3 s: every line; "
@@ -225,6 +242,17 @@ def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataF
                   "| variant | dx mm | band mm | n | RMS u | RMS v |", "|---|---|---|---|---|---|"]
         lines += [f"| {r.variant} | {r.dx * 1e3:g} | {r.band_mm:g} | {r.n} | {r.rms_u:.3f} | {r.rms_v:.3f} |"
                   for r in walls.itertuples()]
+    if meshes is not None and len(meshes):
+        ns = sorted(meshes["N"].unique())
+        lines += ["", "## Against each FV mesh (t = 0.3 s)", "",
+                  "RMS of SPH - FV (fractions of 0.4 m/s, u / v) against the FV solution on each mesh "
+                  f"(N cells across the width: dx_FV = 50 mm / N; `against_meshes`): the table above uses N = {FV_N}.  "
+                  "Where the columns differ, the figure above is partly the reference's own mesh dependence.", "",
+                  "| variant | dx mm | line | " + " | ".join(f"N = {n}" for n in ns) + " |",
+                  "|---|---|---|" + "---|" * len(ns)]
+        for (variant, dx, line), g in meshes.groupby(["variant", "dx", "line"]):
+            by = {r.N: f"{r.rms_u:.3f} / {r.rms_v:.3f}" for r in g.itertuples()}
+            lines.append(f"| {variant} | {dx * 1e3:g} | {line} | " + " | ".join(by.get(n, "") for n in ns) + " |")
     lines += ["", "## Runs", "", "| " + " | ".join(runs.columns) + " |", "|" + "---|" * len(runs.columns)]
     lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |"
               for r in runs.itertuples(index=False)]
