@@ -43,12 +43,17 @@ ROOT = Path(__file__).resolve().parent.parent
 RES = ROOT / "benchmarks" / "results"
 SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_accuracy_fine",
                                                         "speed_accuracy_shifting", "speed_accuracy_t30",
-                                                        "speed_accuracy_pb05_t30")]
+                                                        "speed_accuracy_pb05_t30", "speed_accuracy_c10_t30",
+                                                        "speed_accuracy_pb05_f2_t30", "speed_accuracy_kdk_t30")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
            "adami+molteni": ("D", "tab:purple"), "wendland+adami+molteni": ("P", "tab:orange"),
            "adami+molteni+shifting": ("X", "tab:cyan"), "adami+molteni+shifting, p_b = 0.5": ("v", "tab:brown"),
+           "adami+molteni+shifting, c = 10 U": ("<", "tab:olive"),
+           "adami+molteni+shifting, p_b = 0.5, c = 10 U": (">", "tab:pink"),
+           "adami+molteni+shifting, p_b = 0.5, f = 2": ("h", "tab:gray"),
+           "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": ("p", "tab:red"),
            "PySPH TVF": ("*", "black")}
 LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
@@ -56,6 +61,11 @@ LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "wendland+adami+molteni": "Wendland C2 + Adami walls + Molteni, p_b = 1",
           "adami+molteni+shifting": "Adami + Molteni + Fickian shifting, c = 20 U (default)",
           "adami+molteni+shifting, p_b = 0.5": "the default with p_b = 0.5 rho0 U^2",
+          "adami+molteni+shifting, c = 10 U": "the default with c = 10 U",
+          "adami+molteni+shifting, p_b = 0.5, c = 10 U": "the default with p_b = 0.5 rho0 U^2 and c = 10 U",
+          "adami+molteni+shifting, p_b = 0.5, f = 2": "the default with p_b = 0.5 rho0 U^2 and cfl = 0.5 (f = 2)",
+          "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": "the default with p_b = 0.5 rho0 U^2, kick-drift-kick "
+                                                               "integration (one rates evaluation per step)",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -65,8 +75,14 @@ def formulation(ov: dict) -> str:
         return "paper"
     if ov.get("numerics.shifting", "none") != "none":
         name = formulation({k: v for k, v in ov.items() if k != "numerics.shifting"}) + "+shifting"
+        if not name.startswith("adami"):
+            return name
         pb = float(ov.get("numerics.background_pressure", 1.0))
-        return name if pb == 1.0 or not name.startswith("adami") else f"{name}, p_b = {pb:g}"
+        c = float(ov.get("numerics.c_factor", 20.0))
+        f = float(ov.get("numerics.cfl", 0.375)) / 0.25  # the step's factor over (cfl, force, viscous) = (0.25, ..)
+        return (name + (f", p_b = {pb:g}" if pb != 1.0 else "") + (f", c = {c:g} U" if c != 20.0 else "")
+                + (f", f = {f:g}" if f != 1.5 else "")
+                + (", kick-drift-kick" if ov.get("numerics.integrator", "pc") == "kdk" else ""))
     if ov.get("numerics.kernel") == "wendland_c2":
         return "wendland+" + formulation({k: v for k, v in ov.items() if k != "numerics.kernel"})
     adami = ov.get("numerics.wall") == "adami"
@@ -216,7 +232,9 @@ def main(argv=None) -> None:
              f"commit {commit()})", "",
              "Made by `python benchmarks/speed_accuracy.py" + ("" if a.time == "cpu" else " --time wall") + "` from "
              "the sweep tables (`hemosph sweep benchmarks/sweeps/speed_accuracy.toml`, and `speed_accuracy_fine.toml` "
-             "where run) and benchmarks/results/pysph_cavity.csv (`python benchmarks/pysph_cavity.py --nx N --tf 30`).",
+             "where run; the default's variants: `speed_accuracy_shifting.toml`, `_t30`, `_pb05_t30`, `_c10_t30`, "
+             "`_pb05_f2_t30`, `_kdk_t30`) and benchmarks/results/pysph_cavity.csv "
+             "(`python benchmarks/pysph_cavity.py --nx N --tf 30`).",
              "", f"Machine: {cpu_name()}, {os.cpu_count()} cores, shared with other jobs; every run serial (one numba "
              "thread / OMP_NUM_THREADS=1).  Time = CPU time of the run (see the script's docstring); wall time in "
              "the table beside it.", "",
