@@ -44,7 +44,8 @@ RES = ROOT / "benchmarks" / "results"
 SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_accuracy_fine",
                                                         "speed_accuracy_shifting", "speed_accuracy_t30",
                                                         "speed_accuracy_pb05_t30", "speed_accuracy_c10_t30",
-                                                        "speed_accuracy_pb05_f2_t30", "speed_accuracy_kdk_t30")]
+                                                        "speed_accuracy_pb05_f2_t30", "speed_accuracy_kdk_t30",
+                                                        "speed_accuracy_kdk_f2_t30")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
@@ -54,6 +55,7 @@ MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": (
            "adami+molteni+shifting, p_b = 0.5, c = 10 U": (">", "tab:pink"),
            "adami+molteni+shifting, p_b = 0.5, f = 2": ("h", "tab:gray"),
            "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": ("p", "tab:red"),
+           "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": ("d", "tab:orange"),
            "PySPH TVF": ("*", "black")}
 LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
@@ -66,6 +68,7 @@ LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "adami+molteni+shifting, p_b = 0.5, f = 2": "the default with p_b = 0.5 rho0 U^2 and cfl = 0.5 (f = 2)",
           "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": "the default with p_b = 0.5 rho0 U^2, kick-drift-kick "
                                                                "integration (one rates evaluation per step)",
+          "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": "the same with cfl = 0.5 (f = 2)",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -233,7 +236,7 @@ def main(argv=None) -> None:
              "Made by `python benchmarks/speed_accuracy.py" + ("" if a.time == "cpu" else " --time wall") + "` from "
              "the sweep tables (`hemosph sweep benchmarks/sweeps/speed_accuracy.toml`, and `speed_accuracy_fine.toml` "
              "where run; the default's variants: `speed_accuracy_shifting.toml`, `_t30`, `_pb05_t30`, `_c10_t30`, "
-             "`_pb05_f2_t30`, `_kdk_t30`) and benchmarks/results/pysph_cavity.csv "
+             "`_pb05_f2_t30`, `_kdk_t30`, `_kdk_f2_t30`) and benchmarks/results/pysph_cavity.csv "
              "(`python benchmarks/pysph_cavity.py --nx N --tf 30`).",
              "", f"Machine: {cpu_name()}, {os.cpu_count()} cores, shared with other jobs; every run serial (one numba "
              "thread / OMP_NUM_THREADS=1).  Time = CPU time of the run (see the script's docstring); wall time in "
