@@ -423,6 +423,24 @@ class Simulation:
             self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
 
+    def _shift(self, dt: float) -> bool:
+        """Particle shifting after the step's last kick or correction (shifting scenes only); True if done."""
+        if not self._shifting:
+            return False
+        t0 = time.perf_counter()
+        num, P = self.scene.numerics, self.P
+        self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
+                               dt, num.shift_coefficient, num.shift_max * num.dx)
+        self.timers["shifting"] += time.perf_counter() - t0
+        return True
+
+    def _advance_clock(self, dt: float) -> None:
+        """The end of a step: time, step count, last dt and every particle's age."""
+        self.t += dt
+        self.step_count += 1
+        self.last_dt = dt
+        accumulate_age(self.P.age, self.P.kind, dt)
+
     # --- one step -----------------------------------------------------------------------------
     def step(self) -> float:
         """One predictor-corrector step (or, with ``numerics.integrator = "kdk"``, one kick-drift-kick
@@ -454,21 +472,14 @@ class Simulation:
         t0 = time.perf_counter()
         correct(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
-        if self._shifting:
-            t1 = time.perf_counter()
-            self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
-                                   dt, num.shift_coefficient, num.shift_max * num.dx)
-            self.timers["shifting"] += time.perf_counter() - t1
+        self._shift(dt)
         if self.period_x > 0:
             wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
         if self.openings:
             self._outlet_density()
         self._pressure(self.t + dt)
         self.timers["integrate"] += time.perf_counter() - t0
-        self.t += dt
-        self.step_count += 1
-        self.last_dt = dt
-        accumulate_age(P.age, P.kind, dt)
+        self._advance_clock(dt)
         if self.openings:
             n_ev = len(self.events)
             self._open_boundaries(dt)
@@ -503,19 +514,11 @@ class Simulation:
             self._shear(dt)
         t0 = time.perf_counter()
         final_kick(old["u"], old["v"], old["rho"], P.u, P.v, P.rho, self.drho, self.ax, self.ay, P.kind, dt)
-        if self._shifting:
-            t1 = time.perf_counter()
-            self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
-                                   dt, num.shift_coefficient, num.shift_max * num.dx)
-            self.timers["shifting"] += time.perf_counter() - t1
-            if self.period_x > 0:
-                wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
+        if self._shift(dt) and self.period_x > 0:
+            wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
         self._pressure(self.t + dt)
         self.timers["integrate"] += time.perf_counter() - t0
-        self.t += dt
-        self.step_count += 1
-        self.last_dt = dt
-        accumulate_age(P.age, P.kind, dt)
+        self._advance_clock(dt)
         if self.tracker is not None:
             self.tracker.after_step(self, [])
         return dt
