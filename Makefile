@@ -52,6 +52,8 @@ bench-pysph: install
 
 bench: install
 	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/throughput.py --dx 80 --steps 600 --formulation scene-gather
+	$(BIN)/python benchmarks/throughput.py --dx 80 --steps 600 --formulation scene
 	$(BIN)/python benchmarks/neighbor_search.py --threads 1
 
 # every notebook in full mode (the two studies read the main job's store, running `make run`'s job if missing)

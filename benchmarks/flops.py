@@ -20,6 +20,10 @@ counts 2, as in the peak figures):
 * per pair of a wall, ghost or buffer particle i: continuity only, 11;
 * wall-neighbour pairs add Morris' beta (about 9) for fluid i.
 
+The count is that of the gather form (``numerics.pair_loop = "gather"``, every pair evaluated from both
+sides).  The pair-once loop (hemosph.rates_symmetric) is timed on the same state beside it and reported as the
+rate at which it does the gather form's work (the same physics; its own instruction mix is not counted).
+
 Peak.  ``/proc/cpuinfo`` gives the model and the clock; this workspace's CPU (model 167, Intel Rocket Lake
 server part, 2.6 GHz, AVX-512 with two 256-bit or one 512-bit FMA per cycle) peaks at 16 double-precision
 flops per cycle per core with full-width FMA vectors, and at 4 per cycle per core for scalar code (two
@@ -44,8 +48,10 @@ from _machine import commit, cpu_name
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph import kernels
+from hemosph import kernels, neighbors
 from hemosph._numba import get_threads, set_threads
+from hemosph.rates import make_rates
+from hemosph.rates_symmetric import n_blocks
 
 RES = Path(__file__).resolve().parent / "results"
 PEAK_VECTOR = 16  # DP flops / cycle / core, AVX-512 FMA (see the docstring)
@@ -88,6 +94,18 @@ def flop_count(c: dict) -> tuple[float, dict]:
     return float(sum(parts.values())), parts
 
 
+def _timed(fn, args, repeat: int) -> float:
+    """CPU seconds of one call: the median of ``repeat`` rounds of 40 calls (after one untimed call)."""
+    fn(*args)
+    ts = []
+    for _ in range(repeat):
+        c0 = time.process_time()
+        for _ in range(40):
+            fn(*args)
+        ts.append((time.process_time() - c0) / 40)
+    return statistics.median(ts)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dx", type=float, default=80)
@@ -95,8 +113,8 @@ def main(argv=None) -> None:
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     set_threads(a.threads)
-    scene = hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / a.dx,
-                                          "numerics.threads": a.threads})  # the Morris rates variant
+    scene = hemosph.load_scene("cavity", {**MORRIS_C10, "numerics.dx": 1.0 / a.dx, "numerics.pair_loop": "gather",
+                                          "numerics.threads": a.threads})  # the Morris rates variant, gather form
     sim = hemosph.Simulation(scene)
     for _ in range(20):
         sim.step()
@@ -105,14 +123,12 @@ def main(argv=None) -> None:
     args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
             sim.h, sim.nu, num.beta_max, 0.0, 0.0, sim.period_x, num.alpha, sim.c, sim.rho0, num.delta,
             sim.drho, sim.ax, sim.ay, *L, 1.0, *L[:2])
-    sim._rates(*args)
-    ts = []
-    for _ in range(a.repeat):
-        c0 = time.process_time()
-        for _ in range(40):
-            sim._rates(*args)
-        ts.append((time.process_time() - c0) / 40)
-    t = statistics.median(ts)
+    t = _timed(sim._rates, args, a.repeat)
+    # the same physics by the pair-once loop (hemosph.rates_symmetric) on its half list
+    sym = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=sim.period_x > 0,
+                     tensile=num.tensile_control, pairing="symmetric")
+    neighbors.halve(nl, n_blocks(P.n))
+    t_sym = _timed(sym, args[:13] + (nl.half_offset, nl.half_index) + args[15:], a.repeat)
     counts = pair_counts(sim)
     flops, parts = flop_count(counts)
     ghz = clock_ghz()
@@ -139,7 +155,10 @@ def main(argv=None) -> None:
               f"| peak, scalar ({PEAK_SCALAR} flop/cycle/core x {threads}) | {sca:.1f} GFLOP/s: "
               f"**{100 * gflops / sca:.0f} %** |",
               f"| peak, AVX-512 FMA ({PEAK_VECTOR} flop/cycle/core x {threads}) | {vec:.1f} GFLOP/s: "
-              f"**{100 * gflops / vec:.1f} %** |", "",
+              f"**{100 * gflops / vec:.1f} %** |",
+              f"| the pair-once loop (`numerics.pair_loop = \"symmetric\"`, the default since 2026-12-17) on the "
+              f"same state | {t_sym * 1e3:.3f} ms ({t / t_sym:.2f}x less), {flops / t_sym / 1e9:.2f} GFLOP/s of the "
+              f"gather form's work: {100 * flops / t_sym / 1e9 / sca:.0f} % of the scalar peak |", "",
               "Reading: the loop is scalar and bound by its instruction count (a square root and two divisions "
               "per pair, the kernel's range branches, gathers of eight arrays per neighbour, index and branch "
               "bookkeeping: removing a never-taken test from the pair loop made it 25 % faster; letting LLVM fuse "

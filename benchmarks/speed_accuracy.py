@@ -45,7 +45,7 @@ SWEEPS = [ROOT / "runs" / "sweeps" / name for name in ("speed_accuracy", "speed_
                                                         "speed_accuracy_shifting", "speed_accuracy_t30",
                                                         "speed_accuracy_pb05_t30", "speed_accuracy_c10_t30",
                                                         "speed_accuracy_pb05_f2_t30", "speed_accuracy_kdk_t30",
-                                                        "speed_accuracy_kdk_f2_t30")]
+                                                        "speed_accuracy_kdk_f2_t30", "speed_accuracy_kdk_f2_sym_t30")]
 COLS = ["code", "formulation", "dx", "n_fluid", "n_particles", "t_end", "steps", "rms_u", "rms_v", "rms",
         "max_u", "max_v", "ke_rel_change", "wall_s", "cpu_s", "Mpps", "status", "date", "commit", "source"]
 MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": ("^", "tab:green"),
@@ -56,6 +56,7 @@ MARKERS = {"paper": ("s", "tab:red"), "default": ("o", "tab:blue"), "molteni": (
            "adami+molteni+shifting, p_b = 0.5, f = 2": ("h", "tab:gray"),
            "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": ("p", "tab:red"),
            "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": ("d", "tab:orange"),
+           "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick, pairs once": ("8", "tab:green"),
            "PySPH TVF": ("*", "black")}
 LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "default": "P = c^2 (rho - rho0), Morris walls (default until 2026-12-16)",
@@ -69,6 +70,8 @@ LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": "the default with p_b = 0.5 rho0 U^2, kick-drift-kick "
                                                                "integration (one rates evaluation per step)",
           "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": "the same with cfl = 0.5 (f = 2)",
+          "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick, pairs once":
+              "the same, each pair evaluated once (numerics.pair_loop = symmetric)",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -85,7 +88,8 @@ def formulation(ov: dict) -> str:
         f = float(ov.get("numerics.cfl", 0.375)) / 0.25  # the step's factor over (cfl, force, viscous) = (0.25, ..)
         return (name + (f", p_b = {pb:g}" if pb != 1.0 else "") + (f", c = {c:g} U" if c != 20.0 else "")
                 + (f", f = {f:g}" if f != 1.5 else "")
-                + (", kick-drift-kick" if ov.get("numerics.integrator", "pc") == "kdk" else ""))
+                + (", kick-drift-kick" if ov.get("numerics.integrator", "pc") == "kdk" else "")
+                + (", pairs once" if ov.get("numerics.pair_loop", "gather") == "symmetric" else ""))
     if ov.get("numerics.kernel") == "wendland_c2":
         return "wendland+" + formulation({k: v for k, v in ov.items() if k != "numerics.kernel"})
     adami = ov.get("numerics.wall") == "adami"

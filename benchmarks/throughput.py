@@ -1,7 +1,7 @@
 """Throughput of the solver: particle-steps per second on the cavity, compile time excluded.
 
     python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
-                                    [--formulation morris-c10|scene|scene-kdk]
+                                    [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather]
 
 One predictor-corrector step (two rate evaluations) counts once, and so does one kick-drift-kick step (one
 evaluation, same dt: ``--formulation scene-kdk``, the cavity's defaults with ``numerics.integrator = "kdk"``);
@@ -12,7 +12,9 @@ file keeps the history and a slowdown shows.  The history's formulation (the def
 without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``morris-c10``,
 :data:`analysis.cavity.MORRIS_C10`: Morris walls, no diffusion, no shifting); ``--formulation scene``
 measures the cavity's own default since (Adami + Molteni + shifting, about 1.5x the cost per step,
-benchmarks/results/formulations_cost.md).
+benchmarks/results/formulations_cost.md).  Since 2026-12-17 every formulation runs the pair-once rates pass
+(``numerics.pair_loop = "symmetric"``, hemosph.rates_symmetric); ``scene-gather`` and ``scene-kdk-gather`` are
+``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured.
 """
 
 from __future__ import annotations
@@ -33,7 +35,9 @@ OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
           "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
           "t_shear", "t_shifting", "formulation"]
-FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"}}
+FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"},
+                "scene-gather": {"numerics.pair_loop": "gather"},
+                "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"}}
 
 
 def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10") -> dict:
@@ -63,7 +67,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int)
     ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
                     help="morris-c10: the history's numerics (default); scene: the cavity's defaults; "
-                         "scene-kdk: those with kick-drift-kick integration")
+                         "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)

@@ -32,6 +32,50 @@ class NeighborList:
     radius: float
     method: str
     cell_order: np.ndarray | None = None  # particle indices sorted by cell (cell list only)
+    # the half list of the pair-once rates (hemosph.rates_symmetric), set by :func:`halve`
+    half_offset: np.ndarray | None = None
+    half_index: np.ndarray | None = None
+    half_blocks: int = 0
+
+
+@jit
+def _halve(offset, index, nb):
+    """CSR lists without the entries j < i of j in i's own block (blocks: nb contiguous index ranges
+    lo_b = b n // nb)."""
+    n = offset.shape[0] - 1
+    counts = np.zeros(n + 1, np.int64)
+    for b in range(nb):
+        lo = (b * n) // nb
+        hi = ((b + 1) * n) // nb
+        for i in range(lo, hi):
+            c = 0
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                if not (j >= lo and j < i):
+                    c += 1
+            counts[i + 1] = c
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    out = np.empty(counts[n], np.int32)
+    for b in range(nb):
+        lo = (b * n) // nb
+        hi = ((b + 1) * n) // nb
+        for i in range(lo, hi):
+            q = counts[i]
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                if not (j >= lo and j < i):
+                    out[q] = j
+                    q += 1
+    return counts, out
+
+
+def halve(nl: NeighborList, blocks: int) -> NeighborList:
+    """Attach to ``nl`` the half list of the pair-once rates: i's neighbours without those j < i in i's own
+    block of ``blocks`` contiguous index ranges (each such pair is evaluated in j's loop).  Returns nl."""
+    nl.half_offset, nl.half_index = _halve(nl.offset, nl.index, int(blocks))
+    nl.half_blocks = int(blocks)
+    return nl
 
 
 @jit

@@ -8,13 +8,15 @@ function
           h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
           dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums)
 
-that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no
-scatter), so the result is the same for any thread count.  The ``gradient=True`` variant also writes
-the corrected velocity gradient of every fluid particle into ``dudx .. dvdy`` in the same neighbour
-pass (see below); the ``gradient=False`` variant never touches those four arrays (pass any arrays).  Likewise the
-``shifting=True`` variant writes the sums of particle shifting into ``shift_sums`` (shape (5, n), below;
-``w_dx`` = W(dx) of the initial spacing, ``last_shift`` (2, n) the previous step's shift) and the others
-never touch them.
+that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no scatter), so
+the result is the same for any thread count. ``make_rates(..., pairing="symmetric")`` returns instead the
+pair-once loop of :mod:`hemosph.rates_symmetric` (same signature, same outputs to round-off; the solver's
+default, ``numerics.pair_loop``), which this module's gather form serves as a reference for. The
+``gradient=True`` variant also writes the corrected velocity gradient of every fluid particle into ``dudx ..
+dvdy`` in the same neighbour pass (see below); the ``gradient=False`` variant never touches those four arrays
+(pass any arrays). Likewise the ``shifting=True`` variant writes the sums of particle shifting into
+``shift_sums`` (shape (5, n), below; ``w_dx`` = W(dx) of the initial spacing, ``last_shift`` (2, n) the
+previous step's shift) and the others never touch them.
 Fluid particles (kind 0) get the full equations; wall, ghost and open-boundary buffer particles
 (kinds 1-4) only the continuity rate.
 The continuity equation uses kinematic velocities (u, v): wall and ghost particles never move, so
@@ -101,7 +103,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels, walls
-from ._numba import PAIR_FASTMATH, by_period, pjit, prange
+from ._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
 
 _CACHE: dict = {}
 
@@ -115,8 +117,21 @@ SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (
 PERIOD_ARG = 20  # position of period_x in the rates arguments
 
 
+PAIRINGS = ("gather", "symmetric")
+
+
+@jit
+def pair_constants(q_max, norm, h, c, delta, rho0, w_dx):
+    """The per-call constants of the pair loops: (q_max h)^2 (the support squared), eta^2 = 0.01 h^2,
+    0.1 h (Morris' smallest wall distance), 2 delta h c (delta-SPH), rho0 / c^2 (the hydrostatic density),
+    1/h, norm / h^3 (dW/dr = that times dwq(r/h)) and norm / (h^2 W(dx)) (W / W(dx) = that times wq(r/h))."""
+    ih = 1.0 / h
+    return ((q_max * h) ** 2, 0.01 * h * h, 0.1 * h, 2.0 * delta * h * c, rho0 / (c * c), ih, norm * ih * ih * ih,
+            norm * ih * ih / w_dx)
+
+
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
-               shifting: bool = False, periodic: bool | None = None, tensile: str = "none"):
+               shifting: bool = False, periodic: bool | None = None, tensile: str = "none", pairing: str = "gather"):
     """Compile (once per process and combination) the rates function for a kernel, wall treatment,
     density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
     velocity gradient (compiled only for scenes that track particles) and with or without the shifting
@@ -126,15 +141,21 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     refuses ``period_x`` > 0 (ValueError); the test "periodic?" inside the pair loop alone cost a quarter
     of the pass (benchmarks/results/throughput.csv, 2026-12-16).  None (the default) returns a Python
     function that calls the one or the other by ``period_x`` (each compiled on its first call); the
-    solver asks for its variant directly."""
-    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic, tensile)
+    solver asks for its variant directly.
+
+    ``pairing``: ``gather`` (this module's loop: each pair evaluated from both sides, every particle
+    writing only its own slot) or ``symmetric`` (:mod:`hemosph.rates_symmetric`: each pair evaluated
+    once and added to both particles; the same outputs to round-off)."""
+    if pairing not in PAIRINGS:
+        raise ValueError(f"unknown pairing {pairing!r}; known: {', '.join(PAIRINGS)}")
+    key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic, tensile, pairing)
     if key in _CACHE:
         return _CACHE[key]
     if periodic is None:
         _CACHE[key] = by_period(make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=False,
-                                           tensile=tensile),
+                                           tensile=tensile, pairing=pairing),
                                 make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True,
-                                           tensile=tensile),
+                                           tensile=tensile, pairing=pairing),
                                 PERIOD_ARG)
         return _CACHE[key]
     kern = kernels.get(kernel_name)
@@ -158,6 +179,12 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
     wrap = bool(periodic)
     shift_r = SHIFT_R
+    if pairing == "symmetric":
+        from .rates_symmetric import make_symmetric_rates
+
+        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, with_grad,
+                                           with_shift, tic, wrap, shift_r)
+        return _CACHE[key]
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
     # would add a cache entry each time; it compiles in a few seconds instead (once per process).
@@ -168,14 +195,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         if not wrap and period_x > 0.0:
             raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
         n = x.shape[0]
-        s2 = (q_max * h) ** 2
-        eta2 = 0.01 * h * h
-        dmin = 0.1 * h
-        dcoef = 2.0 * delta * h * c
-        hcoef = rho0 / (c * c)
-        ih = 1.0 / h
-        cdw = norm * ih * ih * ih  # dW/dr = cdw * dwq(r / h)
-        cw = norm * ih * ih / w_dx  # W / W(dx) = cw * wq(r / h)
+        s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
         for i in prange(n):
             xi = x[i]
             yi = y[i]

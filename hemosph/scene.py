@@ -114,6 +114,10 @@ class Numerics:
                              "step), or kdk, kick-drift-kick velocity Verlet (one evaluation per step, the rates "
                              "of the step's end reused at the next step's start; scenes without open "
                              "boundaries; hemosph.integrate)")
+    pair_loop: str = _f("symmetric", choices=("gather", "symmetric"),
+                        doc="the rates pass: symmetric (every pair evaluated once and added to both particles, "
+                            "hemosph.rates_symmetric; 1.3-1.4x faster) or gather (every pair evaluated from both "
+                            "sides, hemosph.rates); the same equations, results equal to round-off")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
     wall: str = _f("morris", choices=("morris", "adami"),
                    doc="wall treatment: morris (the paper: extrapolated ghost velocity along the wall normal, "

@@ -45,6 +45,7 @@ from .kernels import get as get_kernel
 from .openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
 from .particles import Kind, Particles
 from .rates import make_rates
+from .rates_symmetric import n_blocks
 from .scene import Scene, SceneError, dump_scene
 from .shifting import shift
 from .tracking import Tracker
@@ -77,14 +78,16 @@ class Simulation:
         num = scene.numerics
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
+        self._symmetric = num.pair_loop == "symmetric"
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per,
-                                 tensile=num.tensile_control)
+                                 tensile=num.tensile_control, pairing=num.pair_loop)
         # particle shifting: its concentration gradient comes out of the corrector's rates pass; so does the
         # velocity gradient of the shear history (tracked scenes only; the variant shares V_b grad W)
         self._shifting = num.shifting != "none"
         self._tracked = scene.tracking.select != "none"
         self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=self._tracked,
-                                       shifting=self._shifting, periodic=per, tensile=num.tensile_control)
+                                       shifting=self._shifting, periodic=per, tensile=num.tensile_control,
+                                       pairing=num.pair_loop)
                             if self._shifting or self._tracked else self._rates)
         self._w_dx = float(self.kernel.w(np.array([num.dx]), self.h)[0])
         self.max_shift = 0.0  # largest shift of the last step, m
@@ -176,6 +179,8 @@ class Simulation:
             self.check_guards()
             raise Unstable("spread", self.step_count, self.t, -1, f"no neighbour list can be built: {e}",
                            HINTS["spread"]) from None
+        if self._symmetric:  # the pair-once rates read each pair inside a block once: the half list
+            neighbors.halve(self.nl, n_blocks(P.n))
         self._x_built = P.x.copy()
         self._y_built = P.y.copy()
         self.n_builds += 1
@@ -415,8 +420,11 @@ class Simulation:
         else:
             uw, vw = P.uw, P.vw
         rates = self._rates_corr if corrector else self._rates
+        offset, index = nl.offset, nl.index
+        if self._symmetric and nl.half_blocks == n_blocks(P.n):
+            offset, index = nl.half_offset, nl.half_index
         rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
-              nl.offset, nl.index, self.h, self.nu, num.beta_max,
+              offset, index, self.h, self.nu, num.beta_max,
               gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
               *self._L, self._w_dx, self._last_shift, self._shift_sums)
         if self._outlets:

@@ -1,0 +1,367 @@
+"""The rates of :mod:`hemosph.rates` with each particle pair evaluated once (Newton's third law form).
+
+Contract: :func:`make_symmetric_rates` returns a compiled function with exactly the signature and the
+outputs of :func:`hemosph.rates.make_rates` (same equations, same variants: kernel, wall treatment,
+density diffusion, velocity gradient, shifting sums, minimum image, tensile control); the results agree
+with the gather form to round-off (the sums are taken in another order), and they are the same for any
+thread count.
+
+Why: the gather form evaluates every pair twice, once from each side (the kernel, its derivative, the
+square root and the divisions), because a particle's loop may write only its own slot.  Here a pair
+(a, b) is evaluated once and its contributions are added to both a and b:
+
+    a gets  m_b (v_a - v_b) . grad_a W_ab  and its momentum, diffusion, gradient and shifting terms,
+    b gets  the same expressions from b's side, with grad_b W_ba = -grad_a W_ab and r_ba = -r_ab
+
+(each side's terms are written once, in ``side`` below, and called for a and for b).  The pair force is
+then antisymmetric by construction wherever the equations make it so (everything but the Sun et al.
+tensile control, whose bracket differs on the two sides and is evaluated on each side).
+
+Threads without races: the particles are split into ``n_blocks(n)`` contiguous index ranges (a power of
+two chosen from n alone: at least ``BLOCK_PARTICLES`` particles a block, at most ``MAX_BLOCKS``).  The
+solver keeps particles in cell order (:meth:`hemosph.solver.Simulation._reorder`), so a block is a band
+of cells.  A pair inside one block is evaluated once, by the block's thread, which writes both sides; a
+pair across two blocks is evaluated by each block for its own particle only (gather), so a thread writes
+only into its own block.  The order of every sum depends on n and the neighbour lists only: the result is
+bit-identical for 1, 2 or any number of threads.  The cost is one evaluation per pair inside a block and
+two per pair across blocks (the pairs near a block's edge: a few per cent at 2-4 blocks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._numba import PAIR_FASTMATH, jit, pjit, prange
+from .rates import pair_constants
+
+BLOCK_PARTICLES = 2048  # a block holds at least this many particles ...
+MAX_BLOCKS = 64  # ... and there are at most this many blocks (a power of two, from n alone)
+
+
+@jit
+def n_blocks(n):
+    """Blocks of the pair loop for n particles: the largest power of two B <= MAX_BLOCKS with
+    B * BLOCK_PARTICLES <= n (1 for n < 2 * BLOCK_PARTICLES)."""
+    b = 1
+    while 2 * b <= MAX_BLOCKS and 2 * b * BLOCK_PARTICLES <= n:
+        b *= 2
+    return b
+
+
+@jit(fastmath=PAIR_FASTMATH)
+def side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p, m, last_shift, eta2, h, nu,
+         alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad, with_shift, tic):
+    """The terms a fluid particle a gets from its neighbour b (all but continuity), with ddx = x_a - x_b,
+    (gxk, gyk) = grad_a W_ab, fr = r_ab . grad_a W_ab / (r_ab^2 + eta^2), (bx, by) = the viscous term's
+    relative velocity (v_a - v_b, or the wall treatment's beta (v_a - v_b^visc) for a wall or ghost b),
+    ira = 1/rho_a, irb = 1/rho_b, sf the shifting weight 1 + R (W/W(dx))^4: the equations of
+    hemosph.rates (pressure with Monaghan's viscosity, Morris' viscous term, delta-SPH, the corrected
+    gradient's sums, the shifting sums).  The flags are the caller's compile-time constants; inlined, the
+    branches they guard fold away."""
+    mb = m[b]
+    dd = 0.0
+    if with_diff:
+        if fluid_b:  # delta-SPH, fluid-fluid pairs only
+            drh = rho[a] - rho[b]
+            if hydrostatic:
+                drh -= hcoef * (gx * ddx + gy * ddy)
+            dd = drh * fr * (mb * irb)
+    pa = p[a]
+    if tic:  # Sun et al. (2017): p_b - p_a instead of p_b + p_a where p_a < 0
+        pa = abs(pa)
+    pf = mb * (pa * ira * ira + p[b] * irb * irb)
+    if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
+        vr = bx * ddx + by * ddy
+        if vr < 0.0:
+            pf -= mb * alpha * c * h * vr / (0.5 * (rho[a] + rho[b]) * (r2 + eta2))
+    vf = mb * nu * (ira + irb) * fr
+    fx = -pf * gxk + vf * bx
+    fy = -pf * gyk + vf * by
+    m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
+    scx = scy = sgx = sgy = sdiv = 0.0
+    if with_grad or with_shift:
+        vol = mb * irb
+        gvx = vol * gxk
+        gvy = vol * gyk
+        if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy)
+            m11 = -ddx * gvx
+            m12 = -ddx * gvy
+            m22 = -ddy * gvy
+            l11 = -bx * gvx
+            l12 = -bx * gvy
+            l21 = -by * gvx
+            l22 = -by * gvy
+        if with_shift:
+            scx = sf * gvx
+            scy = sf * gvy
+            if fluid_b:
+                dro = rho[b] - rho[a]
+                sgx = dro * gvx
+                sgy = dro * gvy
+                sdiv = (last_shift[0, b] - last_shift[0, a]) * gvx + (last_shift[1, b] - last_shift[1, a]) * gvy
+            else:
+                sdiv = -(last_shift[0, a] * gvx + last_shift[1, a] * gvy)
+    return dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv
+
+
+def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, with_grad, with_shift, tic, wrap,
+                         shift_r):
+    """Compile the pair-once rates for one variant: the kernel's shape functions ``dwq, wq``, its ``norm`` and
+    ``q_max``, the wall treatment's ``beta_fn`` and the compile-time flags (called by
+    :func:`hemosph.rates.make_rates`, which validates the names and caches the result)."""
+    g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
+    width = g0 + (7 if with_grad else 0)
+
+    @pjit(cache=False, fastmath=PAIR_FASTMATH)
+    def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
+              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
+              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
+        if not wrap and period_x > 0.0:
+            raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
+        n = x.shape[0]
+        s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
+        nb = n_blocks(n)
+        # the sums while they accumulate, one row per particle (the terms a pair adds to j land in one
+        # cache line): drho, ax, ay [, the five shifting sums] [, M11, M12, M22, L11, L12, L21, L22]
+        acc = np.empty((n, width))
+        for blk in prange(nb):
+            lo = (blk * n) // nb
+            hi = ((blk + 1) * n) // nb
+            for i in range(lo, hi):
+                for q in range(width):
+                    acc[i, q] = 0.0
+            for i in range(lo, hi):
+                ki = kind[i]
+                fluid_i = ki == 0
+                wall_i = ki == 1 or ki == 2
+                xi = x[i]
+                yi = y[i]
+                ui = u[i]
+                vi = v[i]
+                rhoi = rho[i]
+                iri = 1.0 / rhoi
+                mi = m[i]
+                psi = p[i] * iri * iri  # P_a / rho_a^2 as b's bracket sees it
+                pri = abs(p[i]) * iri * iri if tic else psi  # ... and as a's own bracket does
+                if with_shift:
+                    sdxi = last_shift[0, i]
+                    sdyi = last_shift[1, i]
+                dr = 0.0
+                dd = 0.0
+                fx = 0.0
+                fy = 0.0
+                m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
+                scx = scy = sgx = sgy = sdiv = 0.0
+                for k in range(offset[i], offset[i + 1]):
+                    jj = np.int64(index[k])
+                    inside = jj >= lo and jj < hi
+                    if inside and jj < i:
+                        continue  # evaluated in jj's own loop, which added this pair to i
+                    j = np.uint32(jj)  # unsigned: no negative-index wrap-around code per array read
+                    kj = kind[j]
+                    if wall_i and (kj == 1 or kj == 2):
+                        continue  # both at rest: no contribution
+                    ddx = xi - x[j]
+                    if wrap:
+                        ddx -= period_x * np.rint(ddx / period_x)
+                    ddy = yi - y[j]
+                    r2 = ddx * ddx + ddy * ddy
+                    if r2 >= s2:
+                        continue
+                    r = np.sqrt(r2)
+                    e2 = r2 + eta2
+                    rec = 1.0 / (r * e2)
+                    dwr = cdw * dwq(r * ih) * (rec * e2)
+                    gxk = dwr * ddx
+                    gyk = dwr * ddy
+                    dux = ui - u[j]
+                    duy = vi - v[j]
+                    cont = dux * gxk + duy * gyk  # (v_a - v_b) . grad_a W_ab: the same from both sides
+                    fluid_j = kj == 0
+                    wall_j = kj == 1 or kj == 2
+                    if inside and fluid_i and fluid_j:
+                        # the common case, two fluid particles of one block: each term's pair factor once,
+                        # times m_b (or V_b) for a and m_a (V_a) for b, with the sign of grad_b W = -grad_a W
+                        fr = dwr * r2 * (rec * r)
+                        mj = m[j]
+                        irj = 1.0 / rho[j]
+                        dr += mj * cont
+                        acc[j, 0] += mi * cont
+                        if with_diff:
+                            drh = rhoi - rho[j]
+                            if hydrostatic:
+                                drh -= hcoef * (gx * ddx + gy * ddy)
+                            dfa = drh * fr
+                            dd += dfa * (mj * irj)
+                            acc[j, 0] -= dcoef * dfa * (mi * iri)
+                        prj = p[j] * irj * irj
+                        if tic:  # Sun et al. (2017): each side's own |P| / rho^2
+                            bri = pri + prj
+                            brj = abs(p[j]) * irj * irj + psi
+                        else:
+                            bri = pri + prj
+                            brj = bri
+                        if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
+                            vr = dux * ddx + duy * ddy
+                            if vr < 0.0:
+                                pia = -alpha * c * h * vr / (0.5 * (rhoi + rho[j]) * (r2 + eta2))
+                                bri += pia
+                                brj += pia
+                        kv = nu * (iri + irj) * fr
+                        fx += mj * (kv * dux - bri * gxk)
+                        fy += mj * (kv * duy - bri * gyk)
+                        acc[j, 1] += mi * (brj * gxk - kv * dux)
+                        acc[j, 2] += mi * (brj * gyk - kv * duy)
+                        if with_grad or with_shift:
+                            volj = mj * irj
+                            voli = mi * iri
+                            if with_shift:
+                                wr = cw * wq(r * ih)
+                                wr *= wr
+                                sf = 1.0 + shift_r * wr * wr
+                                sx = sf * gxk
+                                sy = sf * gyk
+                                dro = rho[j] - rhoi
+                                sdv = (last_shift[0, j] - sdxi) * gxk + (last_shift[1, j] - sdyi) * gyk
+                                scx += volj * sx
+                                scy += volj * sy
+                                sgx += volj * dro * gxk
+                                sgy += volj * dro * gyk
+                                sdiv += volj * sdv
+                                acc[j, 3] -= voli * sx
+                                acc[j, 4] -= voli * sy
+                                acc[j, 5] += voli * dro * gxk
+                                acc[j, 6] += voli * dro * gyk
+                                acc[j, 7] += voli * sdv
+                            if with_grad:  # M: (r_b - r_a) (x) grad_a W, L: (v_b - v_a) (x) grad_a W; the same for b
+                                q11 = -ddx * gxk
+                                q12 = -ddx * gyk
+                                q22 = -ddy * gyk
+                                w11 = -dux * gxk
+                                w12 = -dux * gyk
+                                w21 = -duy * gxk
+                                w22 = -duy * gyk
+                                m11 += volj * q11
+                                m12 += volj * q12
+                                m22 += volj * q22
+                                l11 += volj * w11
+                                l12 += volj * w12
+                                l21 += volj * w21
+                                l22 += volj * w22
+                                acc[j, g0] += voli * q11
+                                acc[j, g0 + 1] += voli * q12
+                                acc[j, g0 + 2] += voli * q22
+                                acc[j, g0 + 3] += voli * w11
+                                acc[j, g0 + 4] += voli * w12
+                                acc[j, g0 + 5] += voli * w21
+                                acc[j, g0 + 6] += voli * w22
+                        continue
+                    fr = 0.0
+                    irj = 0.0
+                    sf = 0.0
+                    if fluid_i or (inside and fluid_j):
+                        fr = dwr * r2 * (rec * r)
+                        irj = 1.0 / rho[j]
+                        if with_shift:
+                            wr = cw * wq(r * ih)
+                            wr *= wr
+                            sf = 1.0 + shift_r * wr * wr
+                    dr += m[j] * cont
+                    if fluid_i:
+                        if wall_j:  # viscosity: the wall treatment's velocity and factor
+                            beta = beta_fn(xi, yi, x[j], y[j], nx[j], ny[j], dwall[j], beta_max, dmin)
+                            bx = beta * (ui - uw[j])
+                            by = beta * (vi - vw[j])
+                        else:
+                            bx = dux
+                            by = duy
+                        t = side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, fluid_j, rho, p, m,
+                                 last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad,
+                                 with_shift, tic)
+                        dd += t[0]
+                        fx += t[1]
+                        fy += t[2]
+                        if with_shift:
+                            scx += t[10]
+                            scy += t[11]
+                            sgx += t[12]
+                            sgy += t[13]
+                            sdiv += t[14]
+                        if with_grad:
+                            m11 += t[3]
+                            m12 += t[4]
+                            m22 += t[5]
+                            l11 += t[6]
+                            l12 += t[7]
+                            l21 += t[8]
+                            l22 += t[9]
+                    if inside:  # the other side of the pair, written into j's row (same block)
+                        if fluid_j:
+                            if wall_i:
+                                beta = beta_fn(x[j], y[j], xi, yi, nx[i], ny[i], dwall[i], beta_max, dmin)
+                                bx = beta * (u[j] - uw[i])
+                                by = beta * (v[j] - vw[i])
+                            else:
+                                bx = -dux
+                                by = -duy
+                            t = side(j, i, -ddx, -ddy, r2, -gxk, -gyk, fr, sf, irj, iri, bx, by, fluid_i, rho, p, m,
+                                     last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic,
+                                     with_grad, with_shift, tic)
+                            if with_diff:
+                                acc[j, 0] += mi * cont + dcoef * t[0]
+                            else:
+                                acc[j, 0] += mi * cont
+                            acc[j, 1] += t[1]
+                            acc[j, 2] += t[2]
+                            if with_shift:
+                                for q in range(5):
+                                    acc[j, 3 + q] += t[10 + q]
+                            if with_grad:
+                                for q in range(7):
+                                    acc[j, g0 + q] += t[3 + q]
+                        else:
+                            acc[j, 0] += mi * cont
+                # every pair of i is in: finish i
+                if with_diff:
+                    drho[i] = acc[i, 0] + (dr + dcoef * dd)
+                else:
+                    drho[i] = acc[i, 0] + dr
+                ax[i] = 0.0
+                ay[i] = 0.0
+                if with_shift:
+                    for q in range(5):
+                        shift_sums[q, i] = 0.0
+                if with_grad:
+                    dudx[i] = 0.0
+                    dudy[i] = 0.0
+                    dvdx[i] = 0.0
+                    dvdy[i] = 0.0
+                if fluid_i:
+                    ax[i] = acc[i, 1] + fx + gx
+                    ay[i] = acc[i, 2] + fy + gy
+                    if with_shift:
+                        shift_sums[0, i] = acc[i, 3] + scx
+                        shift_sums[1, i] = acc[i, 4] + scy
+                        shift_sums[2, i] = acc[i, 5] + sgx
+                        shift_sums[3, i] = acc[i, 6] + sgy
+                        shift_sums[4, i] = acc[i, 7] + sdiv
+                    if with_grad:
+                        a11 = acc[i, g0] + m11
+                        a12 = acc[i, g0 + 1] + m12
+                        a22 = acc[i, g0 + 2] + m22
+                        b11 = acc[i, g0 + 3] + l11
+                        b12 = acc[i, g0 + 4] + l12
+                        b21 = acc[i, g0 + 5] + l21
+                        b22 = acc[i, g0 + 6] + l22
+                        det = a11 * a22 - a12 * a12
+                        if abs(det) >= 1e-12:
+                            idet = 1.0 / det
+                            i11 = a22 * idet
+                            i12 = -a12 * idet
+                            i22 = a11 * idet
+                            dudx[i] = b11 * i11 + b12 * i12
+                            dudy[i] = b11 * i12 + b12 * i22
+                            dvdx[i] = b21 * i11 + b22 * i12
+                            dvdy[i] = b21 * i12 + b22 * i22
+
+    return rates
