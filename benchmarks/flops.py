@@ -122,7 +122,7 @@ def main(argv=None) -> None:
     L = [np.zeros(P.n) for _ in range(4)]
     args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
             sim.h, sim.nu, num.beta_max, 0.0, 0.0, sim.period_x, num.alpha, sim.c, sim.rho0, num.delta,
-            sim.drho, sim.ax, sim.ay, *L, 1.0, *L[:2])
+            sim.drho, sim.ax, sim.ay, *L, 1.0, np.zeros((2, P.n)), np.zeros((5, P.n)))
     t = _timed(sim._rates, args, a.repeat)
     # the same physics by the pair-once loop (hemosph.rates_symmetric) on its half list
     sym = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=sim.period_x > 0,

@@ -4,7 +4,9 @@ Contract: :func:`make_symmetric_rates` returns a compiled function with exactly 
 outputs of :func:`hemosph.rates.make_rates` (same equations, same variants: kernel, wall treatment,
 density diffusion, velocity gradient, shifting sums, minimum image, tensile control); the results agree
 with the gather form to round-off (the sums are taken in another order), and they are the same for any
-thread count.
+thread count.  One difference in what it accepts: ``last_shift`` must be a two-dimensional float array
+(shape (2, n); only read by the shifting variants) in every variant, since the per-side function below is
+typed for it.
 
 Why: the gather form evaluates every pair twice, once from each side (the kernel, its derivative, the
 square root and the divisions), because a particle's loop may write only its own slot.  Here a pair

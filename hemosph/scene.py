@@ -116,7 +116,7 @@ class Numerics:
                              "boundaries; hemosph.integrate)")
     pair_loop: str = _f("symmetric", choices=("gather", "symmetric"),
                         doc="the rates pass: symmetric (every pair evaluated once and added to both particles, "
-                            "hemosph.rates_symmetric; 1.3-1.4x faster) or gather (every pair evaluated from both "
+                            "hemosph.rates_symmetric; 1.4-1.5x faster) or gather (every pair evaluated from both "
                             "sides, hemosph.rates); the same equations, results equal to round-off")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
     wall: str = _f("morris", choices=("morris", "adami"),

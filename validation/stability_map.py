@@ -84,6 +84,10 @@ FORMULATIONS = {
         # added 2026-12-16 evening: half the background pressure (the wall-layer lock, tests/test_wall_layer.py)
         "adami+molteni+shifting-pb05": ({**_CAVITY_SHIFTING, "numerics.background_pressure": 0.5},
                                         "the same with p_b = 0.5 Pa"),
+        # added 2026-12-17: the chart's cheapest formulation integrates with kick-drift-kick (one rates pass a step)
+        "adami+molteni+shifting-pb05-kdk": ({**_CAVITY_SHIFTING, "numerics.background_pressure": 0.5,
+                                             "numerics.integrator": "kdk"},
+                                            "the same with kick-drift-kick integration"),
     },
     "lv_simplified": {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
@@ -108,7 +112,7 @@ FORMULATIONS = {
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
-              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb100")
+              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-pb100")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
