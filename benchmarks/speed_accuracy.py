@@ -69,9 +69,10 @@ LABELS = {"paper": "paper: P = c^2 rho, Morris walls",
           "adami+molteni+shifting, p_b = 0.5, f = 2": "the default with p_b = 0.5 rho0 U^2 and cfl = 0.5 (f = 2)",
           "adami+molteni+shifting, p_b = 0.5, kick-drift-kick": "the default with p_b = 0.5 rho0 U^2, kick-drift-kick "
                                                                "integration (one rates evaluation per step)",
-          "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": "the same with cfl = 0.5 (f = 2)",
+          "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick": "the default with p_b = 0.5 rho0 U^2, "
+                                                                      "kick-drift-kick and f = 2",
           "adami+molteni+shifting, p_b = 0.5, f = 2, kick-drift-kick, pairs once":
-              "the same, each pair evaluated once (numerics.pair_loop = symmetric)",
+              "the same, each pair evaluated once (pair_loop = symmetric, the default since 2026-12-17)",
           "PySPH TVF": "PySPH 1.0b2, transport velocity (its cavity example)"}
 
 
@@ -198,7 +199,7 @@ def chart(df: pd.DataFrame, front: pd.DataFrame, tcol: str, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    fig, ax = plt.subplots(figsize=(13, 6))
     for name, g in df.dropna(subset=[tcol, "rms"]).groupby("formulation"):
         m, c = MARKERS.get(name, ("x", "gray"))
         ax.scatter(g[tcol], g["rms"], marker=m, color=c, s=110 if m == "*" else 55, label=LABELS.get(name, name),
@@ -215,7 +216,7 @@ def chart(df: pd.DataFrame, front: pd.DataFrame, tcol: str, path: Path) -> None:
     ax.set_ylabel("RMS error against Ghia et al. (1982) [U]")
     ax.set_title("Lid-driven cavity, Re = 1000: accuracy against cost")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)  # beside the data
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
