@@ -6,7 +6,9 @@ density diffusion, velocity gradient, shifting sums, minimum image, tensile cont
 with the gather form to round-off (the sums are taken in another order), and they are the same for any
 thread count.  One difference in what it accepts: ``last_shift`` must be a two-dimensional float array
 (shape (2, n); only read by the shifting variants) in every variant, since the per-side function below is
-typed for it.
+typed for it.  And it takes an optional last argument ``work``, a float array of at least (n,
+``WORK_COLUMNS``) for its accumulators (scratch; the solver keeps one across steps so that the step allocates
+nothing); without it the function allocates its own.
 
 Why: the gather form evaluates every pair twice, once from each side (the kernel, its derivative, the
 square root and the divisions), because a particle's loop may write only its own slot.  Here a pair
@@ -38,6 +40,7 @@ from .rates import pair_constants
 
 BLOCK_PARTICLES = 2048  # a block holds at least this many particles ...
 MAX_BLOCKS = 64  # ... and there are at most this many blocks (a power of two, from n alone)
+WORK_COLUMNS = 15  # columns of the accumulator rows (``work``) any variant needs: 3 + 5 shifting + 7 gradient
 
 
 @jit
@@ -117,15 +120,21 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
     @pjit(cache=False, fastmath=PAIR_FASTMATH)
     def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
               h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
+              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums, work=None):
         if not wrap and period_x > 0.0:
             raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
         n = x.shape[0]
         s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
         nb = n_blocks(n)
         # the sums while they accumulate, one row per particle (the terms a pair adds to j land in one
-        # cache line): drho, ax, ay [, the five shifting sums] [, M11, M12, M22, L11, L12, L21, L22]
-        acc = np.empty((n, width))
+        # cache line): drho, ax, ay [, the five shifting sums] [, M11, M12, M22, L11, L12, L21, L22]; in ``work``
+        # (at least n rows, WORK_COLUMNS columns, the solver's buffer) when given, else allocated per call
+        if work is None:
+            acc = np.empty((n, width))
+        else:
+            if work.shape[0] < n or work.shape[1] < width:
+                raise ValueError("work array too small for the pair-once rates: needs (n, WORK_COLUMNS)")
+            acc = work
         for blk in prange(nb):
             lo = (blk * n) // nb
             hi = ((blk + 1) * n) // nb

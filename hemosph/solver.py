@@ -45,7 +45,7 @@ from .kernels import get as get_kernel
 from .openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
 from .particles import Kind, Particles
 from .rates import make_rates
-from .rates_symmetric import n_blocks
+from .rates_symmetric import WORK_COLUMNS, n_blocks
 from .scene import Scene, SceneError, dump_scene
 from .shifting import shift
 from .tracking import Tracker
@@ -79,6 +79,7 @@ class Simulation:
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
         self._symmetric = num.pair_loop == "symmetric"
+        self._pair_work = np.empty((0, WORK_COLUMNS))  # the pair-once pass's accumulators (hemosph.rates_symmetric)
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per,
                                  tensile=num.tensile_control, pairing=num.pair_loop)
         # particle shifting: its concentration gradient comes out of the corrector's rates pass; so does the
@@ -423,10 +424,16 @@ class Simulation:
         offset, index = nl.offset, nl.index
         if self._symmetric and nl.half_blocks == n_blocks(P.n):
             offset, index = nl.half_offset, nl.half_index
-        rates(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
-              offset, index, self.h, self.nu, num.beta_max,
-              gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
-              *self._L, self._w_dx, self._last_shift, self._shift_sums)
+        args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
+                offset, index, self.h, self.nu, num.beta_max,
+                gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
+                *self._L, self._w_dx, self._last_shift, self._shift_sums)
+        if self._symmetric:  # its accumulators in a buffer kept across steps (grown, never shrunk)
+            if self._pair_work.shape[0] < P.n:
+                self._pair_work = np.empty((max(P.n, int(1.25 * self._pair_work.shape[0])), WORK_COLUMNS))
+            rates(*args, self._pair_work)
+        else:
+            rates(*args)
         if self._outlets:
             self._outlet_acceleration(gx, gy)
         self.timers["rates"] += time.perf_counter() - t0

@@ -12,7 +12,7 @@ from hemosph import builders, eos, neighbors
 from hemosph._numba import get_threads, set_threads
 from hemosph.particles import Kind
 from hemosph.rates import make_rates
-from hemosph.rates_symmetric import BLOCK_PARTICLES, MAX_BLOCKS, n_blocks
+from hemosph.rates_symmetric import BLOCK_PARTICLES, MAX_BLOCKS, WORK_COLUMNS, n_blocks
 from hemosph.scene import SceneError
 
 DX = 1 / 70  # 6,084 particles: two blocks of the pair-once loop
@@ -87,7 +87,7 @@ def test_symmetric_matches_gather(variant):
         assert np.isnan(got[q]).all(), q
 
 
-def test_symmetric_bit_identical_for_threads_and_half_list():
+def test_symmetric_bit_identical_for_threads_half_list_and_work_buffer():
     scene, P = _state()
     nl = _nl(scene, P)
     fn = make_rates("quartic", "adami", "molteni", True, True, periodic=False, pairing="symmetric")
@@ -102,9 +102,14 @@ def test_symmetric_bit_identical_for_threads_and_half_list():
     neighbors.halve(nl, n_blocks(P.n))
     assert nl.half_index.size < 0.6 * nl.index.size
     half = _rates(fn, scene, P, nl.half_offset, nl.half_index)
-    for a, b, c in zip(one, two, half):
+    # the solver's accumulator buffer: larger than n, filled with NaN (the loop must clear what it uses)
+    buffered = _rates(lambda *a: fn(*a, np.full((P.n + 9, WORK_COLUMNS), np.nan)), scene, P, nl.offset, nl.index)
+    for a, b, c, d in zip(one, two, half, buffered):
         assert np.array_equal(a, b)
         assert np.array_equal(a, c)
+        assert np.array_equal(a, d)
+    with pytest.raises(ValueError, match="work array too small"):
+        _rates(lambda *a: fn(*a, np.empty((P.n - 1, WORK_COLUMNS))), scene, P, nl.offset, nl.index)
 
 
 def test_symmetric_pair_forces_obey_newtons_third_law():
