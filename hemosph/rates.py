@@ -120,6 +120,20 @@ PERIOD_ARG = 20  # position of period_x in the rates arguments
 PAIRINGS = ("gather", "symmetric")
 
 
+@jit(fastmath=PAIR_FASTMATH)
+def corrected_gradient(m11, m12, m22, l11, l12, l21, l22):
+    """(du/dx, du/dy, dv/dx, dv/dy) = L M^-1 with the symmetric M = [[m11, m12], [m12, m22]] and
+    L = [[l11, l12], [l21, l22]] (Bonet & Lok 1999; Randles & Libersky 1996); zeros where |det M| < 1e-12."""
+    det = m11 * m22 - m12 * m12
+    if abs(det) < 1e-12:
+        return 0.0, 0.0, 0.0, 0.0
+    idet = 1.0 / det
+    i11 = m22 * idet
+    i12 = -m12 * idet
+    i22 = m11 * idet
+    return l11 * i11 + l12 * i12, l11 * i12 + l12 * i22, l21 * i11 + l22 * i12, l21 * i12 + l22 * i22
+
+
 @jit
 def pair_constants(q_max, norm, h, c, delta, rho0, w_dx):
     """The per-call constants of the pair loops: (q_max h)^2 (the support squared), eta^2 = 0.01 h^2,
@@ -309,21 +323,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     shift_sums[3, i] = sgy
                     shift_sums[4, i] = sdiv
                 if with_grad:
-                    dudx[i] = 0.0
-                    dudy[i] = 0.0
-                    dvdx[i] = 0.0
-                    dvdy[i] = 0.0
-                    det = m11 * m22 - m12 * m12
-                    if abs(det) >= 1e-12:
-                        idet = 1.0 / det
-                        i11 = m22 * idet
-                        i12 = -m12 * idet
-                        i21 = i12
-                        i22 = m11 * idet
-                        dudx[i] = l11 * i11 + l12 * i21
-                        dudy[i] = l11 * i12 + l12 * i22
-                        dvdx[i] = l21 * i11 + l22 * i21
-                        dvdy[i] = l21 * i12 + l22 * i22
+                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(m11, m12, m22, l11, l12, l21, l22)
             else:
                 # walls, ghosts, inlet and outlet buffers: density from the continuity equation with
                 # kinematic velocities; their velocity is prescribed, so no momentum equation

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._numba import PAIR_FASTMATH, jit, pjit, prange
-from .rates import pair_constants
+from .rates import corrected_gradient, pair_constants
 
 BLOCK_PARTICLES = 2048  # a block holds at least this many particles ...
 MAX_BLOCKS = 64  # ... and there are at most this many blocks (a power of two, from n alone)
@@ -357,22 +357,8 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
                         shift_sums[3, i] = acc[i, 6] + sgy
                         shift_sums[4, i] = acc[i, 7] + sdiv
                     if with_grad:
-                        a11 = acc[i, g0] + m11
-                        a12 = acc[i, g0 + 1] + m12
-                        a22 = acc[i, g0 + 2] + m22
-                        b11 = acc[i, g0 + 3] + l11
-                        b12 = acc[i, g0 + 4] + l12
-                        b21 = acc[i, g0 + 5] + l21
-                        b22 = acc[i, g0 + 6] + l22
-                        det = a11 * a22 - a12 * a12
-                        if abs(det) >= 1e-12:
-                            idet = 1.0 / det
-                            i11 = a22 * idet
-                            i12 = -a12 * idet
-                            i22 = a11 * idet
-                            dudx[i] = b11 * i11 + b12 * i12
-                            dudy[i] = b11 * i12 + b12 * i22
-                            dvdx[i] = b21 * i11 + b22 * i12
-                            dvdy[i] = b21 * i12 + b22 * i22
+                        dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(
+                            acc[i, g0] + m11, acc[i, g0 + 1] + m12, acc[i, g0 + 2] + m22, acc[i, g0 + 3] + l11,
+                            acc[i, g0 + 4] + l12, acc[i, g0 + 5] + l21, acc[i, g0 + 6] + l22)
 
     return rates
