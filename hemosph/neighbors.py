@@ -35,46 +35,32 @@ class NeighborList:
     # the half list of the pair-once rates (hemosph.rates_symmetric), set by :func:`halve`
     half_offset: np.ndarray | None = None
     half_index: np.ndarray | None = None
-    half_blocks: int = 0
 
 
 @jit
 def _halve(offset, index, nb):
     """CSR lists without the entries j < i of j in i's own block (blocks: nb contiguous index ranges
-    lo_b = b n // nb)."""
+    [b n // nb, (b + 1) n // nb)), in one pass."""
     n = offset.shape[0] - 1
-    counts = np.zeros(n + 1, np.int64)
+    start = np.zeros(n + 1, np.int64)
+    out = np.empty(index.shape[0], np.int32)
+    q = 0
     for b in range(nb):
         lo = (b * n) // nb
-        hi = ((b + 1) * n) // nb
-        for i in range(lo, hi):
-            c = 0
+        for i in range(lo, ((b + 1) * n) // nb):
             for k in range(offset[i], offset[i + 1]):
                 j = index[k]
-                if not (j >= lo and j < i):
-                    c += 1
-            counts[i + 1] = c
-    for i in range(n):
-        counts[i + 1] += counts[i]
-    out = np.empty(counts[n], np.int32)
-    for b in range(nb):
-        lo = (b * n) // nb
-        hi = ((b + 1) * n) // nb
-        for i in range(lo, hi):
-            q = counts[i]
-            for k in range(offset[i], offset[i + 1]):
-                j = index[k]
-                if not (j >= lo and j < i):
+                if j < lo or j > i:
                     out[q] = j
                     q += 1
-    return counts, out
+            start[i + 1] = q
+    return start, out[:q].copy()
 
 
 def halve(nl: NeighborList, blocks: int) -> NeighborList:
     """Attach to ``nl`` the half list of the pair-once rates: i's neighbours without those j < i in i's own
     block of ``blocks`` contiguous index ranges (each such pair is evaluated in j's loop).  Returns nl."""
     nl.half_offset, nl.half_index = _halve(nl.offset, nl.index, int(blocks))
-    nl.half_blocks = int(blocks)
     return nl
 
 

@@ -134,6 +134,27 @@ def corrected_gradient(m11, m12, m22, l11, l12, l21, l22):
     return l11 * i11 + l12 * i12, l11 * i12 + l12 * i22, l21 * i11 + l22 * i12, l21 * i12 + l22 * i22
 
 
+def make_clear_outputs(with_shift: bool, with_grad: bool):
+    """A compiled ``clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)`` zeroing what a non-fluid particle i
+    gets from the rates pass (acceleration, shifting sums, velocity gradient); the flags are compile-time
+    constants, so a variant without shifting or gradient never touches (or types) those arrays."""
+
+    @jit(cache=False)
+    def clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy):
+        ax[i] = 0.0
+        ay[i] = 0.0
+        if with_shift:
+            for q in range(5):
+                shift_sums[q, i] = 0.0
+        if with_grad:
+            dudx[i] = 0.0
+            dudy[i] = 0.0
+            dvdx[i] = 0.0
+            dvdy[i] = 0.0
+
+    return clear
+
+
 @jit
 def pair_constants(q_max, norm, h, c, delta, rho0, w_dx):
     """The per-call constants of the pair loops: (q_max h)^2 (the support squared), eta^2 = 0.01 h^2,
@@ -193,10 +214,11 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
     wrap = bool(periodic)
     shift_r = SHIFT_R
+    clear = make_clear_outputs(with_shift, with_grad)
     if pairing == "symmetric":
         from .rates_symmetric import make_symmetric_rates
 
-        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, with_grad,
+        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad,
                                            with_shift, tic, wrap, shift_r)
         return _CACHE[key]
 
@@ -346,16 +368,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                     dwr = cdw * dwq(r * ih) / r
                     dr += m[j] * ((ui - u[j]) * dwr * ddx + (vi - v[j]) * dwr * ddy)
                 drho[i] = dr
-                ax[i] = 0.0
-                ay[i] = 0.0
-                if with_shift:
-                    for q in range(5):
-                        shift_sums[q, i] = 0.0
-                if with_grad:
-                    dudx[i] = 0.0
-                    dudy[i] = 0.0
-                    dvdx[i] = 0.0
-                    dvdy[i] = 0.0
+                clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)
 
     _CACHE[key] = rates
     return rates

@@ -109,10 +109,11 @@ def side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p
     return dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv
 
 
-def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, with_grad, with_shift, tic, wrap,
-                         shift_r):
+def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad, with_shift, tic,
+                         wrap, shift_r):
     """Compile the pair-once rates for one variant: the kernel's shape functions ``dwq, wq``, its ``norm`` and
-    ``q_max``, the wall treatment's ``beta_fn`` and the compile-time flags (called by
+    ``q_max``, the wall treatment's ``beta_fn``, the variant's ``clear`` of a non-fluid particle's outputs
+    (:func:`hemosph.rates.make_clear_outputs`) and the compile-time flags (called by
     :func:`hemosph.rates.make_rates`, which validates the names and caches the result)."""
     g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
     width = g0 + (7 if with_grad else 0)
@@ -192,7 +193,9 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
                     wall_j = kj == 1 or kj == 2
                     if inside and fluid_i and fluid_j:
                         # the common case, two fluid particles of one block: each term's pair factor once,
-                        # times m_b (or V_b) for a and m_a (V_a) for b, with the sign of grad_b W = -grad_a W
+                        # times m_b (or V_b) for a and m_a (V_a) for b, with the sign of grad_b W = -grad_a W.
+                        # The equations of side() written out once for both sides: side() called twice here
+                        # made the whole pass about 1.25x slower (2026-12-17, cavity 1/80)
                         fr = dwr * r2 * (rec * r)
                         mj = m[j]
                         irj = 1.0 / rho[j]
@@ -205,13 +208,9 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
                             dfa = drh * fr
                             dd += dfa * (mj * irj)
                             acc[j, 0] -= dcoef * dfa * (mi * iri)
-                        prj = p[j] * irj * irj
-                        if tic:  # Sun et al. (2017): each side's own |P| / rho^2
-                            bri = pri + prj
-                            brj = abs(p[j]) * irj * irj + psi
-                        else:
-                            bri = pri + prj
-                            brj = bri
+                        bri = pri + p[j] * irj * irj
+                        # Sun et al. (2017): each side's own |P| / rho^2
+                        brj = abs(p[j]) * irj * irj + psi if tic else bri
                         if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
                             vr = dux * ddx + duy * ddy
                             if vr < 0.0:
@@ -337,16 +336,6 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
                     drho[i] = acc[i, 0] + (dr + dcoef * dd)
                 else:
                     drho[i] = acc[i, 0] + dr
-                ax[i] = 0.0
-                ay[i] = 0.0
-                if with_shift:
-                    for q in range(5):
-                        shift_sums[q, i] = 0.0
-                if with_grad:
-                    dudx[i] = 0.0
-                    dudy[i] = 0.0
-                    dvdx[i] = 0.0
-                    dvdy[i] = 0.0
                 if fluid_i:
                     ax[i] = acc[i, 1] + fx + gx
                     ay[i] = acc[i, 2] + fy + gy
@@ -360,5 +349,7 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, with_diff, hydrostatic, 
                         dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(
                             acc[i, g0] + m11, acc[i, g0 + 1] + m12, acc[i, g0 + 2] + m22, acc[i, g0 + 3] + l11,
                             acc[i, g0 + 4] + l12, acc[i, g0 + 5] + l21, acc[i, g0 + 6] + l22)
+                else:
+                    clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)
 
     return rates

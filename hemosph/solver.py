@@ -422,7 +422,7 @@ class Simulation:
             uw, vw = P.uw, P.vw
         rates = self._rates_corr if corrector else self._rates
         offset, index = nl.offset, nl.index
-        if self._symmetric and nl.half_blocks == n_blocks(P.n):
+        if self._symmetric:  # the half list, built with the list for this particle count (_neighbors)
             offset, index = nl.half_offset, nl.half_index
         args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
                 offset, index, self.h, self.nu, num.beta_max,
