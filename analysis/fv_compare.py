@@ -16,6 +16,10 @@ Use :func:`line_points` to sample an SPH result at the same points.  Typical use
     table = fv_compare.compare(sph, "validation/lv_simplified", N=100)   # sph: line, time, s, u, v
     fv_compare.overlay_figure(sph, "validation/lv_simplified", N=100, time=0.6).savefig("sph_fv_t0.6.png")
 
+Besides the lines, the FV velocity field itself is kept on a regular 0.25 mm grid, ``fv_field_N{N}_t{t:g}.npz``
+(:func:`write_field`, :func:`read_field`): :func:`field_difference` compares every SPH particle's own
+velocity with FV at its position, and :func:`binned_rms` maps where the two differ.
+
 Differences are ``SPH - FV`` with FV linearly interpolated onto the SPH ``s`` values; SPH points outside
 the FV line are dropped.  RMS and max(|.|) are reported in m/s and as fractions of ``u_peak``.
 """
@@ -30,7 +34,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 __all__ = ["U_PEAK", "LINES", "TIMES", "line_points", "fv_csv_path", "read_fv", "compare", "profiles_figure",
-           "overlay_figure"]
+           "overlay_figure", "fv_field_path", "write_field", "read_field", "FVGrid", "field_difference",
+           "binned_rms"]
 
 U_PEAK = 0.4  # m/s, peak inlet velocity of geometries/lv_simplified.toml
 TIMES = (0.3, 0.6)  # s, the sampled instants (peak inflow and end of the cycle)
@@ -78,6 +83,74 @@ def read_fv(fv_csv_dir: str | Path, N: int, times=None) -> pd.DataFrame:
     if not frames:
         raise FileNotFoundError(f"no FV profiles fv_N{N}_t*.csv in {d}")
     return pd.concat(frames, ignore_index=True)
+
+
+def fv_field_path(fv_csv_dir: str | Path, N: int, time: float) -> Path:
+    """The FV velocity-field file (regular grid, :func:`write_field`) for mesh ``N`` at ``time``."""
+    return Path(fv_csv_dir) / f"fv_field_N{int(N)}_t{float(time):g}.npz"
+
+
+def write_field(path: str | Path, x: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray) -> None:
+    """Store a velocity field on the regular grid x (nx,) by y (ny,), u and v of shape (nx, ny), m and m/s,
+    as a compressed npz of float32 (the FV solution is sampled, not stored cell by cell: 0.25 mm grid, about
+    0.5 MB for the simplified LV)."""
+    np.savez_compressed(path, x=np.asarray(x, np.float64), y=np.asarray(y, np.float64),
+                        u=np.asarray(u, np.float32), v=np.asarray(v, np.float32))
+
+
+class FVGrid:
+    """A velocity field on a regular grid, bilinearly interpolated: ``grid(x, y)`` -> (u, v) arrays.
+    Points outside the grid are clipped onto its edge."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray):
+        from scipy.interpolate import RegularGridInterpolator
+
+        self.x, self.y = np.asarray(x, float), np.asarray(y, float)
+        if u.shape != (self.x.size, self.y.size) or v.shape != u.shape:
+            raise ValueError(f"u, v must have shape {(self.x.size, self.y.size)}, got {u.shape}, {v.shape}")
+        self._u = RegularGridInterpolator((self.x, self.y), np.asarray(u, float))
+        self._v = RegularGridInterpolator((self.x, self.y), np.asarray(v, float))
+
+    def __call__(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        pts = np.column_stack([np.clip(np.asarray(x, float), self.x[0], self.x[-1]),
+                               np.clip(np.asarray(y, float), self.y[0], self.y[-1])])
+        return self._u(pts), self._v(pts)
+
+
+def read_field(fv_csv_dir: str | Path, N: int, time: float) -> FVGrid:
+    """The FV velocity field of mesh ``N`` at ``time`` (written by ``validation/lv_simplified_fv.py``)."""
+    p = fv_field_path(fv_csv_dir, N, time)
+    if not p.exists():
+        raise FileNotFoundError(f"no FV field {p} (run validation/lv_simplified_fv.py --cells {N})")
+    with np.load(p) as d:
+        return FVGrid(d["x"], d["y"], d["u"], d["v"])
+
+
+def field_difference(x, y, u, v, grid: FVGrid) -> pd.DataFrame:
+    """SPH minus FV at the particles themselves: columns x, y, u, v (SPH), u_fv, v_fv, du, dv.  No SPH
+    interpolation is involved (each particle's own velocity against the FV field at its position), so the
+    difference is not smoothed over a kernel support near the walls."""
+    uf, vf = grid(x, y)
+    out = pd.DataFrame({"x": np.asarray(x, float), "y": np.asarray(y, float), "u": np.asarray(u, float),
+                        "v": np.asarray(v, float), "u_fv": uf, "v_fv": vf})
+    out["du"] = out["u"] - out["u_fv"]
+    out["dv"] = out["v"] - out["v_fv"]
+    return out
+
+
+def binned_rms(diff: pd.DataFrame, xedges: np.ndarray, yedges: np.ndarray, u_peak: float = U_PEAK) -> np.ndarray:
+    """RMS of the velocity difference |(du, dv)| in each (x, y) bin, as a fraction of ``u_peak``: an array
+    of shape (len(xedges) - 1, len(yedges) - 1), NaN where a bin holds no particle."""
+    ix = np.digitize(diff["x"].to_numpy(), xedges) - 1
+    iy = np.digitize(diff["y"].to_numpy(), yedges) - 1
+    nx, ny = len(xedges) - 1, len(yedges) - 1
+    ok = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    e2 = (diff["du"].to_numpy() ** 2 + diff["dv"].to_numpy() ** 2)[ok]
+    flat = ix[ok] * ny + iy[ok]
+    s = np.bincount(flat, e2, nx * ny)
+    n = np.bincount(flat, None, nx * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (np.sqrt(s / n) / u_peak).reshape(nx, ny)
 
 
 def _stats(d: np.ndarray) -> tuple[float, float]:

@@ -76,6 +76,39 @@ def test_known_offset_gives_that_rms(tmp_path):
                                        (np.arange(-0.002, length + 0.002, 7e-4) <= length + 1e-9))
 
 
+def test_field_round_trip_is_bilinear_exact(tmp_path):
+    """A linear field written on the grid and read back is reproduced exactly between the nodes (bilinear
+    interpolation is exact for it); points outside are clipped onto the edge."""
+    x, y = np.linspace(0.0, 0.05, 21), np.linspace(-0.10, 0.0, 41)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    fvc.write_field(fvc.fv_field_path(tmp_path, 7, 0.3), x, y, 2.0 * X - Y, 0.5 + 3.0 * Y)
+    grid = fvc.read_field(tmp_path, 7, 0.3)
+    rng = np.random.default_rng(1)
+    px, py = rng.uniform(0, 0.05, 50), rng.uniform(-0.1, 0, 50)
+    u, v = grid(px, py)
+    assert np.allclose(u, 2.0 * px - py, atol=1e-6) and np.allclose(v, 0.5 + 3.0 * py, atol=1e-6)
+    assert np.allclose(grid([0.06], [-0.2])[1], 0.5 + 3.0 * -0.1, atol=1e-6)
+    with pytest.raises(FileNotFoundError, match="fv_field_N8"):
+        fvc.read_field(tmp_path, 8, 0.3)
+    with pytest.raises(ValueError, match="shape"):
+        fvc.FVGrid(x, y, X[:, :-1], X)
+
+
+def test_field_difference_and_binned_rms_of_a_known_offset():
+    """Particles carrying the FV velocity plus (0.03, -0.04) m/s differ by 0.05 m/s = 0.125 u_peak in
+    every bin that holds a particle; bins without one are NaN."""
+    x, y = np.linspace(0.0, 0.05, 11), np.linspace(-0.10, 0.0, 21)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    grid = fvc.FVGrid(x, y, np.sin(40 * X), Y * Y)
+    rng = np.random.default_rng(2)
+    px, py = rng.uniform(0, 0.05, 400), rng.uniform(-0.05, 0, 400)  # the lower half left empty
+    uf, vf = grid(px, py)
+    d = fvc.field_difference(px, py, uf + 0.03, vf - 0.04, grid)
+    assert np.allclose(d["du"], 0.03) and np.allclose(d["dv"], -0.04)
+    m = fvc.binned_rms(d, np.linspace(0, 0.05, 3), np.linspace(-0.1, 0, 3))
+    assert m.shape == (2, 2) and np.all(np.isnan(m[:, 0])) and np.allclose(m[:, 1], 0.05 / fvc.U_PEAK)
+
+
 def test_overlay_figure(tmp_path):
     fv = _fv_profiles()
     _write_fv(fv, tmp_path, 50)
@@ -119,6 +152,8 @@ def test_openfoam_tiny_case_end_to_end(tmp_path):
     assert np.isclose(diag["Q_in"].iloc[0], u_in * 0.02, rtol=1e-3)
     assert np.isclose(diag["Q_out_net"].iloc[0], diag["Q_in"].iloc[0], rtol=1e-3)  # mass balance
     assert (res / "fv_summary.md").exists()
+    grid = fvc.read_field(res, 10, 0.01)  # the whole field on the regular grid, consistent with the lines
+    assert np.allclose(grid(g["x"], g["y"])[1], g["v"], atol=1e-6)
 
 
 def test_script_exits_2_without_openfoam(tmp_path, monkeypatch, capsys):

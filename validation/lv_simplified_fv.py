@@ -5,6 +5,7 @@ Usage::
     python validation/lv_simplified_fv.py                          # N = 50 and 100 cells across, to t = 0.6 s
     python validation/lv_simplified_fv.py --cells 50 100 --t-end 0.6 --out runs/fv
     python validation/lv_simplified_fv.py --skip-run               # resample/report from finished runs only
+    python validation/lv_simplified_fv.py --cells 200 400 --skip-run --fields-only   # only the grids
     python validation/lv_simplified_fv.py --cells 10 --t-end 0.01 --out /tmp/fv --results /tmp/fv  # smoke test
 
 OpenFOAM is not installed by this script (Debian: ``apt-get install -y openfoam``, v1912; the binaries are in
@@ -20,6 +21,8 @@ x = 0.02 and 0.03 m are mesh lines), runs ``blockMesh``, ``checkMesh``, ``pimple
 ``--results`` (default validation/lv_simplified/):
 
 * ``fv_N{N}_t{t}.csv``: line, s, x, y, u, v (m, m/s)
+* ``fv_field_N{N}_t{t}.npz``: the same bilinear field on a regular 0.25 mm grid over the whole domain
+  (:func:`analysis.fv_compare.write_field`), for comparisons at the SPH particles themselves
 * ``fv_mesh_check.csv``, ``fv_mesh_t{t}.png``: every coarser mesh against the finest (two or more meshes)
 * ``fv_summary.md``: set-up, commands, version, wall times, outlet reverse flow, mesh check.
 
@@ -550,6 +553,16 @@ def sample_profiles(field: FVField, ds: float = SAMPLE_DS) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+def sample_grid(field: FVField, ds: float = SAMPLE_DS) -> dict[str, np.ndarray]:
+    """The velocity on a regular grid of spacing ``ds`` covering the whole domain (walls included): the
+    arrays :func:`analysis.fv_compare.write_field` stores, for comparisons anywhere in the cavity."""
+    xs = np.linspace(field.xn[0], field.xn[-1], int(round((field.xn[-1] - field.xn[0]) / ds)) + 1)
+    ys = np.linspace(field.yn[0], field.yn[-1], int(round((field.yn[-1] - field.yn[0]) / ds)) + 1)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    uv = field.sample(X.ravel(), Y.ravel()).reshape(xs.size, ys.size, -1)
+    return {"x": xs, "y": ys, "u": uv[..., 0], "v": uv[..., 1]}
+
+
 def sample_times(t_end: float) -> list[float]:
     ts = [t for t in fvc.TIMES if t <= t_end + 1e-9]
     return ts or [t_end]
@@ -726,6 +739,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", type=Path, default=SCENE)
     ap.add_argument("--outlet-bc", choices=["totalPressure", "fixedValue"], default="totalPressure")
     ap.add_argument("--skip-run", action="store_true", help="reuse finished case directories (no OpenFOAM needed)")
+    ap.add_argument("--fields-only", action="store_true",
+                    help="with --skip-run: only (re)write the fv_field_N*_t*.npz grids of the finished cases")
     args = ap.parse_args(argv)
     cmd = ["python", os.path.relpath(Path(__file__).resolve(), Path.cwd()), *(sys.argv[1:] if argv is None else argv)]
     c = load_case(args.scene)
@@ -743,6 +758,13 @@ def main(argv=None) -> int:
                 return 1
             infos.append(json.loads(info_p.read_text()))
         t_end = infos[0]["t_end"]
+        if args.fields_only:
+            for info in infos:
+                for t in sample_times(info["t_end"]):
+                    p = fvc.fv_field_path(res, info["N"], t)
+                    fvc.write_field(p, **sample_grid(FVField(Path(info["case"]), t, c, info["mesh"])))
+                    print(f"wrote {p}")
+            return 0
     else:
         env = find_openfoam()
         if env is None:
@@ -762,7 +784,11 @@ def main(argv=None) -> int:
         N, case = info["N"], Path(info["case"])
         frames = []
         for t in times:
-            df = sample_profiles(FVField(case, t, c, info["mesh"]))
+            field = FVField(case, t, c, info["mesh"])
+            df = sample_profiles(field)
+            p = fvc.fv_field_path(res, N, t)
+            fvc.write_field(p, **sample_grid(field))
+            print(f"wrote {p}")
             p = fvc.fv_csv_path(res, N, t)
             df[["line", "s", "x", "y", "u", "v"]].to_csv(p, index=False, float_format="%.8g")
             print(f"wrote {p}")

@@ -17,7 +17,10 @@ velocity 0.4 m/s.  At t = 0.6 s only the lower lines are compared (y = -0.05 and
 of x = 0.025 below y = -0.05 m): there the FV solution is mesh-independent, above it depends on the
 outlet condition and the mesh (validation/lv_simplified/fv_summary.md).  Output in
 validation/lv_simplified/: ``sph_profiles.csv``, ``sph_vs_fv.csv``, ``sph_vs_fv.md`` and overlay figures
-``sph_vs_fv_<tag>dx<dx>_t<t>.png``.  The target (issue 3): RMS <= 10 % of the peak at dx = 0.5 mm, t = 0.3 s.
+``sph_vs_fv_<tag>dx<dx>_t<t>.png``.  Besides the lines, every fluid particle's own velocity at t = 0.3 s
+is compared with the FV field at its position (the finest mesh's field, ``fv_field_N400_t0.3.npz``;
+``sph_vs_fv_field.csv`` and maps ``sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png``).  The target (issue 3): RMS <= 10 %
+of the peak at dx = 0.5 mm, t = 0.3 s.
 """
 
 from __future__ import annotations
@@ -95,6 +98,81 @@ def profiles(store, times=fv_compare.TIMES) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
+FIELD_N = 400  # the finest FV mesh, whose field is kept at t = 0.3 s (fv_field_N400_t0.3.npz)
+FIELD_T = 0.3
+LEFT_BAND = 0.005  # m: the separated layer along the left wall under the inlet lies within this of x = 0
+
+
+def field_difference(store, t: float = FIELD_T, N: int = FIELD_N) -> pd.DataFrame | None:
+    """Every fluid particle's own velocity against the FV field at its position (no SPH interpolation):
+    :func:`analysis.fv_compare.field_difference`; None without the frame or the FV field."""
+    p = fv_compare.fv_field_path(RESULTS, N, t)
+    frames = store.frames()
+    if not p.exists() or frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+        return None
+    snap = store.snapshot(t)
+    snap = snap[snap["kind"] == "fluid"]
+    return fv_compare.field_difference(snap["x"], snap["y"], snap["u"], snap["v"], fv_compare.read_field(RESULTS, N, t))
+
+
+def field_summary(diff: pd.DataFrame) -> dict:
+    """RMS of SPH - FV over the particles (fractions of the inlet peak): all of them, those within
+    :data:`LEFT_BAND` of the left wall in the upper half (the separated layer), and the rest."""
+    band = (diff["x"] < LEFT_BAND) & (diff["y"] > LOWER_Y)
+
+    def rms(d, c):
+        return float(np.sqrt(np.mean(d[c] ** 2)) / fv_compare.U_PEAK) if len(d) else float("nan")
+
+    out = {"n": len(diff)}
+    for name, d in (("all", diff), ("left_layer", diff[band]), ("rest", diff[~band])):
+        out[f"rms_u_{name}"], out[f"rms_v_{name}"] = rms(d, "du"), rms(d, "dv")
+    out["share_left_layer"] = float(band.mean())
+    return out
+
+
+def field_mesh_check(coarse: int = 200, t: float = FIELD_T) -> dict | None:
+    """The reference's own uncertainty on the same measure: FV mesh ``coarse`` against :data:`FIELD_N` at the
+    grid points (RMS, fractions of the inlet peak; all, the left layer, the rest); None without both fields."""
+    try:
+        a, b = (np.load(fv_compare.fv_field_path(RESULTS, n, t)) for n in (coarse, FIELD_N))
+    except FileNotFoundError:
+        return None
+    X, Y = np.meshgrid(a["x"], a["y"], indexing="ij")
+    band = (X < LEFT_BAND) & (Y > LOWER_Y)
+    out = {"N": coarse}
+    for c in ("u", "v"):
+        d = (a[c].astype(float) - b[c].astype(float)) / fv_compare.U_PEAK
+        for name, m in (("all", np.ones_like(band)), ("left_layer", band), ("rest", ~band)):
+            out[f"rms_{c}_{name}"] = float(np.sqrt(np.mean(d[m] ** 2)))
+    return out
+
+
+def field_figure(diff: pd.DataFrame, title: str):
+    """FV speed, SPH speed (the particles) and the binned RMS difference, side by side."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 6.2), constrained_layout=True)
+    axes = fig.subplots(1, 3, sharey=True)
+    vmax = float(np.nanmax(np.hypot(diff["u_fv"], diff["v_fv"])))
+    for ax, (name, u, v) in zip(axes[:2], ((f"FV (OpenFOAM, N = {FIELD_N})", "u_fv", "v_fv"), ("SPH", "u", "v"))):
+        sc = ax.scatter(diff["x"] * 1e3, diff["y"] * 1e3, c=np.hypot(diff[u], diff[v]), s=1.0, cmap="viridis",
+                        vmin=0.0, vmax=vmax, rasterized=True)
+        ax.set_title(f"{name}: speed [m/s]")
+    fig.colorbar(sc, ax=axes[:2], shrink=0.8)
+    xe = np.arange(0.0, 0.05 + 1e-9, 0.0025)
+    ye = np.arange(-0.10, 1e-9, 0.0025)
+    m = fv_compare.binned_rms(diff, xe, ye)
+    im = axes[2].pcolormesh(xe * 1e3, ye * 1e3, m.T, cmap="magma_r", vmin=0.0, vmax=0.5)
+    axes[2].set_title("RMS |SPH - FV| / 0.4 m/s (2.5 mm bins)")
+    fig.colorbar(im, ax=axes[2], shrink=0.8)
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]")
+    axes[0].set_ylabel("y [mm]")
+    fig.suptitle(title)
+    return fig
+
+
 def compared(prof: pd.DataFrame) -> pd.DataFrame:
     """The points compared: every line at t = 0.3 s, the lower half only at t = 0.6 s."""
     late = np.isclose(prof["time"], 0.6)
@@ -112,7 +190,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     extra = _overrides(a.set)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    all_prof, all_cmp, info = [], [], []
+    all_prof, all_cmp, info, fields = [], [], [], []
     for dx in a.dx:
         meta = _earlier_meta(a.tag or "default", dx) if a.skip_run else run(dx, a.t_end, a.tag, extra)
         store = open_store(run_dir(a.tag, dx))
@@ -127,6 +205,13 @@ def main(argv=None) -> int:
         cmp.insert(0, "dx", dx)
         cmp.insert(0, "variant", a.tag or "default")
         all_cmp.append(cmp)
+        diff = field_difference(store)
+        if diff is not None:
+            fields.append({"variant": a.tag or "default", "dx": dx, "N": FIELD_N, "time": FIELD_T,
+                           **field_summary(diff)})
+            fig = field_figure(diff, f"simplified LV, t = {FIELD_T:g} s, SPH dx = {dx * 1e3:g} mm "
+                                     f"({a.tag or 'default'}) against FV")
+            fig.savefig(RESULTS / f"sph_vs_fv_field_{a.tag}dx{dx * 1e3:g}mm_t{FIELD_T:g}.png", dpi=110)
         g = store.globals()
         info.append({"variant": a.tag or "default", "dx": dx, "status": store.status, **meta,
                      "max_ledger_error": float(np.max(np.abs(g["ledger_error"]))) if "ledger_error" in g else np.nan,
@@ -141,7 +226,9 @@ def main(argv=None) -> int:
     profs = _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
     table = _merge(RESULTS / "sph_vs_fv.csv", pd.concat(all_cmp), ["variant", "dx"])
     runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
-    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs), against_meshes(profs))
+    field_rows = (_merge(RESULTS / "sph_vs_fv_field.csv", pd.DataFrame(fields), ["variant", "dx"]) if fields
+                  else _read_csv(RESULTS / "sph_vs_fv_field.csv"))
+    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs), against_meshes(profs), field_rows)
     print(table.to_string(index=False))
     return 0
 
@@ -222,8 +309,12 @@ def against_meshes(profs: pd.DataFrame, t: float = 0.3) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _read_csv(path: Path) -> pd.DataFrame | None:
+    return pd.read_csv(path) if path.exists() else None
+
+
 def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataFrame | None = None,
-              meshes: pd.DataFrame | None = None) -> None:
+              meshes: pd.DataFrame | None = None, field_rows: pd.DataFrame | None = None) -> None:
     lines = ["# Simplified LV: SPH against finite volume (OpenFOAM pimpleFoam, N = 200)", "",
              f"Made by `{cmd}` (the latest call; rows of other variants/dx are kept from earlier calls).", "",
              "Differences SPH - FV in units of the inlet peak velocity 0.4 m/s. t = 0.3 s: every line; "
@@ -253,6 +344,25 @@ def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataF
         for (variant, dx, line), g in meshes.groupby(["variant", "dx", "line"]):
             by = {r.N: f"{r.rms_u:.3f} / {r.rms_v:.3f}" for r in g.itertuples()}
             lines.append(f"| {variant} | {dx * 1e3:g} | {line} | " + " | ".join(by.get(n, "") for n in ns) + " |")
+    if field_rows is not None and len(field_rows):
+        lines += ["", f"## The whole field, at the particles (t = {FIELD_T:g} s)", "",
+                  f"Every fluid particle's own velocity against the FV field (N = {FIELD_N}, kept on a 0.25 mm grid, "
+                  "`fv_field_N400_t0.3.npz`) at its position: no SPH interpolation (`field_difference`).  RMS of "
+                  "SPH - FV, u / v, fractions of 0.4 m/s, over all particles, over those within "
+                  f"{LEFT_BAND * 1e3:g} mm of the left wall in the upper half (y > {LOWER_Y:g} m: the separated "
+                  "layer FV resolves under the inlet) and over the rest.  Maps: "
+                  "`sph_vs_fv_field_<variant>dx<dx>mm_t0.3.png`.", "",
+                  "| variant | dx mm | particles | all | left layer | rest | left layer's share of particles |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r.variant} | {r.dx * 1e3:g} | {r.n} | {r.rms_u_all:.3f} / {r.rms_v_all:.3f} | "
+                  f"{r.rms_u_left_layer:.3f} / {r.rms_v_left_layer:.3f} | {r.rms_u_rest:.3f} / {r.rms_v_rest:.3f} | "
+                  f"{r.share_left_layer:.3f} |" for r in field_rows.itertuples()]
+        mc = field_mesh_check()
+        if mc is not None:
+            lines += ["", f"The reference's own mesh dependence on the same measure (FV N = {mc['N']} against "
+                          f"N = {FIELD_N} at the grid points): all {mc['rms_u_all']:.3f} / {mc['rms_v_all']:.3f}, "
+                          f"left layer {mc['rms_u_left_layer']:.3f} / {mc['rms_v_left_layer']:.3f}, rest "
+                          f"{mc['rms_u_rest']:.3f} / {mc['rms_v_rest']:.3f}."]
     lines += ["", "## Runs", "", "| " + " | ".join(runs.columns) + " |", "|" + "---|" * len(runs.columns)]
     lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |"
               for r in runs.itertuples(index=False)]
