@@ -160,7 +160,8 @@ def _vessel(s: Scene) -> Layout:
         return polygons.points_in_polygon(np.asarray(x, float), np.asarray(y, float), outline)
 
     ops = [openbc.make_opening(Kind.inlet, 0, inl, inside, dx, nbuf, s.inlet.profile),
-           openbc.make_opening(Kind.outlet, 1, outl, inside, dx, nbuf, pressure=s.outlet.pressure)]
+           openbc.make_opening(Kind.outlet, 1, outl, inside, dx, nbuf, pressure=s.outlet.pressure,
+                                inflow=s.outlet.inflow)]
     chains = _split_walls(outline, [inl, outl], 1e-9 + 1e-6 * dx)
     ext = (nbuf + layers) * dx
     walls = []

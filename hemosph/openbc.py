@@ -19,7 +19,13 @@ Velocity inlet (kind ``inlet``):
 Pressure outlet (kind ``outlet``): the buffer is a set of fluid plugs driven by the pressure
 difference across them.
   A fluid particle that crosses the opening (d < 0) becomes outlet buffer.  Buffer densities are held
-  at rho0 + p_out / c^2, so their pressure is the outlet pressure (plus the background p_b).  Buffer
+  at rho0 + p_out / c^2, so their pressure is the outlet pressure (plus the background p_b); with
+  ``inflow = "total"`` a column that moves inwards (reverse flow, inward speed u_n > 0) holds the total
+  pressure p_out instead, i.e. the static pressure p_out - rho0 u_n^2 / 2 (fluid drawn in from a reservoir
+  at p_out, Bernoulli; OpenFOAM's totalPressure condition).  Static holding lets a column at a convex
+  corner run away: the corner's suction pulls it in, and the faster it enters the deeper the suction
+  below it (lv_simplified at the outlet's corner next to the wall segment, 0.27 -> 2.5 m/s within 0.02 s
+  at t = 0.565 s with p_b = 0); under the total pressure its pull falls as it speeds up.  Buffer
   particles are grouped in columns (bins of 2 dx along s); every particle of a column moves along the
   normal n with the column's mean normal velocity and mean normal acceleration (a plug in a straight
   tract), where each particle's acceleration is the difference-form SPH pressure gradient
@@ -97,6 +103,7 @@ class Opening:
     dx: float
     profile: str = "uniform"
     pressure: float = 0.0
+    inflow: str = "static"  # outlet: "static" or "total" pressure where fluid comes back in
     columns: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s of the lattice columns
     acc: np.ndarray = field(default_factory=lambda: np.zeros(0))  # outlet: inward advance per column
 
@@ -125,7 +132,8 @@ class Opening:
         return f * self.width / (fc.sum() * self.dx)
 
 
-def make_opening(kind, index, segment, inside, dx, layers, profile="uniform", pressure=0.0) -> Opening:
+def make_opening(kind, index, segment, inside, dx, layers, profile="uniform", pressure=0.0,
+                 inflow="static") -> Opening:
     """An opening from its segment; ``inside(x, y) -> bool array`` decides which side is fluid."""
     p0 = np.asarray(segment[0], float)
     p1 = np.asarray(segment[1], float)
@@ -137,7 +145,7 @@ def make_opening(kind, index, segment, inside, dx, layers, profile="uniform", pr
         n = -n
     ncol = int(round(w / dx))
     columns = np.arange(1, ncol) * (w / ncol)
-    return Opening(int(kind), index, p0, t, n, w, int(layers), dx, profile, pressure, columns,
+    return Opening(int(kind), index, p0, t, n, w, int(layers), dx, profile, pressure, inflow, columns,
                    np.zeros(columns.size))
 
 

@@ -90,6 +90,10 @@ class Inlet:
 class Outlet:
     segment: tuple = _f((), points=True, doc="the opening [[x0, y0], [x1, y1]], m")
     pressure: float = _f(0.0, doc="gauge pressure held in the outlet buffer, Pa")
+    inflow: str = _f("static", choices=("static", "total"),
+                     doc="where fluid comes back in through the outlet: static (the buffer holds the static "
+                         "pressure p_out) or total (it holds the total pressure, static p_out - rho0 u_n^2 / 2 "
+                         "with u_n the column's inward speed, as OpenFOAM's totalPressure; hemosph.openbc)")
 
 
 @dataclass(frozen=True)

@@ -246,11 +246,17 @@ class Simulation:
         return un[column_bins(op, op.columns)[0]]
 
     def _outlet_density(self):
-        """Outlet buffers hold the outlet pressure: rho = rho0 + p_out / c^2 (then the EOS)."""
+        """Outlet buffers hold the outlet pressure: rho = rho0 + p_out / c^2 (then the EOS); with
+        ``outlet.inflow = "total"`` an inward-moving column holds p_out - rho0 u_n^2 / 2 (hemosph.openbc)."""
         P = self.P
         for op in self.openings:
             if op.kind == Kind.outlet:
-                P.rho[P.tag == op.index] = self.rho0 + op.pressure / self.c**2
+                sel = np.flatnonzero(P.tag == op.index)
+                if op.inflow == "total":
+                    un = np.maximum(P.u[sel] * op.n[0] + P.v[sel] * op.n[1], 0.0)
+                    P.rho[sel] = self.rho0 + (op.pressure - 0.5 * self.rho0 * un * un) / self.c**2
+                else:
+                    P.rho[sel] = self.rho0 + op.pressure / self.c**2
 
     def _open_boundaries(self, dt: float):
         """Kind changes, creation and deletion at the openings after a step (see hemosph.openbc)."""

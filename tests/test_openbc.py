@@ -186,3 +186,25 @@ def test_age_keeps_growing_through_an_outlet_excursion(lv_realistic_store):
     back = ev[(ev["event"] == "entered") & (ev["opening"] == 1)]
     assert len(back) > 0  # the excursions this test is about do happen
     T.assert_age_rate(st)
+
+
+@pytest.mark.parametrize("inflow", ["static", "total"])
+def test_outlet_buffer_holds_the_chosen_pressure(compiled, inflow):
+    """outlet.inflow: a buffer column moving outwards holds p_out; one moving inwards (reverse flow) holds
+    p_out with "static", the total pressure p_out (static p_out - rho0 u_n^2 / 2) with "total"."""
+    scene = hemosph.load_scene("duct", {"outlet.inflow": inflow, "outlet.pressure": 50.0})
+    sim = hemosph.Simulation(scene)
+    op = [o for o in sim.openings if o.kind == Kind.outlet][0]
+    sel = np.flatnonzero(sim.P.tag == op.index)
+    un = np.where(np.arange(sel.size) % 2 == 0, 0.3, -0.2)  # inward (reverse flow) / outward
+    sim.P.u[sel], sim.P.v[sel] = un * op.n[0], un * op.n[1]
+    sim._outlet_density()
+    sim._pressure(sim.t)
+    p_b = scene.numerics.background_pressure
+    expect = 50.0 + p_b - (0.5 * scene.fluid.rho0 * np.maximum(un, 0.0) ** 2 if inflow == "total" else 0.0)
+    assert np.allclose(sim.P.p[sel], expect, rtol=0, atol=1e-6)
+
+
+def test_outlet_inflow_rejects_an_unknown_choice():
+    with pytest.raises(hemosph.SceneError, match="inflow"):
+        hemosph.load_scene("duct", {"outlet.inflow": "stagnation"})
