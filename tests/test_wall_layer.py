@@ -16,8 +16,9 @@ above the first move as one block, the whole velocity jump sits between the firs
 (second row 0.95 U where the layer has 0.57 U at t = 0.06 s), and in the simplified LV the jet's wall
 layer is missing (validation/lv_simplified).  Measured with the simplified LV's numerics without shifting and
 p_b = 0 / 100 / 300 / 1000 Pa: the largest deviation over the first eight rows at t = 0.06 s is 0.02 / 0.02 /
-0.03 / 0.38 U; its default since 2026-12-16 (p_b = 300 Pa with Fickian shifting) 0.028 U at t = 0.03 s and
-0.027 U at 0.06 s.  The realistic LV's numerics with p_b = 1000 Pa and shifting (its default until 2026-12-16):
+0.03 / 0.38 U; its default of 2026-12-16 (p_b = 300 Pa with Fickian shifting) 0.028 U at t = 0.03 s and
+0.027 U at 0.06 s, its default since 2026-12-17 (p_b = 0 with shifting and the tensile control) 0.019 U and
+0.013 U.  The realistic LV's numerics with p_b = 1000 Pa and shifting (its default until 2026-12-16):
 up to 0.22 U (without shifting 0.06 U); its default since, p_b = 300 Pa with the Sun et al. (2017) tensile
 control that keeps its diastolic suction from opening a void, 0.019 U.
 """

@@ -56,11 +56,15 @@ WALL_CAP_S = 300.0  # per run
 
 # the scene's own setting, for the "cheapest safe" paragraph
 SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5),
-                 "lv_simplified": ("adami+molteni+shifting", 20.0, 1.5)}
+                 "lv_simplified": ("adami+molteni+shifting-pb0-tic-total", 20.0, 1.5)}
 
 # the cavity's default since 2026-12-16: Adami walls, Molteni, p_b = rho0 U^2, Fickian shifting
 _CAVITY_SHIFTING = {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
                     "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"}
+
+# lv_simplified's settings the rows measured before 2026-12-17 had implicitly (the scene since: the tensile
+# control and the total pressure where fluid comes back in)
+_LV_UNTIL_1217 = {"numerics.tensile_control": "none", "outlet.inflow": "static"}
 
 # name -> (overrides, description), per scene
 FORMULATIONS = {
@@ -91,28 +95,37 @@ FORMULATIONS = {
     },
     "lv_simplified": {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
-                   "numerics.wall_pressure": "auto", "numerics.background_pressure": 0.0},
+                   "numerics.wall_pressure": "auto", "numerics.background_pressure": 0.0, **_LV_UNTIL_1217},
                   "paper: P = c^2 rho, quartic kernel, Morris walls (continuity wall pressure), no diffusion"),
         # pinned to the settings they measured (the scene's p_b = 1000 Pa without shifting until 2026-12-16)
         "relative+morris": ({"numerics.density_diffusion": "none", "numerics.background_pressure": 1000.0,
-                             "numerics.shifting": "none"},
+                             "numerics.shifting": "none", **_LV_UNTIL_1217},
                             "the scene's numerics until 2026-12-16 without diffusion: relative EOS, p_b = 1000 Pa, "
                             "Wendland C2, Morris walls with extrapolated wall pressure"),
-        "adami+molteni": ({"numerics.background_pressure": 1000.0, "numerics.shifting": "none"},
+        "adami+molteni": ({"numerics.background_pressure": 1000.0, "numerics.shifting": "none", **_LV_UNTIL_1217},
                           "the scene's numerics until 2026-12-16: relative EOS, p_b = 1000 Pa, Wendland C2, Morris "
                           "walls with extrapolated (Adami) wall pressure, Molteni delta = 0.1"),
         # the scene default since 2026-12-16 (tests/test_wall_layer.py: p_b = 1000 Pa locked the wall layers)
-        "adami+molteni+shifting": ({"numerics.background_pressure": 300.0, "numerics.shifting": "fickian"},
-                                   "scene default: relative EOS, p_b = 300 Pa, Wendland C2, Morris walls with "
-                                   "extrapolated wall pressure, Molteni delta = 0.1, Fickian shifting"),
+        "adami+molteni+shifting": ({"numerics.background_pressure": 300.0, "numerics.shifting": "fickian",
+                                    **_LV_UNTIL_1217},
+                                   "scene default 2026-12-16/17: relative EOS, p_b = 300 Pa, Wendland C2, Morris "
+                                   "walls with extrapolated wall pressure, Molteni delta = 0.1, Fickian shifting"),
         # tried first: stable on the map, but at 0.5 mm the density guard stopped it at the outlet's corner in
         # the reverse flow (t = 0.58 s)
-        "adami+molteni+shifting-pb100": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian"},
+        "adami+molteni+shifting-pb100": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian",
+                                          **_LV_UNTIL_1217},
                                          "the same with p_b = 100 Pa"),
+        # the scene default since 2026-12-17 (the separating wall layer under the inlet: validation/lv_simplified)
+        "adami+molteni+shifting-pb0-tic-total": ({"numerics.background_pressure": 0.0, "numerics.shifting": "fickian",
+                                                  "numerics.tensile_control": "sun2017", "outlet.inflow": "total"},
+                                                 "scene default: p_b = 0 with the Sun et al. (2017) tensile control, "
+                                                 "Fickian shifting, the total pressure where fluid comes back in "
+                                                 "through the outlet"),
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
-              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-pb100")
+              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-pb100",
+              "adami+molteni+shifting-pb0-tic-total")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
