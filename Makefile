@@ -30,11 +30,11 @@ validate: install
 	$(BIN)/python validation/cavity_ghia.py
 
 validate-lv: install
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag shift-pb0-tic-total-
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag shift-pb0-tic-total- --field-maps
 	# the scene default since 2026-12-17 (p_b = 0 with the tensile control, Fickian shifting, the total pressure
 	# where fluid comes back in), tagged by what it changed; 0.25 mm (about 80,000 fluid particles, 41,000
 	# steps, some 50 minutes on one core) to t = 0.3 s only
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag shift-pb0-tic-total-
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag shift-pb0-tic-total- --field-maps
 
 # the finite-volume reference (OpenFOAM pimpleFoam, three meshes), installing Debian's openfoam if missing,
 # then the SPH comparison against it from the finished SPH runs (validate-lv makes those)

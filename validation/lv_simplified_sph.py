@@ -19,8 +19,8 @@ outlet condition and the mesh (validation/lv_simplified/fv_summary.md).  Output 
 validation/lv_simplified/: ``sph_profiles.csv``, ``sph_vs_fv.csv``, ``sph_vs_fv.md`` and overlay figures
 ``sph_vs_fv_<tag>dx<dx>_t<t>.png``.  Besides the lines, every fluid particle's own velocity at t = 0.3 s
 is compared with the FV field at its position (the finest mesh's field, ``fv_field_N400_t0.3.npz``;
-``sph_vs_fv_field.csv`` and maps ``sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png``).  The target (issue 3): RMS <= 10 %
-of the peak at dx = 0.5 mm, t = 0.3 s.
+``sph_vs_fv_field.csv``; with ``--field-maps`` also maps ``sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png``).  The
+target (issue 3): RMS <= 10 % of the peak at dx = 0.5 mm, t = 0.3 s.
 """
 
 from __future__ import annotations
@@ -187,6 +187,9 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene override for every run")
     ap.add_argument("--tag", default="", help="prefix of the run names (for variants)")
     ap.add_argument("--skip-run", action="store_true", help="compare finished runs only")
+    ap.add_argument("--field-maps", action="store_true",
+                    help="also draw the whole-field maps sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png (the table row is "
+                         "written either way)")
     a = ap.parse_args(argv)
     extra = _overrides(a.set)
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -209,13 +212,15 @@ def main(argv=None) -> int:
         if diff is not None:
             fields.append({"variant": a.tag or "default", "dx": dx, "N": FIELD_N, "time": FIELD_T,
                            **field_summary(diff)})
-            fig = field_figure(diff, f"simplified LV, t = {FIELD_T:g} s, SPH dx = {dx * 1e3:g} mm "
-                                     f"({a.tag or 'default'}) against FV")
-            fig.savefig(RESULTS / f"sph_vs_fv_field_{a.tag}dx{dx * 1e3:g}mm_t{FIELD_T:g}.png", dpi=110)
+            if a.field_maps:
+                fig = field_figure(diff, f"simplified LV, t = {FIELD_T:g} s, SPH dx = {dx * 1e3:g} mm "
+                                         f"({a.tag or 'default'}) against FV")
+                fig.savefig(RESULTS / f"sph_vs_fv_field_{a.tag}dx{dx * 1e3:g}mm_t{FIELD_T:g}.png", dpi=110)
         g = store.globals()
         info.append({"variant": a.tag or "default", "dx": dx, "status": store.status, **meta,
                      "max_ledger_error": float(np.max(np.abs(g["ledger_error"]))) if "ledger_error" in g else np.nan,
                      "t_reached": float(g["t"].max()) if len(g) else 0.0,
+                     "max_drho": float(g["max_density_variation"].max()) if len(g) else np.nan,
                      "closest_pair_dx": closest_pair(store, dx)})
         for t in fv_compare.TIMES:
             if np.any(np.isclose(prof["time"], t)):
