@@ -121,11 +121,16 @@ FORMULATIONS = {
                                                  "scene default: p_b = 0 with the Sun et al. (2017) tensile control, "
                                                  "Fickian shifting, the total pressure where fluid comes back in "
                                                  "through the outlet"),
+        # added 2026-12-17: the same with Adami walls (validation/lv_simplified: 0.049 on y = -0.02 m at 0.5 mm)
+        "adami+molteni+shifting-pb0-tic-total-adamiwalls": (
+            {"numerics.background_pressure": 0.0, "numerics.shifting": "fickian", "numerics.tensile_control": "sun2017",
+             "outlet.inflow": "total", "numerics.wall": "adami"},
+            "the scene default with Adami walls (dummy particles with velocity 2 v_w - v~)"),
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
               "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-pb100",
-              "adami+molteni+shifting-pb0-tic-total")
+              "adami+molteni+shifting-pb0-tic-total", "adami+molteni+shifting-pb0-tic-total-adamiwalls")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
            "compressibility error 1-3%", "stable and accurate")
