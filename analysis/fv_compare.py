@@ -108,13 +108,17 @@ class FVGrid:
         self.x, self.y = np.asarray(x, float), np.asarray(y, float)
         if u.shape != (self.x.size, self.y.size) or v.shape != u.shape:
             raise ValueError(f"u, v must have shape {(self.x.size, self.y.size)}, got {u.shape}, {v.shape}")
-        self._u = RegularGridInterpolator((self.x, self.y), np.asarray(u, float))
-        self._v = RegularGridInterpolator((self.x, self.y), np.asarray(v, float))
+        self._uv = RegularGridInterpolator((self.x, self.y), np.stack([u, v], axis=-1).astype(float))
 
-    def __call__(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, x, y) -> np.ndarray:
+        """(u, v) at the points, shape (n, 2)."""
         pts = np.column_stack([np.clip(np.asarray(x, float), self.x[0], self.x[-1]),
                                np.clip(np.asarray(y, float), self.y[0], self.y[-1])])
-        return self._u(pts), self._v(pts)
+        return self._uv(pts)
+
+    def __call__(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        uv = self.sample(x, y)
+        return uv[:, 0], uv[:, 1]
 
 
 def read_field(fv_csv_dir: str | Path, N: int, time: float) -> FVGrid:

@@ -48,7 +48,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.interpolate import RegularGridInterpolator
 
 from analysis import fv_compare as fvc
 
@@ -486,11 +485,11 @@ class FVField:
             G[bx, by] = uv[:, :2]
         self.G = G
         self.U = U
-        self._interp = RegularGridInterpolator((self.xn, self.yn), G, method="linear")
+        self._grid = fvc.FVGrid(self.xn, self.yn, G[..., 0], G[..., 1])
 
     def sample(self, x, y) -> np.ndarray:
-        pts = np.column_stack([np.clip(x, self.xn[0], self.xn[-1]), np.clip(y, self.yn[0], self.yn[-1])])
-        return self._interp(pts)
+        """(u, v) at the points, shape (n, 2): bilinear, points outside clipped onto the edge."""
+        return self._grid.sample(x, y)
 
 
 def patch_diagnostics(case: Path, t: float, c: dict, mesh: dict) -> dict:
@@ -561,6 +560,13 @@ def sample_grid(field: FVField, ds: float = SAMPLE_DS) -> dict[str, np.ndarray]:
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     uv = field.sample(X.ravel(), Y.ravel()).reshape(xs.size, ys.size, -1)
     return {"x": xs, "y": ys, "u": uv[..., 0], "v": uv[..., 1]}
+
+
+def write_grid(res: Path, N: int, t: float, field: FVField) -> None:
+    """``fv_field_N{N}_t{t}.npz`` in ``res``: :func:`sample_grid` of the field."""
+    p = fvc.fv_field_path(res, N, t)
+    fvc.write_field(p, **sample_grid(field))
+    print(f"wrote {p}")
 
 
 def sample_times(t_end: float) -> list[float]:
@@ -761,9 +767,7 @@ def main(argv=None) -> int:
         if args.fields_only:
             for info in infos:
                 for t in sample_times(info["t_end"]):
-                    p = fvc.fv_field_path(res, info["N"], t)
-                    fvc.write_field(p, **sample_grid(FVField(Path(info["case"]), t, c, info["mesh"])))
-                    print(f"wrote {p}")
+                    write_grid(res, info["N"], t, FVField(Path(info["case"]), t, c, info["mesh"]))
             return 0
     else:
         env = find_openfoam()
@@ -786,9 +790,7 @@ def main(argv=None) -> int:
         for t in times:
             field = FVField(case, t, c, info["mesh"])
             df = sample_profiles(field)
-            p = fvc.fv_field_path(res, N, t)
-            fvc.write_field(p, **sample_grid(field))
-            print(f"wrote {p}")
+            write_grid(res, N, t, field)
             p = fvc.fv_csv_path(res, N, t)
             df[["line", "s", "x", "y", "u", "v"]].to_csv(p, index=False, float_format="%.8g")
             print(f"wrote {p}")

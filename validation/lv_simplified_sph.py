@@ -115,36 +115,34 @@ def field_difference(store, t: float = FIELD_T, N: int = FIELD_N) -> pd.DataFram
     return fv_compare.field_difference(snap["x"], snap["y"], snap["u"], snap["v"], fv_compare.read_field(RESULTS, N, t))
 
 
+def _region_rms(x, y, du, dv) -> tuple[dict, np.ndarray]:
+    """RMS of du, dv (fractions of the inlet peak) over all points, those within :data:`LEFT_BAND` of the left
+    wall in the upper half (the separated layer) and the rest; also that layer's mask."""
+    x, y, du, dv = (np.asarray(a, float) for a in (x, y, du, dv))
+    band = (x < LEFT_BAND) & (y > LOWER_Y)
+    out = {}
+    for name, m in (("all", np.ones_like(band)), ("left_layer", band), ("rest", ~band)):
+        for c, d in (("u", du), ("v", dv)):
+            out[f"rms_{c}_{name}"] = float(np.sqrt(np.mean(d[m] ** 2)) / fv_compare.U_PEAK) if m.any() else np.nan
+    return out, band
+
+
 def field_summary(diff: pd.DataFrame) -> dict:
-    """RMS of SPH - FV over the particles (fractions of the inlet peak): all of them, those within
-    :data:`LEFT_BAND` of the left wall in the upper half (the separated layer), and the rest."""
-    band = (diff["x"] < LEFT_BAND) & (diff["y"] > LOWER_Y)
-
-    def rms(d, c):
-        return float(np.sqrt(np.mean(d[c] ** 2)) / fv_compare.U_PEAK) if len(d) else float("nan")
-
-    out = {"n": len(diff)}
-    for name, d in (("all", diff), ("left_layer", diff[band]), ("rest", diff[~band])):
-        out[f"rms_u_{name}"], out[f"rms_v_{name}"] = rms(d, "du"), rms(d, "dv")
-    out["share_left_layer"] = float(band.mean())
-    return out
+    """:func:`_region_rms` of SPH - FV over the particles, with their number and the layer's share."""
+    rms, band = _region_rms(diff["x"], diff["y"], diff["du"], diff["dv"])
+    return {"n": len(diff), **rms, "share_left_layer": float(band.mean())}
 
 
 def field_mesh_check(coarse: int = 200, t: float = FIELD_T) -> dict | None:
     """The reference's own uncertainty on the same measure: FV mesh ``coarse`` against :data:`FIELD_N` at the
-    grid points (RMS, fractions of the inlet peak; all, the left layer, the rest); None without both fields."""
+    grid points (:func:`_region_rms`); None without both fields."""
     try:
         a, b = (np.load(fv_compare.fv_field_path(RESULTS, n, t)) for n in (coarse, FIELD_N))
     except FileNotFoundError:
         return None
     X, Y = np.meshgrid(a["x"], a["y"], indexing="ij")
-    band = (X < LEFT_BAND) & (Y > LOWER_Y)
-    out = {"N": coarse}
-    for c in ("u", "v"):
-        d = (a[c].astype(float) - b[c].astype(float)) / fv_compare.U_PEAK
-        for name, m in (("all", np.ones_like(band)), ("left_layer", band), ("rest", ~band)):
-            out[f"rms_{c}_{name}"] = float(np.sqrt(np.mean(d[m] ** 2)))
-    return out
+    d = {c: a[c].astype(float) - b[c].astype(float) for c in ("u", "v")}
+    return {"N": coarse, **_region_rms(X, Y, d["u"], d["v"])[0]}
 
 
 def field_figure(diff: pd.DataFrame, title: str):

@@ -65,6 +65,9 @@ _CAVITY_SHIFTING = {"numerics.wall": "adami", "numerics.density_diffusion": "mol
 # lv_simplified's settings the rows measured before 2026-12-17 had implicitly (the scene since: the tensile
 # control and the total pressure where fluid comes back in)
 _LV_UNTIL_1217 = {"numerics.tensile_control": "none", "outlet.inflow": "static"}
+# ... and its default since, pinned
+_LV_SINCE_1217 = {"numerics.background_pressure": 0.0, "numerics.shifting": "fickian",
+                  "numerics.tensile_control": "sun2017", "outlet.inflow": "total"}
 
 # name -> (overrides, description), per scene
 FORMULATIONS = {
@@ -116,15 +119,13 @@ FORMULATIONS = {
                                           **_LV_UNTIL_1217},
                                          "the same with p_b = 100 Pa"),
         # the scene default since 2026-12-17 (the separating wall layer under the inlet: validation/lv_simplified)
-        "adami+molteni+shifting-pb0-tic-total": ({"numerics.background_pressure": 0.0, "numerics.shifting": "fickian",
-                                                  "numerics.tensile_control": "sun2017", "outlet.inflow": "total"},
+        "adami+molteni+shifting-pb0-tic-total": (_LV_SINCE_1217,
                                                  "scene default: p_b = 0 with the Sun et al. (2017) tensile control, "
                                                  "Fickian shifting, the total pressure where fluid comes back in "
                                                  "through the outlet"),
         # added 2026-12-17: the same with Adami walls (validation/lv_simplified: 0.049 on y = -0.02 m at 0.5 mm)
         "adami+molteni+shifting-pb0-tic-total-adamiwalls": (
-            {"numerics.background_pressure": 0.0, "numerics.shifting": "fickian", "numerics.tensile_control": "sun2017",
-             "outlet.inflow": "total", "numerics.wall": "adami"},
+            {**_LV_SINCE_1217, "numerics.wall": "adami"},
             "the scene default with Adami walls (dummy particles with velocity 2 v_w - v~)"),
     },
 }
