@@ -290,7 +290,9 @@ def _vector_grid(ctx: _Context, snap, spacing: float, bbox):
     return X, Y, U, V
 
 
-def _draw_vectors(fig, ax, X, Y, U, V, *, outline=None, vmax=None, spacing=None, title="", colorbar=True):
+def draw_vectors(fig, ax, X, Y, U, V, *, outline=None, vmax=None, spacing=None, title="", colorbar=True):
+    """Quiver of the gridded field ``X, Y, U, V`` (NaN: no arrow) on ``ax``, coloured by speed on [0, vmax]
+    (default: the largest), arrows scaled so that vmax spans 1.4 grid spacings; ``outline`` drawn closed."""
     ok = np.isfinite(U) & np.isfinite(V)
     speed = np.hypot(U, V)
     vmax = float(np.nanmax(speed[ok])) if vmax is None and ok.any() else (vmax or 1.0)
@@ -315,7 +317,7 @@ def velocity_figure(X, Y, U, V, path, *, outline=None, vmax: float | None = None
     a PNG and returns its path."""
     w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
     fig, axes = plots.new_figure(1, 1, size=(6.0, float(np.clip(5.0 * hh / w + 1.0, 2.4, 7.0))))
-    _draw_vectors(fig, axes[0, 0], X, Y, U, V, outline=outline, vmax=vmax, title=title)
+    draw_vectors(fig, axes[0, 0], X, Y, U, V, outline=outline, vmax=vmax, title=title)
     return plots._save(fig, path)
 
 
@@ -372,7 +374,7 @@ def _piece_velocity(ctx: _Context, piece: Piece) -> None:
     w, hh = x1 - x0 or 1.0, y1 - y0 or 1.0
     fig, axes = plots.new_figure(n, 1, size=(3.6, float(np.clip(3.2 * hh / w + 0.8, 2.0, 6.5))))
     for ax, (label, _t, tf, off, X, Y, U, V) in zip(axes[0], maps):
-        _draw_vectors(fig, ax, X, Y, U, V, outline=ctx.outline, vmax=vmax, spacing=spacing,
+        draw_vectors(fig, ax, X, Y, U, V, outline=ctx.outline, vmax=vmax, spacing=spacing,
                       title=label + (f"\n(frame t = {tf:.4g} s)" if off else ""),
                       colorbar=ax is axes[0, -1])
     fig.suptitle(f"{ctx.name}: velocity, {words}", fontsize=plots.STYLE["axes.titlesize"])

@@ -19,8 +19,10 @@ outlet condition and the mesh (validation/lv_simplified/fv_summary.md).  Output 
 validation/lv_simplified/: ``sph_profiles.csv``, ``sph_vs_fv.csv``, ``sph_vs_fv.md`` and overlay figures
 ``sph_vs_fv_<tag>dx<dx>_t<t>.png``.  Besides the lines, every fluid particle's own velocity at t = 0.3 s
 is compared with the FV field at its position (the finest mesh's field, ``fv_field_N400_t0.3.npz``;
-``sph_vs_fv_field.csv``; with ``--field-maps`` also maps ``sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png``).  The
-target (issue 3): RMS <= 10 % of the peak at dx = 0.5 mm, t = 0.3 s.
+``sph_vs_fv_field.csv``; with ``--field-maps`` also maps ``sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png``), and
+with ``--field-maps`` the velocity vector map at t = 0.6 s (the paper's Figs. 4-5), SPH beside the FV field
+``fv_field_N200_t0.6.npz``, ``sph_vs_fv_vectors_<tag>dx<dx>mm_t0.6.png``.  The target (issue 3): RMS <= 10 %
+of the peak at dx = 0.5 mm, t = 0.3 s.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import hemosph  # noqa: E402
-from analysis import fields, fv_compare  # noqa: E402
+from analysis import fields, fv_compare, vortex  # noqa: E402
 from hemosph import neighbors  # noqa: E402
 from hemosph.diagnostics import closest_fluid_pair  # noqa: E402
 from hemosph.store import open_store  # noqa: E402
@@ -171,6 +173,90 @@ def field_figure(diff: pd.DataFrame, title: str):
     return fig
 
 
+VECTOR_T = 0.6  # the paper's Figs. 4-5: the velocity vector map at the end of the cycle
+VECTOR_N = 200  # the FV mesh whose field is kept at that instant (fv_field_N200_t0.6.npz)
+VECTOR_SPACING = 0.002  # m between arrows
+
+
+def vector_figure(store, t: float = VECTOR_T, N: int = VECTOR_N, spacing: float = VECTOR_SPACING):
+    """Velocity vectors at t, SPH (Shepard-normalised interpolation onto a grid of cell centres ``spacing``
+    apart, :func:`analysis.fields.to_grid`) beside FV (its field sampled bilinearly at the same points) when
+    ``fv_field_N<N>_t<t>.npz`` exists; both on one colour scale.  None without the frame."""
+    from matplotlib.figure import Figure
+
+    from analysis.report import draw_vectors
+
+    frames = store.frames()
+    if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+        return None
+    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
+    dx = sc["numerics"]["dx"]
+    h, kernel = dx * sc["numerics"].get("h_factor", 1.25), sc["numerics"].get("kernel", "quartic")
+    outline = np.asarray(sc["geometry"]["outline"], float)
+    (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
+    nx, ny = int(round((x1 - x0) / spacing)), int(round((y1 - y0) / spacing))
+    X, Y, g = fields.to_grid(store.snapshot(t), ["u", "v"], h, nx, ny, kernel=kernel,
+                             bounds=(x0 + spacing / 2, x1 - spacing / 2, y0 + spacing / 2, y1 - spacing / 2))
+    panels = [(f"SPH, dx = {dx * 1e3:g} mm", g["u"], g["v"])]
+    p = fv_compare.fv_field_path(RESULTS, N, t)
+    if p.exists():
+        uv = fv_compare.read_field(RESULTS, N, t).sample(X.ravel(), Y.ravel())
+        panels.insert(0, (f"FV (OpenFOAM, N = {N})", uv[:, 0].reshape(X.shape), uv[:, 1].reshape(X.shape)))
+    vmax = max(float(np.nanmax(np.hypot(u, v))) for _, u, v in panels)
+    fig = Figure(figsize=(4.2 * len(panels) + 1.0, 7.4), constrained_layout=True)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for i, (ax, (name, u, v)) in enumerate(zip(axes, panels)):
+        draw_vectors(fig, ax, X, Y, u, v, outline=outline, vmax=vmax, spacing=spacing, title=name,
+                     colorbar=i == len(panels) - 1)
+        ax.set_aspect("equal", adjustable="box")  # the same frame on every panel
+        ax.set_xlim(x0 - spacing, x1 + spacing)
+        ax.set_ylim(y0 - spacing, y1 + spacing)
+    fig.suptitle(f"simplified LV, velocity at t = {t:g} s")
+    return fig
+
+
+VORTEX_T = 0.6  # s: the vortices at the end of the cycle, where the lower half's lines differ most
+VORTEX_SPACING = 0.0005  # m: the grid both fields are identified on
+VORTEX_RADIUS = 0.002  # m: Graftieaux's neighbourhood
+VORTICES = {1: "main (counter-clockwise)", -1: "shed from the left wall (clockwise)"}
+
+
+def _strongest_cores(X, Y, U, V, min_area: float) -> list[dict]:
+    """The strongest Gamma2 core of each sign (:func:`analysis.vortex.find_cores` with the default filters
+    of :func:`analysis.vortex.filter_cores`): centre [m], circulation [m^2/s], area [m^2]."""
+    cores = vortex.find_cores(X, Y, U, V, radius=VORTEX_RADIUS, radius_units="m")
+    cores, _ = vortex.filter_cores(cores, min_area=min_area, min_circulation_fraction=0.05)
+    out = []
+    for sign, name in VORTICES.items():
+        c = cores[cores["sign"] == sign]
+        if len(c):
+            r = c.loc[c["circulation"].abs().idxmax()]
+            out.append({"vortex": name, "xc": float(r.xc), "yc": float(r.yc), "circulation": float(r.circulation),
+                        "area": float(r.area)})
+    return out
+
+
+def vortex_rows(store, t: float = VORTEX_T) -> list[dict] | None:
+    """The main and the shed vortex at t in the store (the fluid interpolated onto a grid of
+    :data:`VORTEX_SPACING`, cores no smaller than the kernel's support disc) and in the FV field
+    ``fv_field_N200_t<t>.npz`` on the same grid (variant ``FV``); None without the frame."""
+    frames = store.frames()
+    if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+        return None
+    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
+    h, kernel = sc["numerics"]["dx"] * sc["numerics"].get("h_factor", 1.25), sc["numerics"].get("kernel", "quartic")
+    sp = VORTEX_SPACING
+    X, Y, U, V = vortex.grid_snapshot(store.snapshot(t), sp, (sp / 2, 0.05 - sp / 2, -0.10 + sp / 2, -sp / 2), h,
+                                      kernel)
+    rows = [{"source": "SPH", **r} for r in _strongest_cores(X, Y, U, V, vortex.min_core_area(h, kernel))]
+    p = fv_compare.fv_field_path(RESULTS, VECTOR_N, t)
+    if p.exists():
+        uv = fv_compare.read_field(RESULTS, VECTOR_N, t).sample(X.ravel(), Y.ravel())
+        rows += [{"source": f"FV N={VECTOR_N}", **r}
+                 for r in _strongest_cores(X, Y, uv[:, 0].reshape(X.shape), uv[:, 1].reshape(X.shape), 0.0)]
+    return [{"time": t, **r} for r in rows]
+
+
 def compared(prof: pd.DataFrame) -> pd.DataFrame:
     """The points compared: every line at t = 0.3 s, the lower half only at t = 0.6 s."""
     late = np.isclose(prof["time"], 0.6)
@@ -187,11 +273,11 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-run", action="store_true", help="compare finished runs only")
     ap.add_argument("--field-maps", action="store_true",
                     help="also draw the whole-field maps sph_vs_fv_field_<tag>dx<dx>mm_t0.3.png (the table row is "
-                         "written either way)")
+                         "written either way) and the vector maps sph_vs_fv_vectors_<tag>dx<dx>mm_t0.6.png")
     a = ap.parse_args(argv)
     extra = _overrides(a.set)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    all_prof, all_cmp, info, fields = [], [], [], []
+    all_prof, all_cmp, info, fields, vortices = [], [], [], [], []
     for dx in a.dx:
         meta = _earlier_meta(a.tag or "default", dx) if a.skip_run else run(dx, a.t_end, a.tag, extra)
         store = open_store(run_dir(a.tag, dx))
@@ -214,6 +300,10 @@ def main(argv=None) -> int:
                 fig = field_figure(diff, f"simplified LV, t = {FIELD_T:g} s, SPH dx = {dx * 1e3:g} mm "
                                          f"({a.tag or 'default'}) against FV")
                 fig.savefig(RESULTS / f"sph_vs_fv_field_{a.tag}dx{dx * 1e3:g}mm_t{FIELD_T:g}.png", dpi=110)
+        for r in vortex_rows(store) or []:
+            vortices.append({"variant": a.tag or "default", "dx": dx, **r})
+        if a.field_maps and (fig := vector_figure(store)) is not None:
+            fig.savefig(RESULTS / f"sph_vs_fv_vectors_{a.tag}dx{dx * 1e3:g}mm_t{VECTOR_T:g}.png", dpi=110)
         g = store.globals()
         info.append({"variant": a.tag or "default", "dx": dx, "status": store.status, **meta,
                      "max_ledger_error": float(np.max(np.abs(g["ledger_error"]))) if "ledger_error" in g else np.nan,
@@ -231,7 +321,9 @@ def main(argv=None) -> int:
     runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
     field_rows = (_merge(RESULTS / "sph_vs_fv_field.csv", pd.DataFrame(fields), ["variant", "dx"]) if fields
                   else _read_csv(RESULTS / "sph_vs_fv_field.csv"))
-    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs), against_meshes(profs), field_rows)
+    vortex_table = (_merge(RESULTS / "sph_vortices.csv", pd.DataFrame(vortices), ["variant", "dx"]) if vortices
+                    else _read_csv(RESULTS / "sph_vortices.csv"))
+    _write_md(table, runs, " ".join(sys.argv), wall_layers(profs), against_meshes(profs), field_rows, vortex_table)
     print(table.to_string(index=False))
     return 0
 
@@ -317,7 +409,8 @@ def _read_csv(path: Path) -> pd.DataFrame | None:
 
 
 def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataFrame | None = None,
-              meshes: pd.DataFrame | None = None, field_rows: pd.DataFrame | None = None) -> None:
+              meshes: pd.DataFrame | None = None, field_rows: pd.DataFrame | None = None,
+              vortices: pd.DataFrame | None = None) -> None:
     lines = ["# Simplified LV: SPH against finite volume (OpenFOAM pimpleFoam, N = 200)", "",
              f"Made by `{cmd}` (the latest call; rows of other variants/dx are kept from earlier calls).", "",
              "Differences SPH - FV in units of the inlet peak velocity 0.4 m/s. t = 0.3 s: every line; "
@@ -366,6 +459,22 @@ def _write_md(table: pd.DataFrame, runs: pd.DataFrame, cmd: str, walls: pd.DataF
                           f"N = {FIELD_N} at the grid points): all {mc['rms_u_all']:.3f} / {mc['rms_v_all']:.3f}, "
                           f"left layer {mc['rms_u_left_layer']:.3f} / {mc['rms_v_left_layer']:.3f}, rest "
                           f"{mc['rms_u_rest']:.3f} / {mc['rms_v_rest']:.3f}."]
+    if vortices is not None and len(vortices):
+        lines += ["", f"## The vortices at t = {VORTEX_T:g} s", "",
+                  "The strongest vortex core of each sense of rotation (Graftieaux et al. 2001 Gamma2 cores, "
+                  f"`analysis.vortex.find_cores`, radius {VORTEX_RADIUS * 1e3:g} mm, on a {VORTEX_SPACING * 1e3:g} mm "
+                  "grid; SPH cores no smaller than the kernel's support disc) in SPH and in the FV field "
+                  f"`fv_field_N{VECTOR_N}_t{VORTEX_T:g}.npz` on the same grid: the main vortex under the openings "
+                  "and the one shed from the left wall in the deceleration, whose lower flank the y = -0.05 m "
+                  "line crosses.  Centre in mm, circulation in m^2/s, area in mm^2.  Vector maps: "
+                  "`sph_vs_fv_vectors_<variant>dx<dx>mm_t0.6.png`.", "",
+                  "| variant | dx mm | source | vortex | centre x, y | circulation | area |",
+                  "|---|---|---|---|---|---|---|"]
+        fv = vortices[vortices["source"] != "SPH"].drop_duplicates(["source", "vortex"])  # the same on every row
+        for r in pd.concat([fv.assign(variant="-", dx=np.nan), vortices[vortices["source"] == "SPH"]]).itertuples():
+            d = "-" if np.isnan(r.dx) else f"{r.dx * 1e3:g}"
+            lines.append(f"| {r.variant} | {d} | {r.source} | {r.vortex} | {r.xc * 1e3:.1f}, {r.yc * 1e3:.1f} | "
+                         f"{r.circulation:.4f} | {r.area * 1e6:.0f} |")
     lines += ["", "## Runs", "", "| " + " | ".join(runs.columns) + " |", "|" + "---|" * len(runs.columns)]
     lines += ["| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |"
               for r in runs.itertuples(index=False)]
