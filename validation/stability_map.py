@@ -56,18 +56,18 @@ WALL_CAP_S = 300.0  # per run
 
 # the scene's own setting, for the "cheapest safe" paragraph
 SCENE_DEFAULT = {"cavity": ("adami+molteni+shifting", 20.0, 1.5),
-                 "lv_simplified": ("adami+molteni+shifting-pb0-tic-total", 20.0, 1.5)}
+                 "lv_simplified": ("adami+molteni+shifting-pb0-tic-total-adamiwalls", 20.0, 1.5)}
 
 # the cavity's default since 2026-12-16: Adami walls, Molteni, p_b = rho0 U^2, Fickian shifting
 _CAVITY_SHIFTING = {"numerics.wall": "adami", "numerics.density_diffusion": "molteni",
                     "numerics.background_pressure": 1.0, "numerics.shifting": "fickian"}
 
 # lv_simplified's settings the rows measured before 2026-12-17 had implicitly (the scene since: the tensile
-# control and the total pressure where fluid comes back in)
-_LV_UNTIL_1217 = {"numerics.tensile_control": "none", "outlet.inflow": "static"}
-# ... and its default since, pinned
+# control, the total pressure where fluid comes back in, and from that evening Adami wall particles)
+_LV_UNTIL_1217 = {"numerics.tensile_control": "none", "outlet.inflow": "static", "numerics.wall": "morris"}
+# ... and its default of 2026-12-17 (Morris ghosts), pinned
 _LV_SINCE_1217 = {"numerics.background_pressure": 0.0, "numerics.shifting": "fickian",
-                  "numerics.tensile_control": "sun2017", "outlet.inflow": "total"}
+                  "numerics.tensile_control": "sun2017", "outlet.inflow": "total", "numerics.wall": "morris"}
 
 # name -> (overrides, description), per scene
 FORMULATIONS = {
@@ -118,15 +118,17 @@ FORMULATIONS = {
         "adami+molteni+shifting-pb100": ({"numerics.background_pressure": 100.0, "numerics.shifting": "fickian",
                                           **_LV_UNTIL_1217},
                                          "the same with p_b = 100 Pa"),
-        # the scene default since 2026-12-17 (the separating wall layer under the inlet: validation/lv_simplified)
+        # the scene default of 2026-12-17 (the separating wall layer under the inlet: validation/lv_simplified)
         "adami+molteni+shifting-pb0-tic-total": (_LV_SINCE_1217,
-                                                 "scene default: p_b = 0 with the Sun et al. (2017) tensile control, "
+                                                 "scene default of 2026-12-17: p_b = 0 with the Sun et al. (2017) "
+                                                 "tensile control, "
                                                  "Fickian shifting, the total pressure where fluid comes back in "
                                                  "through the outlet"),
-        # added 2026-12-17: the same with Adami walls (validation/lv_simplified: 0.049 on y = -0.02 m at 0.5 mm)
+        # the scene default since the evening of 2026-12-17: the same with Adami walls (validation/lv_simplified:
+        # 0.049 on y = -0.02 m at 0.5 mm)
         "adami+molteni+shifting-pb0-tic-total-adamiwalls": (
             {**_LV_SINCE_1217, "numerics.wall": "adami"},
-            "the scene default with Adami walls (dummy particles with velocity 2 v_w - v~)"),
+            "scene default: the same with Adami walls (dummy particles with velocity 2 v_w - v~)"),
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
