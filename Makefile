@@ -30,11 +30,11 @@ validate: install
 	$(BIN)/python validation/cavity_ghia.py
 
 validate-lv: install
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag shift-pb0-tic-total- --field-maps
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.001 0.0005 0.00035 --t-end 0.6 --tag shift-pb0-tic-total-adami- --field-maps
 	# the scene default since 2026-12-17 (p_b = 0 with the tensile control, Fickian shifting, the total pressure
-	# where fluid comes back in), tagged by what it changed; 0.25 mm (about 80,000 fluid particles, 41,000
-	# steps, some 50 minutes on one core) to t = 0.3 s only
-	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag shift-pb0-tic-total- --field-maps
+	# where fluid comes back in, Adami wall particles), tagged by what it changed; 0.25 mm (about 80,000 fluid
+	# particles, 41,000 steps, about an hour on one core) to t = 0.3 s only
+	$(BIN)/python validation/lv_simplified_sph.py --dx 0.00025 --t-end 0.3 --tag shift-pb0-tic-total-adami- --field-maps
 
 # the finite-volume reference (OpenFOAM pimpleFoam, three meshes), installing Debian's openfoam if missing,
 # then the SPH comparison against it from the finished SPH runs (validate-lv makes those)
@@ -46,7 +46,7 @@ validate-fv: install
 	  { echo "make validate-fv: could not install OpenFOAM (Debian package openfoam; needs root and the network)"; exit 2; }; \
 	fi
 	$(BIN)/python validation/lv_simplified_fv.py --cells 50 100 200 --t-end 0.6
-	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag shift-pb0-tic-total-
+	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag shift-pb0-tic-total-adami-
 
 bench-pysph: install
 	$(BIN)/python benchmarks/pysph_cavity.py --nx 40 60 --tf 30

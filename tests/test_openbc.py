@@ -140,9 +140,10 @@ def test_lv_default_stays_on_the_safe_side_of_the_stability_map(lv_cycle):
     """validation/stability: c = 20 u_max, cfl = 0.375 keeps max |rho - rho0|/rho0 below 1 % and every
     fluid pair at least 0.5 dx apart over a whole cycle.  The map (to t = 0.45 s) for the default of
     2026-12-16 (p_b = 300 Pa with Fickian shifting): 0.55 % and 0.74 dx at 2.5 mm, 0.42 % and 0.73 dx at
-    2 mm; measured over this whole cycle 0.55 % and 0.74 dx.  The default since 2026-12-17 (p_b = 0, the
+    2 mm; measured over this whole cycle 0.55 % and 0.74 dx.  The default of 2026-12-17 (p_b = 0, the
     tensile control, the total pressure where fluid comes back in), over this whole cycle: 0.47 % and
-    0.69 dx at 2.5 mm, 0.47 % and 0.68 dx at 2 mm.  The former default (p_b = 1000 Pa, no
+    0.69 dx at 2.5 mm, 0.47 % and 0.68 dx at 2 mm; the same on Adami walls (the default since that
+    evening): 0.56 % and 0.70 dx at 2.5 mm, 0.53 % and 0.71 dx at 2 mm.  The former default (p_b = 1000 Pa, no
     shifting) had a thin margin (0.51-0.54 dx, round-off sensitive); p_b = 100 Pa without shifting pairs
     particles (0.02 dx)."""
     _, _, seen = lv_cycle

@@ -17,8 +17,9 @@ above the first move as one block, the whole velocity jump sits between the firs
 layer is missing (validation/lv_simplified).  Measured with the simplified LV's numerics without shifting and
 p_b = 0 / 100 / 300 / 1000 Pa: the largest deviation over the first eight rows at t = 0.06 s is 0.02 / 0.02 /
 0.03 / 0.38 U; its default of 2026-12-16 (p_b = 300 Pa with Fickian shifting) 0.028 U at t = 0.03 s and
-0.027 U at 0.06 s, its default since 2026-12-17 (p_b = 0 with shifting and the tensile control) 0.019 U and
-0.013 U.  The realistic LV's numerics with p_b = 1000 Pa and shifting (its default until 2026-12-16):
+0.027 U at 0.06 s, p_b = 0 with shifting and the tensile control 0.019 U and 0.013 U, its default since
+2026-12-17 (the same on Adami wall particles, whose first fluid row lies dx/2 from the wall) 0.037 U and
+0.020 U.  The realistic LV's numerics with p_b = 1000 Pa and shifting (its default until 2026-12-16):
 up to 0.22 U (without shifting 0.06 U); its default since, p_b = 300 Pa with the Sun et al. (2017) tensile
 control that keeps its diastolic suction from opening a void, 0.019 U.
 """
@@ -43,13 +44,16 @@ def rayleigh_layer(scene_name: str, times=(0.03, 0.06)):
     sim = hemosph.Simulation(scene)
     U = 0.5 * lv.numerics.u_max  # the jet's speed (u_max carries a margin for reverse flow)
     sim.P.u[sim.P.kind == 0] = U
+    f0 = sim.fluid()
+    d_first = float(np.min(np.minimum(f0["y"], H - f0["y"])))  # the first row: dx (Morris ghosts) or dx/2 (Adami)
     out = []
     for t in times:
         sim.advance(t)
         f = sim.fluid()
         s = 2.0 * np.sqrt(lv.fluid.nu * sim.t)
         exact = U * erf(f["y"] / s) * erf((H - f["y"]) / s)
-        rows = np.rint(np.minimum(f["y"], H - f["y"]) / dx).astype(int)  # row 1 = next to either wall
+        # row 1 = next to either wall, rows binned about the lattice's rows (d_first + (k - 1) dx)
+        rows = 1 + np.rint((np.minimum(f["y"], H - f["y"]) - d_first) / dx).astype(int)
         dev = [abs(np.mean(f["u"][rows == k] - exact[rows == k])) / U for k in range(1, 9)]
         out.append((sim.t, np.array(dev), sim.max_density_variation))
     return out
