@@ -81,15 +81,26 @@ def run(dx: float, t_end: float, tag: str, extra: dict) -> dict:
     return {"wall_s": time.perf_counter() - t0, "steps": res.steps, "n_fluid": res.n_fluid}
 
 
+def _has_frame(frames: pd.DataFrame, t: float) -> bool:
+    """Whether the store's frames (``store.frames()``) hold one at t (within 1 ms)."""
+    return not frames.empty and np.min(np.abs(frames["t"] - t)) <= 1e-3
+
+
+def _numerics(store) -> tuple[float, float, str, np.ndarray]:
+    """dx, the smoothing length h, the kernel and the outline (N, 2) of the store's scene."""
+    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
+    dx = sc["numerics"]["dx"]
+    return (dx, dx * sc["numerics"].get("h_factor", 1.25), sc["numerics"].get("kernel", "quartic"),
+            np.asarray(sc["geometry"]["outline"], float))
+
+
 def profiles(store, times=fv_compare.TIMES) -> pd.DataFrame:
     """u, v of the fluid along every line at each time (the frame nearest to it)."""
-    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
-    h = sc["numerics"]["dx"] * sc["numerics"].get("h_factor", 1.25)
-    kernel = sc["numerics"].get("kernel", "quartic")
+    _, h, kernel, _ = _numerics(store)
     rows = []
     frames = store.frames()
     for t in times:
-        if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+        if not _has_frame(frames, t):
             continue
         snap = store.snapshot(t)
         for line in fv_compare.LINES:
@@ -108,9 +119,7 @@ LEFT_BAND = 0.005  # m: the separated layer along the left wall under the inlet 
 def field_difference(store, t: float = FIELD_T, N: int = FIELD_N) -> pd.DataFrame | None:
     """Every fluid particle's own velocity against the FV field at its position (no SPH interpolation):
     :func:`analysis.fv_compare.field_difference`; None without the frame or the FV field."""
-    p = fv_compare.fv_field_path(RESULTS, N, t)
-    frames = store.frames()
-    if not p.exists() or frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+    if not fv_compare.fv_field_path(RESULTS, N, t).exists() or not _has_frame(store.frames(), t):
         return None
     snap = store.snapshot(t)
     snap = snap[snap["kind"] == "fluid"]
@@ -178,30 +187,37 @@ VECTOR_N = 200  # the FV mesh whose field is kept at that instant (fv_field_N200
 VECTOR_SPACING = 0.002  # m between arrows
 
 
+def _grids(store, t: float, spacing: float, N: int):
+    """The store's fluid velocity at t on the cell centres of a grid ``spacing`` apart over the outline's box
+    (Shepard-normalised interpolation, :func:`analysis.vortex.grid_snapshot`) and the FV field
+    ``fv_field_N<N>_t<t>.npz`` sampled bilinearly at the same points: ``X, Y, (U, V), (U_fv, V_fv) or None``."""
+    _, h, kernel, outline = _numerics(store)
+    (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
+    half = spacing / 2
+    X, Y, U, V = vortex.grid_snapshot(store.snapshot(t), spacing, (x0 + half, x1 - half, y0 + half, y1 - half), h,
+                                      kernel)
+    fv = None
+    if fv_compare.fv_field_path(RESULTS, N, t).exists():
+        uv = fv_compare.read_field(RESULTS, N, t).sample(X.ravel(), Y.ravel())
+        fv = (uv[:, 0].reshape(X.shape), uv[:, 1].reshape(X.shape))
+    return X, Y, (U, V), fv
+
+
 def vector_figure(store, t: float = VECTOR_T, N: int = VECTOR_N, spacing: float = VECTOR_SPACING):
-    """Velocity vectors at t, SPH (Shepard-normalised interpolation onto a grid of cell centres ``spacing``
-    apart, :func:`analysis.fields.to_grid`) beside FV (its field sampled bilinearly at the same points) when
-    ``fv_field_N<N>_t<t>.npz`` exists; both on one colour scale.  None without the frame."""
+    """Velocity vectors at t, SPH (:func:`_grids`) beside FV (its field sampled bilinearly at the same points)
+    when ``fv_field_N<N>_t<t>.npz`` exists; both on one colour scale.  None without the frame."""
     from matplotlib.figure import Figure
 
     from analysis.report import draw_vectors
 
-    frames = store.frames()
-    if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+    if not _has_frame(store.frames(), t):
         return None
-    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
-    dx = sc["numerics"]["dx"]
-    h, kernel = dx * sc["numerics"].get("h_factor", 1.25), sc["numerics"].get("kernel", "quartic")
-    outline = np.asarray(sc["geometry"]["outline"], float)
+    dx, _, _, outline = _numerics(store)
     (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
-    nx, ny = int(round((x1 - x0) / spacing)), int(round((y1 - y0) / spacing))
-    X, Y, g = fields.to_grid(store.snapshot(t), ["u", "v"], h, nx, ny, kernel=kernel,
-                             bounds=(x0 + spacing / 2, x1 - spacing / 2, y0 + spacing / 2, y1 - spacing / 2))
-    panels = [(f"SPH, dx = {dx * 1e3:g} mm", g["u"], g["v"])]
-    p = fv_compare.fv_field_path(RESULTS, N, t)
-    if p.exists():
-        uv = fv_compare.read_field(RESULTS, N, t).sample(X.ravel(), Y.ravel())
-        panels.insert(0, (f"FV (OpenFOAM, N = {N})", uv[:, 0].reshape(X.shape), uv[:, 1].reshape(X.shape)))
+    X, Y, sph, fv = _grids(store, t, spacing, N)
+    panels = [(f"SPH, dx = {dx * 1e3:g} mm", *sph)]
+    if fv is not None:
+        panels.insert(0, (f"FV (OpenFOAM, N = {N})", *fv))
     vmax = max(float(np.nanmax(np.hypot(u, v))) for _, u, v in panels)
     fig = Figure(figsize=(4.2 * len(panels) + 1.0, 7.4), constrained_layout=True)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
@@ -240,20 +256,13 @@ def vortex_rows(store, t: float = VORTEX_T) -> list[dict] | None:
     """The main and the shed vortex at t in the store (the fluid interpolated onto a grid of
     :data:`VORTEX_SPACING`, cores no smaller than the kernel's support disc) and in the FV field
     ``fv_field_N200_t<t>.npz`` on the same grid (variant ``FV``); None without the frame."""
-    frames = store.frames()
-    if frames.empty or np.min(np.abs(frames["t"] - t)) > 1e-3:
+    if not _has_frame(store.frames(), t):
         return None
-    sc = tomllib.loads((Path(store.path) / "scene.toml").read_text())
-    h, kernel = sc["numerics"]["dx"] * sc["numerics"].get("h_factor", 1.25), sc["numerics"].get("kernel", "quartic")
-    sp = VORTEX_SPACING
-    X, Y, U, V = vortex.grid_snapshot(store.snapshot(t), sp, (sp / 2, 0.05 - sp / 2, -0.10 + sp / 2, -sp / 2), h,
-                                      kernel)
-    rows = [{"source": "SPH", **r} for r in _strongest_cores(X, Y, U, V, vortex.min_core_area(h, kernel))]
-    p = fv_compare.fv_field_path(RESULTS, VECTOR_N, t)
-    if p.exists():
-        uv = fv_compare.read_field(RESULTS, VECTOR_N, t).sample(X.ravel(), Y.ravel())
-        rows += [{"source": f"FV N={VECTOR_N}", **r}
-                 for r in _strongest_cores(X, Y, uv[:, 0].reshape(X.shape), uv[:, 1].reshape(X.shape), 0.0)]
+    _, h, kernel, _ = _numerics(store)
+    X, Y, sph, fv = _grids(store, t, VORTEX_SPACING, VECTOR_N)
+    rows = [{"source": "SPH", **r} for r in _strongest_cores(X, Y, *sph, vortex.min_core_area(h, kernel))]
+    if fv is not None:
+        rows += [{"source": f"FV N={VECTOR_N}", **r} for r in _strongest_cores(X, Y, *fv, 0.0)]
     return [{"time": t, **r} for r in rows]
 
 
@@ -277,7 +286,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     extra = _overrides(a.set)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    all_prof, all_cmp, info, fields, vortices = [], [], [], [], []
+    all_prof, all_cmp, info, field_new, vortices = [], [], [], [], []
     for dx in a.dx:
         meta = _earlier_meta(a.tag or "default", dx) if a.skip_run else run(dx, a.t_end, a.tag, extra)
         store = open_store(run_dir(a.tag, dx))
@@ -294,7 +303,7 @@ def main(argv=None) -> int:
         all_cmp.append(cmp)
         diff = field_difference(store)
         if diff is not None:
-            fields.append({"variant": a.tag or "default", "dx": dx, "N": FIELD_N, "time": FIELD_T,
+            field_new.append({"variant": a.tag or "default", "dx": dx, "N": FIELD_N, "time": FIELD_T,
                            **field_summary(diff)})
             if a.field_maps:
                 fig = field_figure(diff, f"simplified LV, t = {FIELD_T:g} s, SPH dx = {dx * 1e3:g} mm "
@@ -319,7 +328,7 @@ def main(argv=None) -> int:
     profs = _merge(RESULTS / "sph_profiles.csv", pd.concat(all_prof), ["variant", "dx"])
     table = _merge(RESULTS / "sph_vs_fv.csv", pd.concat(all_cmp), ["variant", "dx"])
     runs = _merge(RESULTS / "sph_runs.csv", pd.DataFrame(info), ["variant", "dx"])
-    field_rows = (_merge(RESULTS / "sph_vs_fv_field.csv", pd.DataFrame(fields), ["variant", "dx"]) if fields
+    field_rows = (_merge(RESULTS / "sph_vs_fv_field.csv", pd.DataFrame(field_new), ["variant", "dx"]) if field_new
                   else _read_csv(RESULTS / "sph_vs_fv_field.csv"))
     vortex_table = (_merge(RESULTS / "sph_vortices.csv", pd.DataFrame(vortices), ["variant", "dx"]) if vortices
                     else _read_csv(RESULTS / "sph_vortices.csv"))
