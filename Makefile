@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 run: install
-	$(BIN)/python -m hemosph.mainjob
+	$(BIN)/python -m hemosph.app.mainjob
 
 test: install
 	$(BIN)/ruff check hemosph geometries analysis tests benchmarks validation

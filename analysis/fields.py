@@ -15,7 +15,8 @@ Contract
   ``indexing='xy'``: ``X[j, i] = x_i``, ``Y[j, i] = y_j``).
 * :func:`vorticity_grid` differentiates gridded velocities by finite differences.
 
-Kernels come from :mod:`hemosph.kernels`; this module never imports the solver.
+Kernels come from :mod:`hemosph.physics.kernels`, imported inside :func:`interpolate` (the one function that
+evaluates them), so importing this module loads no numba; it never imports the solver.
 """
 
 from __future__ import annotations
@@ -25,8 +26,6 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
-
-from hemosph import kernels
 
 __all__ = ["interpolate", "to_grid", "vorticity_grid", "select_particles"]
 
@@ -78,7 +77,7 @@ def interpolate(
     points : array_like (M, 2) of query positions [m].
     quantities : column names to interpolate.
     h : smoothing length [m].
-    kernel : name registered in :mod:`hemosph.kernels`.
+    kernel : name registered in :mod:`hemosph.physics.kernels`.
     kinds : particle kinds that contribute (None: all).
     shepard : divide by the Shepard sum S (recommended near free edges).
     min_shepard : points with ``S < min_shepard`` (or no neighbour) are returned as NaN; the value
@@ -93,6 +92,8 @@ def interpolate(
     quantities = list(quantities)
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     M = pts.shape[0]
+    from hemosph.physics import kernels  # compiled kernels: loaded only by the SPH interpolation
+
     kern = kernels.get(kernel)
     h = float(h)
     if h <= 0.0:

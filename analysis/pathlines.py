@@ -2,7 +2,7 @@
 
 Contract
 --------
-* Input is a :class:`hemosph.store.Store` whose samples hold the particles' histories (``tracking.select``
+* Input is a :class:`hemosph.io.store.Store` whose samples hold the particles' histories (``tracking.select``
   covering them).  Times in s, positions in m; every returned table is a pandas DataFrame.
 * Selection: :func:`nearest_ids` (the fluid particles nearest to given release points at a given time,
   from the nearest frame or the nearest sample time), :func:`cohort_ids` (particles whose ``entered``
@@ -11,7 +11,7 @@ Contract
   ``deleted`` event on (an event at step s applies from step s; at one step exits win); before any
   event a particle starts inside if it was fluid in the first frame, else if the particles table says
   ``origin == 'initial'``, else outside if it has a ``created`` event or another origin, else inside.
-  These are the rules of :func:`hemosph.testing.fluid_sample_mask`.
+  These are the rules of :func:`hemosph.app.testing.fluid_sample_mask`.
 * :func:`pathlines` returns, per id, the consecutive samples from the first inside sample at or after
   its start time up to (not including) the first sample outside: the particle is followed until it
   leaves.  With ``include_exit`` the position of the exit event (its ``x, y, t``) is appended.
@@ -61,7 +61,7 @@ _EXIT_EVENTS = ("exited", "deleted")
 # ---------------------------------------------------------------------------------------- geometry
 def outline(store) -> np.ndarray | None:
     """The fluid-region polygon ((M, 2), m) of the store's scene, or None when the scene does not say
-    (:meth:`hemosph.store.Store.outline`)."""
+    (:meth:`hemosph.io.store.Store.outline`)."""
     return store.outline()
 
 

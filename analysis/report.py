@@ -3,7 +3,7 @@
 Contract
 --------
 ``make_report(run, out=None, *, cycle_period=None, cycle=None, ...)`` reads the store at ``run`` (a run
-directory or a :class:`hemosph.store.Store`; read only, never the solver) and writes the report directory
+directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and writes the report directory
 ``out`` (default ``RUN/report``)::
 
     summary.md              the run's parameters, every piece below with its figures embedded, and what
@@ -43,8 +43,8 @@ directory or a :class:`hemosph.store.Store`; read only, never the solver) and wr
   vortex core found", or any error) is caught, the piece is listed as skipped with its reason in
   summary.md and report.json, and the others are written.  Only an unreadable store raises.
 * The prescribed inflow (int U(t) W dt over the run and per cycle) uses the solver's own waveform,
-  :func:`hemosph.openbc.inlet_volume`, with the scene's ``[inlet]`` over the defaults of
-  :class:`hemosph.scene.Inlet`, and W the inlet segment's length (``inlet.segment``, else the geometry
+  :func:`hemosph.run.openbc.inlet_volume`, with the scene's ``[inlet]`` over the defaults of
+  :class:`hemosph.config.scene.Inlet`, and W the inlet segment's length (``inlet.segment``, else the geometry
   builder's); the measured one is the globals' ``inlet_volume`` (else ``mass_in / rho0``).
 * Progress messages go to stderr (``progress=False`` silences them).  SI units on every axis and in
   every table (2-D volumes are areas per unit depth, m^2); figures in the style of :mod:`analysis.plots`.
@@ -68,7 +68,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hemosph.store import Store, open_store
+from hemosph.io.store import Store, open_store
 
 from . import fields, pathlines, plots, residence, shear, vortex
 
@@ -608,8 +608,8 @@ def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:
         return math.nan
     from types import SimpleNamespace
 
-    from hemosph.openbc import inlet_volume
-    from hemosph.scene import Inlet
+    from hemosph.config.scene import Inlet
+    from hemosph.run.openbc import inlet_volume
 
     kw = {f.name: f.default for f in dataclasses.fields(Inlet)}
     kw.update({k: v for k, v in inl.items() if k in kw})
@@ -777,7 +777,7 @@ def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
             ("status", str(m.get("status")) + (f" ({m['message']})" if m.get("message") else "")),
             ("hemosph version / created", f"{m.get('hemosph_version')} / {m.get('created')}")]
     if meta.get("synthetic"):
-        rows.append(("synthetic store", f"{meta['synthetic']} (hemosph.testing.write_synthetic_store, not a run)"))
+        rows.append(("synthetic store", f"{meta['synthetic']} (hemosph.app.testing.write_synthetic_store, not a run)"))
     rows.append(("dx, h, kernel", f"{_g(ctx.dx)} m, {_g(ctx.h)} m, {ctx.kernel}"))
     fl = ctx.scene.get("fluid", {})
     rows.append(("rho0, nu", f"{_g(fl.get('rho0'))} kg/m^3, {_g(fl.get('nu'))} m^2/s"))

@@ -2,7 +2,7 @@
 
 Contract
 --------
-* Input is a :class:`hemosph.store.Store` (or its path).  What is read: the particles table (``id``,
+* Input is a :class:`hemosph.io.store.Store` (or its path).  What is read: the particles table (``id``,
   ``origin``, ``m``), the events (``entered`` / ``exited`` / ``deleted`` with ``id``, ``t``), the first
   frame (which particles are fluid at t = 0), the samples (``age``, positions) for maps, and
   ``fluid.rho0``, ``numerics.dx``, ``numerics.h_factor``, ``numerics.kernel`` from the scene.  This module
@@ -52,7 +52,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from hemosph.store import Store, open_store
+from hemosph.io.store import Store, open_store
 
 from . import fields, plots
 
@@ -143,7 +143,7 @@ def _max_statistic(path, column: str) -> float | None:
 
 def store_outline(store) -> np.ndarray | None:
     """The fluid region's outline ((M, 2) array [m]) from the scene, or None where it cannot be told
-    (:meth:`hemosph.store.Store.outline`; also None when the geometry builder fails)."""
+    (:meth:`hemosph.io.store.Store.outline`; also None when the geometry builder fails)."""
     try:
         return as_store(store).outline()
     except Exception:
@@ -257,7 +257,7 @@ def stays(store) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------------------- openings, visits
-#: Opening indices of hemosph's vessel scenes (``hemosph.builders``: the ``[inlet]`` is opening 0, the
+#: Opening indices of hemosph's vessel scenes (``hemosph.setup.builders``: the ``[inlet]`` is opening 0, the
 #: ``[outlet]`` opening 1), used where the store's own records do not tell an opening's kind.
 VESSEL_OPENINGS = {0: "inlet", 1: "outlet"}
 

@@ -35,7 +35,7 @@ Contract
   (default 0.05) of the strongest core's; a track is kept when it lasts ``min_frames`` (default 3) frames.
 * :func:`lamb_oseen` gives the analytic test vortex used by the validation tests.
 
-This module reads stores only through :mod:`hemosph.store` (via its caller) and never imports the solver.
+This module reads stores only through :mod:`hemosph.io.store` (via its caller) and never imports the solver.
 """
 
 from __future__ import annotations
@@ -364,12 +364,12 @@ def track_cores(cores: pd.DataFrame, max_jump: float, *, max_gap: int = 1) -> pd
 # ------------------------------------------------------------------------------------------- filters
 def min_core_area(h: float, kernel: str = "quartic") -> float:
     """Default smallest core area [m^2]: ``pi R^2`` with ``R`` the support radius of ``kernel`` at smoothing
-    length ``h`` (:mod:`hemosph.kernels`; 2 h for Wendland C2, 2.5 h for the quartic spline).  An
+    length ``h`` (:mod:`hemosph.config.formulations`; 2 h for Wendland C2, 2.5 h for the quartic spline).  An
     SPH-interpolated velocity varies little within one support radius, so a Gamma2 core smaller than that
     disc is not a resolved vortex (at h = 1.25 dx, Wendland C2: 19.6 dx^2)."""
-    from hemosph import kernels
+    from hemosph.config import formulations
 
-    return math.pi * kernels.get(kernel).support(float(h)) ** 2
+    return math.pi * formulations.kernel(kernel).support(float(h)) ** 2
 
 
 def filter_cores(cores: pd.DataFrame, *, min_area: float = 0.0, min_circulation: float = 0.0,

@@ -5,7 +5,7 @@
 Method.  The cavity at Re = 1000 (quartic kernel, Morris walls, relative EOS, no density diffusion: the
 scene default) is stepped 20 times, then the compiled rates function alone is timed on that state
 (``time.process_time``, median of ``--repeat`` rounds of 40 calls: steadier than wall time on a shared
-machine).  The work of one call is counted from the source of hemosph/rates.py, line by line, in
+machine).  The work of one call is counted from the source of hemosph/physics/rates.py, line by line, in
 floating-point operations (an add, multiply, compare-free subtract, division or square root counts 1; an FMA
 counts 2, as in the peak figures):
 
@@ -21,7 +21,7 @@ counts 2, as in the peak figures):
 * wall-neighbour pairs add Morris' beta (about 9) for fluid i.
 
 The count is that of the gather form (``numerics.pair_loop = "gather"``, every pair evaluated from both
-sides).  The pair-once loop (hemosph.rates_symmetric) is timed on the same state beside it and reported as the
+sides).  The pair-once loop (hemosph.physics.rates_symmetric) is timed on the same state beside it and reported as the
 rate at which it does the gather form's work (the same physics; its own instruction mix is not counted).
 
 Peak.  ``/proc/cpuinfo`` gives the model and the clock; this workspace's CPU (model 167, Intel Rocket Lake
@@ -48,10 +48,10 @@ from _machine import commit, cpu_name
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph import kernels, neighbors
-from hemosph._numba import get_threads, set_threads
-from hemosph.rates import make_rates
-from hemosph.rates_symmetric import n_blocks
+from hemosph.physics import kernels, neighbors
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.physics.rates import make_rates
+from hemosph.physics.rates_symmetric import n_blocks
 
 RES = Path(__file__).resolve().parent / "results"
 PEAK_VECTOR = 16  # DP flops / cycle / core, AVX-512 FMA (see the docstring)
@@ -124,7 +124,7 @@ def main(argv=None) -> None:
             sim.h, sim.nu, num.beta_max, 0.0, 0.0, sim.period_x, num.alpha, sim.c, sim.rho0, num.delta,
             sim.drho, sim.ax, sim.ay, *L, 1.0, np.zeros((2, P.n)), np.zeros((5, P.n)))
     t = _timed(sim._rates, args, a.repeat)
-    # the same physics by the pair-once loop (hemosph.rates_symmetric) on its half list
+    # the same physics by the pair-once loop (hemosph.physics.rates_symmetric) on its half list
     sym = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=sim.period_x > 0,
                      tensile=num.tensile_control, pairing="symmetric")
     neighbors.halve(nl, n_blocks(P.n))
@@ -162,7 +162,7 @@ def main(argv=None) -> None:
               "Reading: the loop is scalar and bound by its instruction count (a square root and two divisions "
               "per pair, the kernel's range branches, gathers of eight arrays per neighbour, index and branch "
               "bookkeeping: removing a never-taken test from the pair loop made it 25 % faster; letting LLVM fuse "
-              "multiply-adds into FMA instructions, hemosph._numba.FASTMATH, 11 % faster), so it reaches a "
+              "multiply-adds into FMA instructions, hemosph.physics._numba.FASTMATH, 11 % faster), so it reaches a "
               "fraction of the scalar peak; the vector peak would need the pairs batched into SIMD lanes (e.g. a "
               "cell-pair kernel over sorted particles), which this code does not do."]
     RES.mkdir(parents=True, exist_ok=True)

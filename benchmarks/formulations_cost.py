@@ -27,7 +27,7 @@ from _machine import commit, cpu_name
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph._numba import get_threads, set_threads
+from hemosph.physics._numba import get_threads, set_threads
 
 OUT = Path(__file__).resolve().parent / "results" / "formulations_cost.md"
 VARIANTS = {

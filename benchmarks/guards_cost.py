@@ -24,8 +24,8 @@ import numpy as np
 from _machine import commit, cpu_name
 
 import hemosph
-from hemosph._numba import get_threads, set_threads
-from hemosph.diagnostics import closest_fluid_pair, guard_scan
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.run.diagnostics import closest_fluid_pair, guard_scan
 
 OUT = Path(__file__).resolve().parent / "results" / "guards_cost.md"
 

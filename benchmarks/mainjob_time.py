@@ -2,7 +2,7 @@
 
     python benchmarks/mainjob_time.py [--t 0.16]
 
-The main job (hemosph.mainjob: the realistic LV for three cycles with every particle tracked, then the
+The main job (hemosph.app.mainjob: the realistic LV for three cycles with every particle tracked, then the
 report) runs 2.4 s of simulated time.  This script runs the same scene with the same tracking for the first
 ``--t`` seconds into a temporary store (compile excluded: a short warm-up first), measures wall and CPU time,
 counts the steps, and extrapolates the solver's wall time to the main job's step count (the particle count
@@ -26,7 +26,7 @@ from pathlib import Path
 from _machine import commit, cpu_name
 
 import hemosph
-from hemosph._numba import get_threads
+from hemosph.physics._numba import get_threads
 
 RES = Path(__file__).resolve().parent / "results"
 TRACK = {"tracking.select": "all", "tracking.interval": 0.01}

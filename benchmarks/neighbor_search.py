@@ -42,8 +42,8 @@ from _machine import commit, cpu_name
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph import builders
-from hemosph._numba import get_threads, set_threads
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.setup import builders
 
 RESULTS = Path(__file__).resolve().parent / "results"
 METHODS = ("cell_list", "all_pairs")

@@ -37,7 +37,7 @@ from _machine import commit, cpu_name, write_history
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph._numba import get_threads, set_threads
+from hemosph.physics._numba import get_threads, set_threads
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "config",

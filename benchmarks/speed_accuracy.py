@@ -260,7 +260,7 @@ def main(argv=None) -> None:
              "1/100 and 1/120 (t = 30) ran with fused multiply-adds in every compiled loop (commit b0c6952, "
              "2026-12-16 17:1x UTC: 11-18 % less CPU per step with the default numerics, results equal to "
              "round-off; since commit 94b5708 the code fuses them in the pair loops only, where the gain is, "
-             "hemosph/_numba.py); its 1/40-1/80 rows before them.", "",
+             "hemosph/physics/_numba.py); its 1/40-1/80 rows before them.", "",
              "![chart](speed_accuracy.png)", "",
              "| code | formulation | dx | t_end | steps | RMS u | RMS v | rms | dKE/KE | CPU s | wall s "
              "| Mpps (CPU) | status | run at |",

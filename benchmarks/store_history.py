@@ -3,7 +3,7 @@
     python benchmarks/store_history.py [--particles 20000] [--samples 500] [--flush-every 100]
                                        [--repeat 7] [--dir /tmp/hemosph-bench-store] [--keep]
 
-Builds a synthetic store (hemosph.testing.write_synthetic_store, rotating cavity: every particle sampled
+Builds a synthetic store (hemosph.app.testing.write_synthetic_store, rotating cavity: every particle sampled
 every 10 steps, all sample columns of the solver's schema, noisy doubles) written through the Recorder in
 several flushes like a real run, so each samples part holds every particle over a window of steps.  Then
 times, for randomly chosen particle ids:
@@ -35,8 +35,8 @@ import numpy as np
 import pandas as pd
 from _machine import commit, cpu_name
 
-from hemosph.store import compact, open_store
-from hemosph.testing import write_synthetic_store
+from hemosph.app.testing import write_synthetic_store
+from hemosph.io.store import compact, open_store
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["date", "commit", "cpu", "method", "particles", "samples_per_particle", "rows", "parts", "row_groups",

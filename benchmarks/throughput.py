@@ -13,7 +13,7 @@ without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``mo
 :data:`analysis.cavity.MORRIS_C10`: Morris walls, no diffusion, no shifting); ``--formulation scene``
 measures the cavity's own default since (Adami + Molteni + shifting, about 1.5x the cost per step,
 benchmarks/results/formulations_cost.md).  Since 2026-12-17 every formulation runs the pair-once rates pass
-(``numerics.pair_loop = "symmetric"``, hemosph.rates_symmetric); ``scene-gather`` and ``scene-kdk-gather`` are
+(``numerics.pair_loop = "symmetric"``, hemosph.physics.rates_symmetric); ``scene-gather`` and ``scene-kdk-gather`` are
 ``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured.
 """
 
@@ -29,7 +29,7 @@ from _machine import commit, cpu_name, write_history
 
 import hemosph
 from analysis.cavity import MORRIS_C10
-from hemosph._numba import get_threads, set_threads
+from hemosph.physics._numba import get_threads, set_threads
 
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",

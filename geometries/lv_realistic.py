@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hemosph.polygons import polygon_area, resample_polyline
+from hemosph.setup.polygons import polygon_area, resample_polyline
 
 # ------------------------------------------------------------------------------------------ dimensions
 LV_LENGTH = 0.088
@@ -282,7 +282,7 @@ def _main() -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from hemosph.polygons import fill_polygon, wall_layers
+    from hemosph.setup.polygons import fill_polygon, wall_layers
 
     g = build_outline()
     print(f"fluid area {g['area'] * 1e4:.2f} cm^2; tract length {g['params']['tract_length'] * 100:.2f} cm")

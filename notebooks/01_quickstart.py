@@ -33,7 +33,7 @@ import numpy as np
 
 import hemosph
 from analysis import plots
-from hemosph import testing as T
+from hemosph.app import testing as T
 
 SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
 OUT = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / "01_quickstart"

@@ -20,7 +20,7 @@
 # they lie: with DuckDB (SQL, out of core) or `dask.dataframe` (pandas, partitioned).  Both are in the
 # `dev` and `big` extras (`pip install -e '.[big]'`).  We check each against the pandas reader.
 #
-# The store: a synthetic duct store (`hemosph.testing.write_synthetic_store`, no solver; small with
+# The store: a synthetic duct store (`hemosph.app.testing.write_synthetic_store`, no solver; small with
 # `HEMOSPH_NOTEBOOK_SMALL=1`, larger otherwise) or any run directory given as `HEMOSPH_NOTEBOOK_STORE`.
 # Outputs below `$HEMOSPH_NOTEBOOK_OUT/03_store_at_scale/` (default `runs/notebooks`).
 
@@ -37,8 +37,8 @@ import numpy as np
 import pandas as pd
 
 import hemosph
-from hemosph.store import compact
-from hemosph.testing import write_synthetic_store
+from hemosph.app.testing import write_synthetic_store
+from hemosph.io.store import compact
 
 SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
 OUT = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / "03_store_at_scale"

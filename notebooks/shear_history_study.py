@@ -32,10 +32,10 @@
 # **Run.** The main job's store: the realistic LV (`geometries/lv_realistic.toml`, dx = 1 mm, mitral E/A
 # inflow, aortic outlet always open) for three cycles of 0.8 s with every particle tracked, as `make run`
 # writes it (`runs/main/lv_realistic`; a copy run with `--out runs/main_lv` is used when that is
-# missing).  With neither on disk the notebook runs the main job itself (`hemosph.mainjob.lv_job`, the code
+# missing).  With neither on disk the notebook runs the main job itself (`hemosph.app.mainjob.lv_job`, the code
 # behind `make run`; about 9 minutes on 2 cores).  Environment:
 #
-# * `HEMOSPH_NOTEBOOK_SMALL=1`: the synthetic duct store of `hemosph.testing` (plug flow through a
+# * `HEMOSPH_NOTEBOOK_SMALL=1`: the synthetic duct store of `hemosph.app.testing` (plug flow through a
 #   10 mm x 2 mm duct with a constant stress per lane, written in a second without the solver): the same
 #   analysis, with closed forms to check it against (what `tests/test_notebooks.py` runs);
 # * `HEMOSPH_NOTEBOOK_STORE=RUN`: analyse any other run directory;
@@ -52,7 +52,7 @@ import pandas as pd
 
 import hemosph
 from analysis import pathlines, residence, shear
-from hemosph.mainjob import study_store
+from hemosph.app.mainjob import study_store
 
 SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
 OUT = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / "shear_history_study"

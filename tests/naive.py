@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from hemosph import kernels
+from hemosph.physics import kernels
 
 
 def neighbour_sets(x, y, radius, period_x=0.0):
@@ -41,7 +41,7 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dj, beta_max, dmin):
 def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris", diffusion="none", delta=0.1,
           c=1.0, rho0=1.0, tensile="none"):
     """drho, ax, ay from the paper's eqs. (5) and (6) by double loop over all pairs, with the wall
-    treatment ``wall`` and the density diffusion ``diffusion`` (hemosph.rates' module docstring).
+    treatment ``wall`` and the density diffusion ``diffusion`` (hemosph.physics.rates' module docstring).
 
     P: dict of lists/arrays (x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall; for ``adami`` also
     ug, vg: the dummy velocity 2 v_w - v~ of the viscous term).
@@ -147,7 +147,7 @@ def wall_extrapolation(P, h, kernel="quartic", g=(0.0, 0.0), aw=None, rho0=1.0, 
 
 
 def velocity_gradient(P, h, kernel="quartic", beta_max=1.5, wall="morris"):
-    """Kernel-gradient-corrected velocity gradient of each fluid particle (hemosph.rates' docstring;
+    """Kernel-gradient-corrected velocity gradient of each fluid particle (hemosph.physics.rates' docstring;
     Bonet & Lok 1999) by double loop:
 
         L_i = [sum_j V_j (v_j - v_i) (x) grad_i W_ij] M_i^-1,   M_i = sum_j V_j (r_j - r_i) (x) grad_i W_ij
@@ -196,7 +196,7 @@ def velocity_gradient(P, h, kernel="quartic", beta_max=1.5, wall="morris"):
 
 
 def shifting_sums(P, h, kernel, w_dx, last, r_factor=0.2):
-    """The particle-shifting sums of hemosph.rates (``shifting=True``) for every fluid particle i, by loops
+    """The particle-shifting sums of hemosph.physics.rates (``shifting=True``) for every fluid particle i, by loops
     over all particles (V_j = m_j / rho_j; ``last`` = (dx_j, dy_j) the previous step's shifts, zero for
     non-fluid j):
 

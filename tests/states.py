@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 import hemosph
-from hemosph import builders, eos
-from hemosph.particles import Kind
+from hemosph.physics import eos
+from hemosph.setup import builders
+from hemosph.setup.particles import Kind
 
 
 def disturbed_cavity(kernel="quartic", seed=0, c=None, nu=0.01, rho0=1.0):

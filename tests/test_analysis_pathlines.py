@@ -1,4 +1,4 @@
-"""Tests of analysis.pathlines on synthetic stores (hemosph.testing.write_synthetic_store).
+"""Tests of analysis.pathlines on synthetic stores (hemosph.app.testing.write_synthetic_store).
 
 The synthetic duct is plug flow at U = 0.1 m/s through [0, L] x [0, H] = [0, 10 mm] x [0, 2 mm]: a particle
 moves as x(t) = birth_x + U (t - birth_t) at constant y = birth_y, is inside from x >= 0 (entered) to
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from analysis import pathlines as P
-from hemosph import testing as T
-from hemosph.store import open_store
+from hemosph.app import testing as T
+from hemosph.io.store import open_store
 
 L, H, U = 0.01, 0.002, 0.1
 DXP = 0.0004  # lattice spacing of the synthetic duct

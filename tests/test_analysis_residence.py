@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 
 from analysis import residence as R
-from hemosph.store import SAMPLE_UNITS, Recorder, open_store
-from hemosph.testing import write_synthetic_store
+from hemosph.app.testing import write_synthetic_store
+from hemosph.io.store import SAMPLE_UNITS, Recorder, open_store
 
 RHO0 = 1000.0
 KINDS = {"fluid": 0, "wall": 1, "inlet": 3, "outlet": 4}

@@ -12,8 +12,8 @@ import pytest
 import hemosph
 from analysis import residence as R
 from analysis import shear as S
-from hemosph.particles import Kind
-from hemosph.store import SAMPLE_UNITS, Recorder, open_store
+from hemosph.io.store import SAMPLE_UNITS, Recorder, open_store
+from hemosph.setup.particles import Kind
 
 C, ALPHA, BETA = 3.62e-5, 2.416, 0.785
 L, H, U, RHO0, MU = 2e-3, 1e-3, 1.0, 1050.0, 3.5e-3
@@ -261,7 +261,7 @@ def test_solver_couette_hemolysis_index(tmp_path, compiled):
     Hc = scene.channel_height
     f = P.kind == Kind.fluid
     P.u[f] = U_top * P.y[f] / Hc
-    from hemosph.scene import dump_scene
+    from hemosph.config.scene import dump_scene
 
     with Recorder(tmp_path / "run", dump_scene(scene)) as rec:
         rec.add_frame(0, 0.0, sim.snapshot_arrays())

@@ -15,9 +15,9 @@ from scipy.integrate import quad
 from scipy.special import erf
 
 from analysis import vortex
-from hemosph import kernels
-from hemosph.particles import KIND_NAMES
-from hemosph.store import Recorder, open_store
+from hemosph.io.store import Recorder, open_store
+from hemosph.physics import kernels
+from hemosph.setup.particles import KIND_NAMES
 
 DX = 0.0125  # grid spacing [m]
 GAMMA = 0.5  # circulation [m^2/s]

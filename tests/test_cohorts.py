@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph._numba import get_threads, set_threads
-from hemosph.particles import Kind
-from hemosph.polygons import points_in_polygon
-from hemosph.scene import SceneError
+from hemosph.config.scene import SceneError
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.setup.particles import Kind
+from hemosph.setup.polygons import points_in_polygon
 
 # one thread: results do not depend on it, and on a shared 2-core machine it is much the fastest
 BASE = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.interval": 0.002, "output.frame_interval": 0.01,

@@ -10,11 +10,12 @@ from naive import wall_extrapolation as naive_extrapolation
 from states import disturbed_cavity
 
 import hemosph
-from hemosph import builders, eos, kernels, neighbors
-from hemosph.particles import Kind, Particles
-from hemosph.rates import make_rates
-from hemosph.scene import SceneError
-from hemosph.walls import make_wall_extrapolation
+from hemosph.config.scene import SceneError
+from hemosph.physics import eos, kernels, neighbors
+from hemosph.physics.rates import make_rates
+from hemosph.physics.walls import make_wall_extrapolation
+from hemosph.setup import builders
+from hemosph.setup.particles import Kind, Particles
 
 G = (0.1, -0.2)
 C = 1.0

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph.diagnostics import Unstable
+from hemosph.run.diagnostics import Unstable
 
 
 def test_cli_run_writes_a_readable_store(tmp_path, compiled):
     out = tmp_path / "cav"
-    r = subprocess.run([sys.executable, "-m", "hemosph.cli", "run", "cavity", "--set", "fluid.nu=0.01",
+    r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "run", "cavity", "--set", "fluid.nu=0.01",
                         "--set", "numerics.dx=0.05", "--set", "output.frame_interval=0.05", "--t-end", "0.2",
                         "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -29,7 +29,7 @@ def test_cli_run_writes_a_readable_store(tmp_path, compiled):
     g = st.globals()
     assert g.t.is_monotonic_increasing and (g.kinetic_energy > 0).iloc[1:].all()
     # a second run into the same directory is refused rather than mixed in
-    r2 = subprocess.run([sys.executable, "-m", "hemosph.cli", "run", "cavity", "--set", "numerics.dx=0.05",
+    r2 = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "run", "cavity", "--set", "numerics.dx=0.05",
                          "--t-end", "0.01", "--out", str(out)], capture_output=True, text=True)
     assert r2.returncode == 2 and "already holds a store" in r2.stderr
 
@@ -62,7 +62,7 @@ def test_unstable_time_step_stops_with_a_clear_error(tmp_path, compiled):
 
 
 def test_cli_unstable_exits_nonzero(tmp_path, compiled):
-    r = subprocess.run([sys.executable, "-m", "hemosph.cli", "run", "cavity", "--set", "numerics.dx=0.05",
+    r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "run", "cavity", "--set", "numerics.dx=0.05",
                         "--set", "fluid.nu=0.01", "--set", "numerics.cfl=5", "--set", "numerics.force_factor=50",
                         "--t-end", "5", "--out", str(tmp_path / "u"), "--no-progress"], capture_output=True, text=True)
     assert r.returncode == 3
@@ -100,7 +100,7 @@ def test_clumping_guard_trips_on_tensile_instability(tmp_path, compiled):
 def test_clumping_guard_names_the_closest_pair(compiled):
     """Two fluid particles placed 0.2 dx apart: the first check after the neighbour list exists trips
     with exactly that pair and distance; with the guard off (0) the same state passes."""
-    from hemosph import builders
+    from hemosph.setup import builders
 
     for limit in (0.5, 0.0):
         scene = hemosph.load_scene("cavity", {"numerics.dx": 0.1, "fluid.nu": 0.01,

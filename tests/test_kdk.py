@@ -1,4 +1,4 @@
-"""Kick-drift-kick integration (``numerics.integrator = "kdk"``, hemosph.integrate): second order on an
+"""Kick-drift-kick integration (``numerics.integrator = "kdk"``, hemosph.physics.integrate): second order on an
 oscillator, one rates evaluation per step, the cavity it integrates beside the predictor-corrector's, a
 resume that continues bit for bit, and the scenes it refuses."""
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph.integrate import final_kick, kick_drift
-from hemosph.scene import SceneError
+from hemosph.config.scene import SceneError
+from hemosph.physics.integrate import final_kick, kick_drift
 
 
 def _oscillator(dt: float, t_end: float, omega: float = 2.0):

@@ -4,7 +4,7 @@ dW/dr equal to a numerical derivative of W, compact support, positivity."""
 import numpy as np
 import pytest
 
-from hemosph import kernels
+from hemosph.physics import kernels
 
 NAMES = kernels.names()
 

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import neighbour_sets
 
-from hemosph import neighbors
+from hemosph.physics import neighbors
 
 
 def _sets(nl):

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph.diagnostics import closest_fluid_pair
-from hemosph.openbc import inlet_speed, inlet_volume
-from hemosph.particles import Kind
+from hemosph.run.diagnostics import closest_fluid_pair
+from hemosph.run.openbc import inlet_speed, inlet_volume
+from hemosph.setup.particles import Kind
 
 
 def test_inlet_waveforms():
@@ -166,7 +166,7 @@ def lv_realistic_store(compiled, tmp_path_factory):
 
 def test_lv_realistic_runs_a_few_steps_into_a_store(lv_realistic_store):
     """End to end: the store opens and passes the history checks."""
-    from hemosph import testing as T
+    from hemosph.app import testing as T
 
     res, st = lv_realistic_store
     assert st.status == "finished" and res.steps > 100
@@ -182,7 +182,7 @@ def test_age_keeps_growing_through_an_outlet_excursion(lv_realistic_store):
     (fluid -> outlet buffer -> fluid, one step each, up to ~20 times in 2.5 ms at 2.5 mm) and their age
     stopped for every step in the buffer (6 of 9,008 sample pairs one dt short).  Age now grows in outlet
     buffers too, as analysis.residence counts a residence time from first entry to final exit."""
-    from hemosph import testing as T
+    from hemosph.app import testing as T
 
     res, st = lv_realistic_store
     ev = st.events()

@@ -1,4 +1,4 @@
-"""hemosph.polygons (point tests, distances, resampling, lattice fill, wall/ghost layers) and the realistic
+"""hemosph.setup.polygons (point tests, distances, resampling, lattice fill, wall/ghost layers) and the realistic
 LV outline of geometries/lv_realistic.py."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from geometries.lv_realistic import build_outline
-from hemosph import polygons as pg
-from hemosph.particles import box_walls, fill_box
+from hemosph.setup import polygons as pg
+from hemosph.setup.particles import box_walls, fill_box
 
 DX = 1.0
 

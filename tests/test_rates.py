@@ -7,10 +7,11 @@ from naive import rates as naive_rates
 from states import disturbed_cavity
 
 import hemosph
-from hemosph import builders, kernels, neighbors
-from hemosph._numba import get_threads, set_threads
-from hemosph.particles import Kind, Particles
-from hemosph.rates import make_rates
+from hemosph.physics import kernels, neighbors
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.physics.rates import make_rates
+from hemosph.setup import builders
+from hemosph.setup.particles import Kind, Particles
 
 
 def _disturbed_cavity(kernel, seed=0):

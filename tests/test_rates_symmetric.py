@@ -1,5 +1,5 @@
-"""The pair-once rates (``numerics.pair_loop = "symmetric"``, hemosph.rates_symmetric) against the gather form
-(hemosph.rates, itself checked against tests/naive.py in test_formulations, test_shear and test_shifting): the
+"""The pair-once rates (``numerics.pair_loop = "symmetric"``, hemosph.physics.rates_symmetric) against the gather form
+(hemosph.physics.rates, itself checked against tests/naive.py in test_formulations, test_shear and test_shifting): the
 same outputs to round-off for every variant, on two blocks, with buffers and with the minimum image; bit for bit
 the same for one and two threads and for the full and the half neighbour list; Newton's third law for the pair
 forces; and the solver's runs with either loop."""
@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph import builders, eos, neighbors
-from hemosph._numba import get_threads, set_threads
-from hemosph.particles import Kind
-from hemosph.rates import make_rates
-from hemosph.rates_symmetric import BLOCK_PARTICLES, MAX_BLOCKS, WORK_COLUMNS, n_blocks
-from hemosph.scene import SceneError
+from hemosph.config.scene import SceneError
+from hemosph.physics import eos, neighbors
+from hemosph.physics._numba import get_threads, set_threads
+from hemosph.physics.rates import make_rates
+from hemosph.physics.rates_symmetric import BLOCK_PARTICLES, MAX_BLOCKS, WORK_COLUMNS, n_blocks
+from hemosph.setup import builders
+from hemosph.setup.particles import Kind
 
 DX = 1 / 70  # 6,084 particles: two blocks of the pair-once loop
 

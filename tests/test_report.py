@@ -1,6 +1,6 @@
 """analysis.report and ``hemosph report``: the report of a store with openings, on the synthetic duct store.
 
-The synthetic duct (plug flow, hemosph.testing.write_synthetic_store) runs to t = 0.195 s with frames every
+The synthetic duct (plug flow, hemosph.app.testing.write_synthetic_store) runs to t = 0.195 s with frames every
 0.05 s; a cycle period of 0.1 s gives one complete cycle [0, 0.1] s.  Plug flow has no vortex, so the
 vortex piece must be reported as skipped, with its reason, while every other piece is written.
 """
@@ -16,8 +16,8 @@ import pytest
 
 import hemosph
 from analysis import report as R
-from hemosph import cli
-from hemosph.testing import write_synthetic_store
+from hemosph.app import cli
+from hemosph.app.testing import write_synthetic_store
 
 PERIOD = 0.1
 TIMES = (0.0, 0.05, 0.1)
@@ -151,7 +151,7 @@ def test_cli_report(duct, tmp_path, capsys, monkeypatch):
 
 
 def test_cli_imports_analysis_lazily():
-    """hemosph.cli imports the analysis package only inside a function (the report command)."""
+    """hemosph.app.cli imports the analysis package only inside a function (the report command)."""
     tree = ast.parse(Path(cli.__file__).read_text())
     parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
     found = []

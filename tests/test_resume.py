@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 import hemosph
-from hemosph import cli
-from hemosph._numba import get_threads, set_threads
-from hemosph.store import read_checkpoint
+from hemosph.app import cli
+from hemosph.io.store import read_checkpoint
+from hemosph.physics._numba import get_threads, set_threads
 
 # the duct of the hemosph_store fixture, all fluid tracked, a checkpoint every 32 steps (dt = 6.25e-5 s)
 SET = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.select": "all", "tracking.interval": 0.0005,
@@ -73,7 +73,7 @@ def killed(tmp_path_factory):
     the kill lands inside the run on a fast or a slow machine."""
     base = tmp_path_factory.mktemp("killed")
     run = base / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "hemosph.cli", "run", *ARGS, "--out", str(run)],
+    proc = subprocess.Popen([sys.executable, "-m", "hemosph.app.cli", "run", *ARGS, "--out", str(run)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     hemosph.Simulation(hemosph.load_scene("duct", SET)).step()  # compile here meanwhile, for the reference
     seen = []

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 import hemosph
-from hemosph.scene import SceneError, dump_scene, load_scene
+from hemosph.config.scene import SceneError, dump_scene, load_scene
 
 
 def test_builtin_cavity_has_the_papers_values():
@@ -70,7 +70,7 @@ def test_unknown_scene_and_missing_file():
     (["--t-end", "-1"], "--t-end must be > 0"),
 ])
 def test_cli_bad_input_exits_nonzero_with_message(args, needle, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "hemosph.cli", "run", "cavity", "--out", str(tmp_path / "r"), *args],
+    r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "run", "cavity", "--out", str(tmp_path / "r"), *args],
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert needle in r.stderr

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import hemosph
-from hemosph import neighbors
-from hemosph.diagnostics import GIERSIEPEN_EXPONENT
-from hemosph.particles import Kind
-from hemosph.rates import make_rates
+from hemosph.physics import neighbors
+from hemosph.physics.rates import make_rates
+from hemosph.run.diagnostics import GIERSIEPEN_EXPONENT
+from hemosph.setup.particles import Kind
 
 
 def test_gradient_exact_for_a_linear_field_on_a_disturbed_cloud(compiled):

@@ -1,4 +1,4 @@
-"""Fickian particle shifting (hemosph.shifting, numerics.shifting = "fickian"): the compiled sums against
+"""Fickian particle shifting (hemosph.physics.shifting, numerics.shifting = "fickian"): the compiled sums against
 tests/naive.py, a regular lattice is left alone, a close pair is pushed apart, and the volume correction
 keeps the mean density of a closed cavity (the drift that the first version without it had)."""
 
@@ -10,11 +10,12 @@ from naive import shifting_sums
 from states import disturbed_cavity
 
 import hemosph
-from hemosph import builders, kernels, neighbors
-from hemosph.diagnostics import closest_fluid_pair
-from hemosph.particles import Kind
-from hemosph.rates import make_rates
-from hemosph.shifting import shift
+from hemosph.physics import kernels, neighbors
+from hemosph.physics.rates import make_rates
+from hemosph.physics.shifting import shift
+from hemosph.run.diagnostics import closest_fluid_pair
+from hemosph.setup import builders
+from hemosph.setup.particles import Kind
 
 
 def _sums(scene, P, last):

@@ -1,4 +1,4 @@
-"""Tests for hemosph.store: round trip, atomicity, resume, checkpoints, failure status, long tables."""
+"""Tests for hemosph.io.store: round trip, atomicity, resume, checkpoints, failure status, long tables."""
 
 import json
 import shutil
@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hemosph.particles import KIND_NAMES
-from hemosph.store import SCHEMA_VERSION, Recorder, Store, open_store, read_checkpoint
+from hemosph.io.store import SCHEMA_VERSION, Recorder, Store, open_store, read_checkpoint
+from hemosph.setup.particles import KIND_NAMES
 
 SCENE = 'name = "box"\n[fluid]\nrho0 = 1060.0\n'
 N = 20

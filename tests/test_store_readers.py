@@ -10,8 +10,9 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from hemosph.export import add_cli, to_vtk, to_xarray, write_netcdf
-from hemosph.store import (
+from hemosph.app.testing import write_synthetic_store
+from hemosph.io.export import add_cli, to_vtk, to_xarray, write_netcdf
+from hemosph.io.store import (
     ROW_GROUP_ROWS,
     Recorder,
     Store,
@@ -20,7 +21,6 @@ from hemosph.store import (
     format_info,
     open_store,
 )
-from hemosph.testing import write_synthetic_store
 
 RG = 300  # rows per row group in the test stores: several row groups per part
 
@@ -205,7 +205,7 @@ def test_to_xarray(duct):
 
 def test_to_xarray_netcdf_round_trip(duct, tmp_path):
     xr = pytest.importorskip("xarray", reason="to_xarray needs xarray (pip install xarray)")
-    from hemosph.export import _netcdf_engine
+    from hemosph.io.export import _netcdf_engine
 
     if _netcdf_engine() is None:
         pytest.skip("no netCDF engine (netCDF4, h5netcdf or scipy) installed")
@@ -307,7 +307,7 @@ def test_export_cli(duct, tmp_path, capsys):
     p = _cli()
     a = p.parse_args(["export", "vtk", str(duct.path), "--out", str(tmp_path / "v")])
     assert a.func(a) == 0 and (tmp_path / "v" / "pathlines.vtp").is_file()
-    from hemosph.export import _netcdf_engine
+    from hemosph.io.export import _netcdf_engine
 
     a = p.parse_args(["export", "xarray", str(duct.path), "--out", str(tmp_path / "t.nc")])
     if _netcdf_engine() is None:

@@ -1,4 +1,4 @@
-"""hemosph.sweep: sweep files, tasks on a 2-worker LocalCluster, and the results table."""
+"""hemosph.app.sweep: sweep files, tasks on a 2-worker LocalCluster, and the results table."""
 
 import json
 import os
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hemosph import sweep as S
+from hemosph.app import sweep as S
 
 TINY = """
 [sweep]
@@ -125,6 +125,6 @@ def test_sweep_on_a_local_cluster_survives_failed_tasks(tmp_path, compiled):
 def test_cli_sweep_rejects_a_bad_file(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('[sweep]\nscene = "cavity"\n[grid]\n"numerics.dx" = 0.1\n')
-    r = subprocess.run([sys.executable, "-m", "hemosph.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+    r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "grid.numerics.dx" in r.stderr and "list" in r.stderr

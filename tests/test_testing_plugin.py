@@ -1,4 +1,4 @@
-"""hemosph.testing: each assertion helper passes on a good synthetic store and fails, naming the particle and
+"""hemosph.app.testing: each assertion helper passes on a good synthetic store and fails, naming the particle and
 step, on a broken copy; the hemosph_store fixture and its ini options (solver replaced by a fake)."""
 
 from importlib.metadata import entry_points
@@ -8,9 +8,7 @@ import pandas as pd
 import pytest
 
 import hemosph
-from hemosph.particles import KIND_NAMES
-from hemosph.store import Recorder, open_store
-from hemosph.testing import (
+from hemosph.app.testing import (
     DEFAULT_OVERRIDES,
     assert_age_rate,
     assert_exits_have_origins,
@@ -21,6 +19,8 @@ from hemosph.testing import (
     fluid_sample_mask,
     write_synthetic_store,
 )
+from hemosph.io.store import Recorder, open_store
+from hemosph.setup.particles import KIND_NAMES
 
 pytest_plugins = ["pytester"]
 
@@ -175,9 +175,9 @@ def test_mass_ledger_fails_on_an_error_of_a_particle_mass(good, cavity, tmp_path
 
 # ---------------------------------------------------------------------------------------- fixtures
 def _plugin_args():
-    registered = any(ep.value == "hemosph.testing" for ep in entry_points(group="pytest11"))
+    registered = any(ep.value == "hemosph.app.testing" for ep in entry_points(group="pytest11"))
     quiet = ["-W", "ignore::pytest.PytestAssertRewriteWarning"]
-    return quiet if registered else [*quiet, "-p", "hemosph.testing"]
+    return quiet if registered else [*quiet, "-p", "hemosph.app.testing"]
 
 
 @pytest.fixture
@@ -194,7 +194,7 @@ def fake_simulate(monkeypatch):
 
 
 INNER = """
-from hemosph.testing import assert_ids_unique, assert_mass_ledger
+from hemosph.app.testing import assert_ids_unique, assert_mass_ledger
 
 def test_one(hemosph_store):
     assert hemosph_store.status == "finished"
@@ -247,7 +247,7 @@ def test_synthetic_store_scene_records_its_shear_thresholds(good, cavity):
     """Regression: the synthetic stores integrate t_above_1 / t_above_2 with 1 and 2 Pa but their scene.toml did
     not say so, and analysis.shear.store_thresholds reported the solver's defaults, 10 / 150 Pa."""
     from analysis.shear import store_thresholds
-    from hemosph.testing import TAU_THRESHOLDS
+    from hemosph.app.testing import TAU_THRESHOLDS
 
     for store in (good, cavity):
         assert store.scene()["tracking"]["thresholds"] == list(TAU_THRESHOLDS)

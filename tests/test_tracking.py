@@ -1,9 +1,9 @@
-"""End to end: a real solver run (the hemosph_store fixture of the hemosph.testing plugin: the duct
+"""End to end: a real solver run (the hemosph_store fixture of the hemosph.app.testing plugin: the duct
 with every fluid particle tracked) checked with the plugin's assertions on histories."""
 
 import numpy as np
 
-from hemosph import testing as T
+from hemosph.app import testing as T
 
 
 def test_store_of_a_real_run_passes_the_history_assertions(hemosph_store):

@@ -236,7 +236,7 @@ def report(rows: list[dict], cmd: str) -> None:
 
 
 def _overrides(items):
-    from hemosph.scene import _parse_value
+    from hemosph.config.scene import _parse_value
 
     out = {}
     for it in items or []:

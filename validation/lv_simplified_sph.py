@@ -41,9 +41,9 @@ sys.path.insert(0, str(ROOT))
 
 import hemosph  # noqa: E402
 from analysis import fields, fv_compare, vortex  # noqa: E402
-from hemosph import neighbors  # noqa: E402
-from hemosph.diagnostics import closest_fluid_pair  # noqa: E402
-from hemosph.store import open_store  # noqa: E402
+from hemosph.physics import neighbors  # noqa: E402
+from hemosph.io.store import open_store  # noqa: E402
+from hemosph.run.diagnostics import closest_fluid_pair  # noqa: E402
 
 RESULTS = ROOT / "validation" / "lv_simplified"
 RUNS = ROOT / "runs" / "lv_simplified_sph"
@@ -339,7 +339,7 @@ def main(argv=None) -> int:
 
 def closest_pair(store, dx: float) -> float:
     """Smallest distance between two fluid particles over the stored frames, in units of dx: the solver's
-    clumping measure (:func:`hemosph.diagnostics.closest_fluid_pair`) on each frame, so an upper bound of
+    clumping measure (:func:`hemosph.run.diagnostics.closest_fluid_pair`) on each frame, so an upper bound of
     the running minimum the stability map's disorder class (below 0.5 dx) reads every 10 steps."""
     best = np.inf
     for t in store.frames()["t"].to_numpy()[1:]:

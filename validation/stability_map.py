@@ -12,7 +12,7 @@ inflow at 0.3 s into the deceleration, where the LV used to fail) every combinat
 * the time-step factor f in :data:`DT_FACTORS`: the whole step limit is scaled by f, i.e.
   ``numerics.cfl``, ``numerics.force_factor`` and ``numerics.visc_factor`` are the scene defaults
   (0.25, 0.25, 0.125) times f; dt = min(cfl h / c, force_factor sqrt(h / |a|max), visc_factor h^2 / nu)
-  (hemosph.integrate.time_step),
+  (hemosph.physics.integrate.time_step),
 * two coarse resolutions ``numerics.dx`` per scene (:data:`RESOLUTIONS`),
 * three formulations (:data:`FORMULATIONS`),
 
@@ -46,7 +46,7 @@ CSV = OUT / "stability.csv"
 
 C_FACTORS = (2.5, 5.0, 10.0, 20.0)
 DT_FACTORS = (0.25, 0.5, 1.0, 1.5, 2.0)
-# scene defaults of the step limits (hemosph.scene.Numerics); the time-step factor scales all three
+# scene defaults of the step limits (hemosph.config.scene.Numerics); the time-step factor scales all three
 BASE_CFL, BASE_FORCE, BASE_VISC = 0.25, 0.25, 0.125
 RESOLUTIONS = {"cavity": (1 / 20, 1 / 30), "lv_simplified": (0.0025, 0.002)}
 T_END = {"cavity": 4.0, "lv_simplified": 0.45}
@@ -201,7 +201,7 @@ def run_one(scene_name: str, form: str, dx: float, c_factor: float, dt_factor: f
             wall_cap: float = WALL_CAP_S, step_cap: int = STEP_CAP) -> dict:
     """Run one cell of the map and return its CSV row (classified)."""
     import hemosph
-    from hemosph.diagnostics import Unstable, closest_fluid_pair
+    from hemosph.run.diagnostics import Unstable, closest_fluid_pair
 
     scene = hemosph.load_scene(scene_name, overrides_for(scene_name, form, dx, c_factor, dt_factor, t_end))
     row = {"scene": scene_name, "formulation": form, "dx": dx, "c_factor": c_factor, "dt_factor": dt_factor,

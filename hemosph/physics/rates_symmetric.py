@@ -1,7 +1,7 @@
-"""The rates of :mod:`hemosph.rates` with each particle pair evaluated once (Newton's third law form).
+"""The rates of :mod:`hemosph.physics.rates` with each particle pair evaluated once (Newton's third law form).
 
 Contract: :func:`make_symmetric_rates` returns a compiled function with exactly the signature and the
-outputs of :func:`hemosph.rates.make_rates` (same equations, same variants: kernel, wall treatment,
+outputs of :func:`hemosph.physics.rates.make_rates` (same equations, same variants: kernel, wall treatment,
 density diffusion, velocity gradient, shifting sums, minimum image, tensile control); the results agree
 with the gather form to round-off (the sums are taken in another order), and they are the same for any
 thread count.  One difference in what it accepts: ``last_shift`` must be a two-dimensional float array
@@ -23,7 +23,7 @@ tensile control, whose bracket differs on the two sides and is evaluated on each
 
 Threads without races: the particles are split into ``n_blocks(n)`` contiguous index ranges (a power of
 two chosen from n alone: at least ``BLOCK_PARTICLES`` particles a block, at most ``MAX_BLOCKS``).  The
-solver keeps particles in cell order (:meth:`hemosph.solver.Simulation._reorder`), so a block is a band
+solver keeps particles in cell order (:meth:`hemosph.run.solver.Simulation._reorder`), so a block is a band
 of cells.  A pair inside one block is evaluated once, by the block's thread, which writes both sides; a
 pair across two blocks is evaluated by each block for its own particle only (gather), so a thread writes
 only into its own block.  The order of every sum depends on n and the neighbour lists only: the result is
@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import PAIR_FASTMATH, jit, pjit, prange
-from .rates import corrected_gradient, pair_constants
+from hemosph.physics._numba import PAIR_FASTMATH, jit, pjit, prange
+from hemosph.physics.pair_terms import corrected_gradient, pair_constants
 
 BLOCK_PARTICLES = 2048  # a block holds at least this many particles ...
 MAX_BLOCKS = 64  # ... and there are at most this many blocks (a power of two, from n alone)
@@ -60,7 +60,7 @@ def side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p
     (gxk, gyk) = grad_a W_ab, fr = r_ab . grad_a W_ab / (r_ab^2 + eta^2), (bx, by) = the viscous term's
     relative velocity (v_a - v_b, or the wall treatment's beta (v_a - v_b^visc) for a wall or ghost b),
     ira = 1/rho_a, irb = 1/rho_b, sf the shifting weight 1 + R (W/W(dx))^4: the equations of
-    hemosph.rates (pressure with Monaghan's viscosity, Morris' viscous term, delta-SPH, the corrected
+    hemosph.physics.rates (pressure with Monaghan's viscosity, Morris' viscous term, delta-SPH, the corrected
     gradient's sums, the shifting sums).  The flags are the caller's compile-time constants; inlined, the
     branches they guard fold away."""
     mb = m[b]
@@ -113,8 +113,8 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                          wrap, shift_r):
     """Compile the pair-once rates for one variant: the kernel's shape functions ``dwq, wq``, its ``norm`` and
     ``q_max``, the wall treatment's ``beta_fn``, the variant's ``clear`` of a non-fluid particle's outputs
-    (:func:`hemosph.rates.make_clear_outputs`) and the compile-time flags (called by
-    :func:`hemosph.rates.make_rates`, which validates the names and caches the result)."""
+    (:func:`hemosph.physics.rates.make_clear_outputs`) and the compile-time flags (called by
+    :func:`hemosph.physics.rates.make_rates`, which validates the names and caches the result)."""
     g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
     width = g0 + (7 if with_grad else 0)
 

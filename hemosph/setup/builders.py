@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .particles import Kind, Particles, box_walls, fill_box
-from .scene import Scene
+from hemosph.config.scene import Scene
+from hemosph.setup.particles import Kind, Particles, box_walls, fill_box
 
 
 @dataclass
@@ -143,8 +143,8 @@ def _split_walls(outline, segments, tol):
 
 
 def _vessel(s: Scene) -> Layout:
-    from . import openbc, polygons
-    from .kernels import get as get_kernel
+    from hemosph.physics.kernels import get as get_kernel
+    from hemosph.setup import openings, polygons
 
     dx = s.numerics.dx
     rho0 = s.fluid.rho0
@@ -159,8 +159,8 @@ def _vessel(s: Scene) -> Layout:
     def inside(x, y):
         return polygons.points_in_polygon(np.asarray(x, float), np.asarray(y, float), outline)
 
-    ops = [openbc.make_opening(Kind.inlet, 0, inl, inside, dx, nbuf, s.inlet.profile),
-           openbc.make_opening(Kind.outlet, 1, outl, inside, dx, nbuf, pressure=s.outlet.pressure,
+    ops = [openings.make_opening(Kind.inlet, 0, inl, inside, dx, nbuf, s.inlet.profile),
+           openings.make_opening(Kind.outlet, 1, outl, inside, dx, nbuf, pressure=s.outlet.pressure,
                                 inflow=s.outlet.inflow)]
     chains = _split_walls(outline, [inl, outl], 1e-9 + 1e-6 * dx)
     ext = (nbuf + layers) * dx
@@ -185,7 +185,7 @@ def _vessel(s: Scene) -> Layout:
     region = np.array(region)
     fx, fy = polygons.fill_polygon(outline, dx, wall_segments=[c[0] for c in chains])
     fluid = Particles.make(fx, fy, Kind.fluid, rho0, m)
-    bufs = [openbc.buffer_particles(op, rho0, m) for op in ops]
+    bufs = [openings.buffer_particles(op, rho0, m) for op in ops]
     wl = polygons.wall_layers(walls, dx, layers, fluid_poly=region)
     kind = np.where(wl["is_ghost"], int(Kind.ghost), int(Kind.wall))
     wall = Particles.make(wl["x"], wl["y"], Kind.wall, rho0, m, nx=wl["nx"], ny=wl["ny"], dwall=wl["dwall"])
@@ -201,7 +201,7 @@ def _vessel(s: Scene) -> Layout:
 def region_mask(poly, dx, tol_factor=0.5):
     """A raster (cell dx/4) of the region a fluid particle may occupy: inside ``poly`` or within
     tol_factor * dx of it.  Returns (mask uint8 (ny, nx), x0, y0, cell) for the penetration guard."""
-    from . import polygons
+    from hemosph.setup import polygons
 
     cell = 0.25 * dx
     lo = poly.min(axis=0) - 2 * dx

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit, pjit, prange
+from hemosph.physics._numba import jit, pjit, prange
 
 GIERSIEPEN_ALPHA = 2.416  # Giersiepen et al. (1990): HI = C tau^alpha t^beta, tau in Pa, t in s
 GIERSIEPEN_BETA = 0.785
@@ -111,11 +111,6 @@ def closest_fluid_pair(x, y, kind, offset, index, period_x):
     if not np.isfinite(d2[i]):
         return np.inf, -1, -1
     return float(np.sqrt(d2[i])), i, int(jm[i])
-
-
-def min_pair_distance(x, y, kind, offset, index, period_x):
-    """Smallest distance between two fluid particles in the neighbour lists (clumping measure)."""
-    return closest_fluid_pair(x, y, kind, offset, index, period_x)[0]
 
 
 @jit

@@ -22,7 +22,7 @@ treated as a closed loop.
   ``min_wall_distance`` (default ``0.75 dx``) from the wall polylines.  Where the outline is an opening
   (not in ``wall_segments``), fluid comes up to the opening line; nodes on the line itself are excluded.
   The default 0.75 dx: for a lattice-aligned wall the lattice nodes sit at distance 0 or >= dx from the
-  wall, so any threshold in (0, dx) reproduces :func:`hemosph.particles.fill_box` exactly (first fluid row
+  wall, so any threshold in (0, dx) reproduces :func:`hemosph.setup.particles.fill_box` exactly (first fluid row
   one dx from the wall particles); for a curved or oblique wall the first fluid layer sits between the
   threshold and about threshold + dx, so 0.75 dx keeps every fluid particle >= 0.75 dx from the wall line
   (hence from every wall particle, which lie on it) while the mean gap stays close to dx (~1.1-1.25 dx).
@@ -33,7 +33,7 @@ treated as a closed loop.
   :func:`points_in_polygon` on ``fluid_poly``), layer k on the offset curve at distance k dx, resampled at
   ~dx.  Corners turning by more than 20 degrees are treated as corners: a convex corner (as seen from the
   fluid) is filled with the local lattice ``v + (i n1 + j n2) dx``, i, j = 1..layers, when it is a right
-  angle (within 1 degree) -- exactly :func:`hemosph.particles.box_walls`'s corner blocks -- and otherwise
+  angle (within 1 degree) -- exactly :func:`hemosph.setup.particles.box_walls`'s corner blocks -- and otherwise
   with a fan of arcs of radius k dx at spacing ~dx; at a concave corner the overlapping offset points
   closer than (k - 0.5) dx to the walls are dropped.  Any ghost inside (or on) the fluid polygon, closer
   than (k - 0.5) dx to the walls, or closer than 0.5 dx to an already placed wall/ghost particle is
@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit
+from hemosph.physics._numba import jit
 
 __all__ = [
     "polygon_area",
@@ -420,7 +420,7 @@ def fill_polygon(poly, dx, *, origin=(0.0, 0.0), wall_segments=None, min_wall_di
     """Lattice nodes ``origin + (i dx, j dx)`` strictly inside ``poly`` and at distance >=
     ``min_wall_distance`` (default 0.75 dx, see the module docstring) from the wall polylines
     (``wall_segments``: list of ``(M, 2)`` polylines; default: the whole closed outline).
-    Returns (x, y), ordered row by row (x fastest), like :func:`hemosph.particles.fill_box`."""
+    Returns (x, y), ordered row by row (x fastest), like :func:`hemosph.setup.particles.fill_box`."""
     p = _open_poly(poly)
     dx = float(dx)
     tmin = 0.75 * dx if min_wall_distance is None else float(min_wall_distance)

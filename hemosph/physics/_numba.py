@@ -11,8 +11,8 @@ from __future__ import annotations
 import numba
 
 # Floating point.  Everything compiled with jit/pjit keeps IEEE semantics (FASTMATH = False).  The pair loops
-# built by closures (hemosph.rates.make_rates, hemosph.walls.make_wall_extrapolation,
-# hemosph.openbc.make_outlet_acceleration) are compiled with PAIR_FASTMATH: a multiply followed by an add may
+# built by closures (hemosph.physics.rates.make_rates, hemosph.physics.walls.make_wall_extrapolation,
+# hemosph.run.openbc.make_outlet_acceleration) are compiled with PAIR_FASTMATH: a multiply followed by an add may
 # be fused into one FMA instruction (LLVM's "contract" flag alone; GCC's default too).  FMA rounds once where
 # mul + add rounds twice, so results move at round-off, and the pair loops, built of multiply-adds, run
 # 11-15 % faster (the corrector's rates pass at the cavity's dx = 1/80: 2.78 -> 2.45 ms, with the shear

@@ -245,7 +245,7 @@ def _options(sw: dict) -> dict:
 
 def _check_base(scene: str, base: dict, errors) -> None:
     """The base scene must load, and each error figure must apply to its type (task values: per task)."""
-    from .scene import SceneError, load_scene
+    from hemosph.config.scene import SceneError, load_scene
 
     try:
         s = load_scene(scene, base)
@@ -299,8 +299,8 @@ def _warm(scene) -> None:
     so a task's wall time excludes it.  Best effort: a failure here shows up in the task itself."""
     import dataclasses
 
-    from .scene import load_scene
-    from .solver import Simulation
+    from hemosph.config.scene import load_scene
+    from hemosph.run.solver import Simulation
 
     num = {f"numerics.{k}": v for k, v in dataclasses.asdict(scene.numerics).items() if k not in ("dx", "u_max")}
     sig = json.dumps({**num, "tracking.select": scene.tracking.select}, sort_keys=True, default=str)
@@ -352,9 +352,9 @@ def _clear(run_dir: Path) -> None:
 
 def _simulate(spec: dict, row: dict) -> None:
     """Load, run and analyse one task, filling ``row`` (raises on failure)."""
-    from .scene import load_scene
-    from .solver import simulate
-    from .store import open_store
+    from hemosph.config.scene import load_scene
+    from hemosph.io.store import open_store
+    from hemosph.app.simulate import simulate
 
     scene = load_scene(spec["scene"], spec["overrides"])
     _warm(scene)
@@ -373,8 +373,8 @@ def _simulate(spec: dict, row: dict) -> None:
 
 def run_task(spec: dict) -> dict:
     """Run one task (a dict made by :func:`task_specs`) and return its row; never raises."""
-    from .diagnostics import Unstable
-    from .scene import SceneError
+    from hemosph.config.scene import SceneError
+    from hemosph.run.diagnostics import Unstable
 
     run_dir = Path(spec["run_dir"])
     if not spec.get("rerun") and (old := _reused(run_dir)) is not None:

@@ -22,23 +22,13 @@ Contract
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
-from enum import IntEnum
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from hemosph.config.kinds import KIND_NAMES, Kind
 
-class Kind(IntEnum):
-    """What a particle is.  ``fluid`` moves; ``wall`` sits on a wall; ``ghost`` sits outside it."""
-
-    fluid = 0
-    wall = 1
-    ghost = 2
-    inlet = 3
-    outlet = 4
-
-
-KIND_NAMES = tuple(k.name for k in Kind)
+__all__ = ["KIND_NAMES", "Kind", "Particles", "box_walls", "fill_box"]
 
 _FLOAT_FIELDS = ("x", "y", "u", "v", "rho", "p", "m", "uw", "vw", "nx", "ny", "dwall", "age",
                  "tau", "omega", "sacc", "dose", "above1", "above2")
@@ -70,7 +60,6 @@ class Particles:
     dose: np.ndarray
     above1: np.ndarray
     above2: np.ndarray
-    extra: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -101,8 +90,6 @@ class Particles:
         """Join pieces; ``renumber`` gives ids 0..n-1 (scene set-up), else ids are kept."""
         out = {}
         for f in fields(cls):
-            if f.name == "extra":
-                continue
             out[f.name] = np.concatenate([getattr(q, f.name) for q in parts])
         res = cls(**out)
         if renumber:
@@ -110,11 +97,11 @@ class Particles:
         return res
 
     def take(self, idx: np.ndarray) -> Particles:
-        out = {f.name: getattr(self, f.name)[idx].copy() for f in fields(self) if f.name != "extra"}
+        out = {f.name: getattr(self, f.name)[idx].copy() for f in fields(self)}
         return Particles(**out)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def fill_box(x0: float, y0: float, x1: float, y1: float, dx: float, *, nodes_x=True, nodes_y=True

@@ -27,7 +27,7 @@ A run directory ``RUN`` holds::
 * Parts are Parquet with zstd compression.  A part's name carries the first and last step of its rows
   (tables without a ``step`` column use ``part-seq{n:06d}.parquet``).  Parts of one table may differ
   in columns; readers fill missing ones with nulls.
-* ``kind`` arrives as int8 codes of :data:`hemosph.particles.KIND_NAMES` and is stored as a
+* ``kind`` arrives as int8 codes of :data:`hemosph.setup.particles.KIND_NAMES` and is stored as a
   dictionary-encoded string column, so readers see strings (a pandas Categorical).
 * Parts of the long tables (``samples``, ``particles``, ``events``, ...) are written in row groups of at
   most :data:`ROW_GROUP_ROWS` rows (``Recorder(row_group_rows=...)``); as each part is sorted by
@@ -62,7 +62,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from hemosph.particles import KIND_NAMES
+from hemosph.config.kinds import KIND_NAMES
 
 SCHEMA_VERSION = 1
 ROW_GROUP_ROWS = 65_536  # rows per Parquet row group in the long tables (selective id statistics)

@@ -26,7 +26,7 @@ computed every time the pressure is (``make_wall_extrapolation(..., velocity=Tru
 extrapolated pressure and density of eqs. 27-28 below.  No wall normals or distances are needed, so it
 works for curved and moving walls alike.  The mirror is about the plane half-way between the last fluid
 and the first dummy layer, so the builders place Adami's dummies dx/2 outside the wall surface (cavity
-and channel: ``hemosph.builders._dummy_offset``; the fluid then fills the domain from dx/2 inside).  With
+and channel: ``hemosph.setup.builders._dummy_offset``; the fluid then fills the domain from dx/2 inside).  With
 the dummies on the surface (Morris' layout, still the case for vessel outlines) the no-slip plane sits
 dx/2 inside the fluid: Poiseuille's steady peak comes out 9 % low on 20 particles across.
 
@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
+from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
 
 
 @jit(inline="always")
@@ -114,11 +114,11 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     key = (kernel_name, bool(velocity), periodic)
     if key in _EXTRAP_CACHE:
         return _EXTRAP_CACHE[key]
-    if periodic is None:  # either variant, by period_x (argument 19), as hemosph.rates.make_rates
+    if periodic is None:  # either variant, by period_x (argument 19), as hemosph.physics.rates.make_rates
         _EXTRAP_CACHE[key] = by_period(make_wall_extrapolation(kernel_name, velocity, periodic=False),
                                        make_wall_extrapolation(kernel_name, velocity, periodic=True), 19)
         return _EXTRAP_CACHE[key]
-    from . import kernels
+    from hemosph.physics import kernels
 
     kern = kernels.get(kernel_name)
     wq = kern.wq_s  # W = norm / h^2 wq(r / h); the norm cancels in the Shepard ratios below
@@ -126,7 +126,7 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     with_velocity = bool(velocity)
     wrap = bool(periodic)
 
-    # cache=False: a closure over the kernel is recompiled once per process (see hemosph.rates)
+    # cache=False: a closure over the kernel is recompiled once per process (see hemosph.physics.rates)
     @pjit(cache=False, fastmath=PAIR_FASTMATH)
     def extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c, p_ref,
                     period_x, ug, vg):

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numba import jit, pjit, prange
+from hemosph.physics._numba import jit, pjit, prange
 
 METHODS = ("cell_list", "all_pairs")
 
@@ -32,7 +32,7 @@ class NeighborList:
     radius: float
     method: str
     cell_order: np.ndarray | None = None  # particle indices sorted by cell (cell list only)
-    # the half list of the pair-once rates (hemosph.rates_symmetric), set by :func:`halve`
+    # the half list of the pair-once rates (hemosph.physics.rates_symmetric), set by :func:`halve`
     half_offset: np.ndarray | None = None
     half_index: np.ndarray | None = None
 

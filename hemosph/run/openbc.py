@@ -51,13 +51,13 @@ M_fluid(t) - M_fluid(0) = mass_in - mass_out holds to round-off.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
-from ._numba import PAIR_FASTMATH, pjit, prange
-from .particles import Particles
+from hemosph.physics import kernels
+from hemosph.physics._numba import PAIR_FASTMATH, pjit, prange
+from hemosph.setup.openings import Opening
 
 
 def inlet_speed(inlet, t: float) -> float:
@@ -89,81 +89,6 @@ def inlet_volume(inlet, width: float, t0: float, t1: float, n: int = 20001) -> f
     ts = np.linspace(t0, t1, n)
     us = np.array([inlet_speed(inlet, t) for t in ts])
     return float(np.trapezoid(us, ts) * width)
-
-
-@dataclass
-class Opening:
-    kind: int  # Kind.inlet or Kind.outlet
-    index: int  # the tag of its buffer particles
-    p0: np.ndarray
-    t: np.ndarray  # unit tangent p0 -> p1
-    n: np.ndarray  # unit inward normal
-    width: float
-    layers: int
-    dx: float
-    profile: str = "uniform"
-    pressure: float = 0.0
-    inflow: str = "static"  # outlet: "static" or "total" pressure where fluid comes back in
-    columns: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s of the lattice columns
-    acc: np.ndarray = field(default_factory=lambda: np.zeros(0))  # outlet: inward advance per column
-
-    @property
-    def depth(self) -> float:
-        return self.layers * self.dx
-
-    def frame(self, x, y):
-        """(s, d) of points in the opening's frame."""
-        rx = x - self.p0[0]
-        ry = y - self.p0[1]
-        return rx * self.t[0] + ry * self.t[1], rx * self.n[0] + ry * self.n[1]
-
-    def point(self, s, d):
-        return self.p0[0] + s * self.t[0] + d * self.n[0], self.p0[1] + s * self.t[1] + d * self.n[1]
-
-    def profile_weights(self, s):
-        """f(s) with sum over the columns of f dx = W (so that the flux is U W)."""
-        if self.profile == "parabolic":
-            xi = np.clip(s / self.width, 0.0, 1.0)
-            f = 6.0 * xi * (1.0 - xi)
-            fc = 6.0 * (self.columns / self.width) * (1.0 - self.columns / self.width)
-        else:
-            f = np.ones_like(s)
-            fc = np.ones_like(self.columns)
-        return f * self.width / (fc.sum() * self.dx)
-
-
-def make_opening(kind, index, segment, inside, dx, layers, profile="uniform", pressure=0.0,
-                 inflow="static") -> Opening:
-    """An opening from its segment; ``inside(x, y) -> bool array`` decides which side is fluid."""
-    p0 = np.asarray(segment[0], float)
-    p1 = np.asarray(segment[1], float)
-    w = float(np.hypot(*(p1 - p0)))
-    t = (p1 - p0) / w
-    n = np.array([-t[1], t[0]])
-    mid = 0.5 * (p0 + p1)
-    if not inside(np.array([mid[0] + 0.5 * dx * n[0]]), np.array([mid[1] + 0.5 * dx * n[1]]))[0]:
-        n = -n
-    ncol = int(round(w / dx))
-    columns = np.arange(1, ncol) * (w / ncol)
-    return Opening(int(kind), index, p0, t, n, w, int(layers), dx, profile, pressure, inflow, columns,
-                   np.zeros(columns.size))
-
-
-def buffer_particles(op: Opening, rho0: float, m: float) -> Particles:
-    """The buffer lattice: rows d = 0, -dx, ..., -(layers - 1) dx on the opening's columns, at rest."""
-    S, Dd = np.meshgrid(op.columns, -np.arange(op.layers) * op.dx)
-    x, y = op.point(S.ravel(), Dd.ravel())
-    P = Particles.make(x, y, op.kind, rho0, m)
-    P.tag[:] = op.index
-    return P
-
-
-def buffer_strip(op: Opening, extra: float = 0.0) -> np.ndarray:
-    """The buffer strip as a closed polygon (CCW not guaranteed), ``extra`` beyond its depth."""
-    a = op.p0
-    b = op.p0 + op.width * op.t
-    back = -(op.depth + extra) * op.n
-    return np.array([a, b, b + back, a + back])
 
 
 @dataclass

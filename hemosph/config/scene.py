@@ -22,6 +22,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from hemosph.config import formulations as F
+
 SCENE_TYPES = ("cavity", "channel", "vessel")
 
 
@@ -93,37 +95,37 @@ class Outlet:
     inflow: str = _f("static", choices=("static", "total"),
                      doc="where fluid comes back in through the outlet: static (the buffer holds the static "
                          "pressure p_out) or total (it holds the total pressure, static p_out - rho0 u_n^2 / 2 "
-                         "with u_n the column's inward speed, as OpenFOAM's totalPressure; hemosph.openbc)")
+                         "with u_n the column's inward speed, as OpenFOAM's totalPressure; hemosph.run.openbc)")
 
 
 @dataclass(frozen=True)
 class Numerics:
     dx: float = _f(0.0125, gt=0, doc="initial particle spacing, m")
-    kernel: str = _f("quartic", choices=("quartic", "wendland_c2", "cubic_spline"), doc="smoothing kernel")
+    kernel: str = _f("quartic", choices=F.choices("numerics.kernel"), doc="smoothing kernel")
     h_factor: float = _f(1.25, gt=0, le=4, doc="h / dx")
     c_factor: float = _f(10.0, gt=0, doc="sound speed c / U_max")
     u_max: float = _f(0.0, ge=0, doc="expected maximum speed, m/s (0: from the scene)")
     cfl: float = _f(0.25, gt=0, doc="dt <= cfl * h / c")
     force_factor: float = _f(0.25, gt=0, doc="dt <= force_factor * sqrt(h / |a|max)")
     visc_factor: float = _f(0.125, gt=0, doc="dt <= visc_factor * h^2 / nu")
-    eos: str = _f("relative", choices=("absolute", "relative"),
+    eos: str = _f("relative", choices=F.choices("numerics.eos"),
                   doc="absolute: P = c^2 rho (the paper); relative: P = c^2 (rho - rho0) + p_b")
     background_pressure: float = _f(0.0, doc="p_b of the relative EOS, Pa")
-    tensile_control: str = _f("none", choices=("none", "sun2017"),
+    tensile_control: str = _f("none", choices=F.choices("numerics.tensile_control"),
                               doc="tensile instability control: none, or sun2017 (Sun et al. 2017: a fluid "
                                   "particle at negative pressure takes P_b - P_a in its pressure force, so "
-                                  "that no background pressure is needed against clumping; hemosph.rates)")
-    integrator: str = _f("pc", choices=("pc", "kdk"),
+                                  "that no background pressure is needed against clumping; hemosph.physics.rates)")
+    integrator: str = _f("pc", choices=F.choices("numerics.integrator"),
                          doc="time integration: pc, the paper's predictor-corrector (two rates evaluations per "
                              "step), or kdk, kick-drift-kick velocity Verlet (one evaluation per step, the rates "
                              "of the step's end reused at the next step's start; scenes without open "
-                             "boundaries; hemosph.integrate)")
-    pair_loop: str = _f("symmetric", choices=("gather", "symmetric"),
+                             "boundaries; hemosph.physics.integrate)")
+    pair_loop: str = _f("symmetric", choices=F.choices("numerics.pair_loop"),
                         doc="the rates pass: symmetric (every pair evaluated once and added to both particles, "
-                            "hemosph.rates_symmetric; 1.4-1.5x faster) or gather (every pair evaluated from both "
-                            "sides, hemosph.rates); the same equations, results equal to round-off")
+                            "hemosph.physics.rates_symmetric; 1.4-1.5x faster) or gather (every pair evaluated from "
+                            "both sides, hemosph.physics.rates); the same equations, results equal to round-off")
     alpha: float = _f(0.0, ge=0, le=1, doc="Monaghan artificial viscosity alpha (0: none, the paper)")
-    wall: str = _f("morris", choices=("morris", "adami"),
+    wall: str = _f("morris", choices=F.choices("numerics.wall"),
                    doc="wall treatment: morris (the paper: extrapolated ghost velocity along the wall normal, "
                        "Morris et al. 1997) or adami (dummy particles with Shepard-extrapolated pressure and "
                        "velocity 2 v_w - v~, Adami, Hu & Adams 2012; no normals needed)")
@@ -131,15 +133,15 @@ class Numerics:
                             doc="wall/ghost pressure: continuity equation (Morris 1997) or extrapolated "
                                 "from the fluid (Adami et al. 2012); auto: continuity for morris, "
                                 "extrapolated for adami (which requires it)")
-    density_diffusion: str = _f("none", choices=("none", "molteni", "fourtakas"),
+    density_diffusion: str = _f("none", choices=F.choices("numerics.density_diffusion"),
                                 doc="delta-SPH density diffusion in the continuity equation: none (the paper), "
                                     "molteni (Molteni & Colagrossi 2009) or fourtakas (Fourtakas et al. 2019: "
                                     "dynamic density only; equal to molteni without a body force)")
     delta: float = _f(0.1, ge=0, le=1, doc="delta of the density diffusion (used only when density_diffusion "
                                            "is not none)")
-    shifting: str = _f("none", choices=("none", "fickian"),
+    shifting: str = _f("none", choices=F.choices("numerics.shifting"),
                        doc="particle shifting after each step: none (the paper) or fickian (Lind et al. 2012, "
-                           "D = A h |v| dt, Skillen et al. 2013; hemosph.shifting): regularises the particles, "
+                           "D = A h |v| dt, Skillen et al. 2013; hemosph.physics.shifting): regularises the particles, "
                            "at the price of paths that are no longer exactly material")
     shift_coefficient: float = _f(2.0, gt=0, le=10, doc="A of the Fickian shifting D = A h |v| dt (used only "
                                                          "when shifting is not none)")
@@ -200,7 +202,7 @@ class Tracking:
     ``interval`` of simulated time (independent of the step), while it is fluid.  A shape -- ``region``
     and each of ``regions`` -- is a box ``[xmin, xmax, ymin, ymax]`` (inside: xmin <= x <= xmax and
     ymin <= y <= ymax) or a polygon ``[[x, y], ...]`` of at least 3 points (the even-odd test of
-    :func:`hemosph.polygons.points_in_polygon`).  ``regions = {name = shape, ...}``: for every tracked
+    :func:`hemosph.setup.polygons.points_in_polygon`).  ``regions = {name = shape, ...}``: for every tracked
     particle, the step at which it comes to lie inside a named region (or is inside it when first tracked,
     e.g. at t = 0) gives an event ``region_entered``, and the step at which it no longer does (or leaves
     the fluid while inside) ``region_left``, with id, t, x, y, step and ``region`` (the name) in the events
@@ -455,7 +457,7 @@ def _check_scene(s: Scene) -> None:
     if s.numerics.wall == "adami" and s.numerics.wall_pressure == "continuity":
         errors.append("numerics.wall_pressure = continuity contradicts numerics.wall = adami, whose dummy "
                       "particles take the extrapolated fluid pressure; use auto or extrapolated")
-    support = 2.5 * s.h if s.numerics.kernel == "quartic" else 2.0 * s.h
+    support = F.kernel(s.numerics.kernel).support(s.h)
     if s.scene.type == "vessel":
         if s.numerics.integrator == "kdk":
             errors.append("numerics.integrator = kdk supports scenes without open boundaries (cavity, channel, "

@@ -2,8 +2,8 @@
 
 Contract
 --------
-* :class:`Tracker` is made by :class:`hemosph.solver.Simulation` when ``tracking.select`` is not ``none``
-  (the rules are documented on :class:`hemosph.scene.Tracking`).  :meth:`Tracker.start` (at t = 0) draws
+* :class:`Tracker` is made by :class:`hemosph.run.solver.Simulation` when ``tracking.select`` is not ``none``
+  (the rules are documented on :class:`hemosph.config.scene.Tracking`).  :meth:`Tracker.start` (at t = 0) draws
   the cohorts fixed at the start (``region`` at start, ``random``) and opens the region memberships;
   :meth:`Tracker.after_step` enrols the particles whose inlet entries of the step (the solver's
   ``entered`` events) satisfy the rule, then records the region crossings of the step;
@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .particles import Kind
-from .polygons import points_in_polygon
-from .scene import SceneError
+from hemosph.config.scene import SceneError
+from hemosph.setup.particles import Kind
+from hemosph.setup.polygons import points_in_polygon
 
 
 def inside_shape(shape, x, y) -> np.ndarray:

@@ -6,7 +6,7 @@ Contract: :func:`shift` moves fluid particles (kind 0) only, in place, by
 
     d_a = - D_a grad C_a,   D_a = A h |v_a| dt,   |d_a| <= cap        (Lind et al. 2012; Skillen et al. 2013)
 
-with the sums of the corrector's rates pass (:mod:`hemosph.rates`, ``shifting=True``): grad C_a =
+with the sums of the corrector's rates pass (:mod:`hemosph.physics.rates`, ``shifting=True``): grad C_a =
 sum_b V_b [1 + R (W_ab/W(dx))^4] grad_a W_ab, the density gradient and the divergence of the previous
 step's shift.  A shift moves a particle relative to the flow, which the continuity equation does not see,
 so the density is corrected in update form (the terms of Sun et al. 2019's consistent delta+-SPH):
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit
+from hemosph.physics._numba import jit
 
 
 @jit

@@ -6,9 +6,9 @@
   ``(trajectory, obs)`` float64 padded with NaN (``step`` too); ``row_size(trajectory)`` the number of
   observations of each trajectory; the particles table's columns (``origin``, ``birth_t``, ``exit_t``,
   ...) as ``(trajectory)`` variables.  Units come from the manifest (``units`` attributes), falling back
-  on :data:`hemosph.store.SAMPLE_UNITS`.
+  on :data:`hemosph.io.store.SAMPLE_UNITS`.
 * :func:`to_vtk` -- ``OUT/frames/frame_{step:010d}.vtp`` per frame (one vertex per particle, point data
-  ``id``, ``kind`` (code into :data:`hemosph.particles.KIND_NAMES`, also in the field data
+  ``id``, ``kind`` (code into :data:`hemosph.setup.particles.KIND_NAMES`, also in the field data
   ``kind_names``), ``u``, ``v``, ``velocity``, ``rho``, ``p`` and any other numeric frame column),
   ``OUT/frames.pvd`` (the time series for ParaView) and ``OUT/pathlines.vtp``: one polyline per tracked
   particle through its samples, sorted by step, with every sample column as point data (``t``, ``tau``,
@@ -29,8 +29,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pandas as pd
 
-from hemosph.particles import KIND_NAMES
-from hemosph.store import SAMPLE_UNITS, Store
+from hemosph.config.kinds import KIND_NAMES
+from hemosph.io.store import SAMPLE_UNITS, Store
 
 __all__ = ["to_xarray", "to_vtk", "write_netcdf", "add_cli"]
 

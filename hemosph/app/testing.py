@@ -11,7 +11,7 @@ Fixtures
 * ``hemosph_t_end`` (session): simulated end time, ini option ``hemosph_t_end`` (default 0.05 s).
 * ``hemosph_store`` (session): runs the scene once per session with
   ``hemosph.simulate(scene, out=..., t_end=..., progress=False)`` into a session temp folder and returns
-  its :class:`hemosph.store.Store`.
+  its :class:`hemosph.io.store.Store`.
 
 Assertion helpers (each takes a Store and raises AssertionError naming the particle and step)
 ---------------------------------------------------------------------------------------------
@@ -31,7 +31,7 @@ particle's state starts as its kind in the first frame; for a particle not in it
 makes it fluid from that step on, an ``exited`` or ``deleted`` event not fluid from that step on.
 
 :func:`write_synthetic_store` writes a small, self-consistent store (duct with inflow and outflow, or a
-rotating cavity) through :class:`~hemosph.store.Recorder`, for tests and benchmarks that must not run the
+rotating cavity) through :class:`~hemosph.io.store.Recorder`, for tests and benchmarks that must not run the
 solver.  This module imports only numpy, pandas and the store at import time; the solver is imported
 only when ``hemosph_store`` runs.
 """
@@ -46,7 +46,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hemosph.store import SAMPLE_UNITS, Recorder, Store
+from hemosph.io.store import SAMPLE_UNITS, Recorder, Store
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -209,7 +209,7 @@ def assert_no_wall_crossing(store: Store, region=None, tol: float | None = None,
     ``region``: an (M, 2) polygon, m (default :func:`fluid_region`); points within ``tol`` (default
     1e-9 x the polygon's size) of its outline count as inside.
     """
-    from hemosph.polygons import points_in_polygon
+    from hemosph.setup.polygons import points_in_polygon
 
     poly = fluid_region(store) if region is None else np.asarray(region, dtype=np.float64)
     df = _samples(store, ["id", "step", "t", "x", "y"])
@@ -353,7 +353,7 @@ def assert_mass_ledger(store: Store, atol: float | None = None) -> None:
 
 
 # -------------------------------------------------------------------------------- synthetic stores
-_DUCT_SCENE = """# synthetic store written by hemosph.testing.write_synthetic_store (not a solver run)
+_DUCT_SCENE = """# synthetic store written by hemosph.app.testing.write_synthetic_store (not a solver run)
 [scene]
 name = "duct"
 type = "vessel"
@@ -383,7 +383,7 @@ interval = {interval}
 thresholds = [{thr1!r}, {thr2!r}]
 """
 
-_CAVITY_SCENE = """# synthetic store written by hemosph.testing.write_synthetic_store (not a solver run)
+_CAVITY_SCENE = """# synthetic store written by hemosph.app.testing.write_synthetic_store (not a solver run)
 [scene]
 name = "cavity"
 type = "cavity"

@@ -48,9 +48,9 @@ def _default_out(name: str) -> Path:
 
 
 def cmd_run(a) -> int:
-    from .diagnostics import Unstable
-    from .scene import SceneError, load_scene
-    from .solver import simulate
+    from hemosph.config.scene import SceneError, load_scene
+    from hemosph.run.diagnostics import Unstable
+    from hemosph.app.simulate import simulate
 
     try:
         ov = _overrides(a.set)
@@ -102,9 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     sh = sub.add_parser("show", help="print the resolved scene")
     sh.add_argument("scene")
     sh.add_argument("--set", action="append", metavar="KEY=VALUE")
-    from .export import add_cli as add_export_cli
-    from .store import add_store_cli
-    from .sweep import add_cli as add_sweep_cli
+    from hemosph.app.sweep import add_cli as add_sweep_cli
+    from hemosph.io.export import add_cli as add_export_cli
+    from hemosph.io.store import add_store_cli
 
     add_store_cli(sub)
     add_export_cli(sub)
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_run(a)
     if hasattr(a, "func"):
         return a.func(a)
-    from . import scene as S
+    from hemosph.config import scene as S
 
     if a.cmd == "keys":
         print(S.describe())

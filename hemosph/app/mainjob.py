@@ -13,7 +13,7 @@ measured by benchmarks/mainjob_time.py: 636 s extrapolated, plus 10-20 s of repo
 ``--scene cavity``: the lid-driven cavity at Re = 1000 (the paper's validation case) at dx = L/60 to
 t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
 
-    python -m hemosph.mainjob [--scene lv_realistic|cavity] [--out runs/main] [--cycles 3] [--dx 0.001]
+    python -m hemosph.app.mainjob [--scene lv_realistic|cavity] [--out runs/main] [--cycles 3] [--dx 0.001]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hemosph.mainjob", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m hemosph.app.mainjob", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scene", choices=("lv_realistic", "cavity"), default="lv_realistic")
     ap.add_argument("--out", default="runs/main")
@@ -71,12 +71,12 @@ def finished_lv_store(root: Path, *, run_if_missing: bool = False, min_cycles: i
 
 def study_store(out: Path, *, small: bool, given: str | None, root: Path) -> Path:
     """The store a study notebook analyses: ``given`` (HEMOSPH_NOTEBOOK_STORE) if set; in small mode a fresh
-    synthetic duct store below ``out`` (hemosph.testing, plug flow, written in a second without the solver);
+    synthetic duct store below ``out`` (hemosph.app.testing, plug flow, written in a second without the solver);
     otherwise the main job's finished store below ``root`` (:func:`finished_lv_store`, running the main job
     if there is none)."""
     import shutil as _shutil
 
-    from .testing import write_synthetic_store
+    from hemosph.app.testing import write_synthetic_store
 
     if given:
         return Path(given)

@@ -5,7 +5,7 @@ Contract: the solver calls, each step,
   2. ``predict(...)``: half-step state from the rates at t^n;
   3. ``correct(...)``: the new state at t^{n+1} from the rates at t^{n+1/2}.
 Fluid particles (kind 0) and outlet buffer particles (kind 4, whose acceleration the outlet sets,
-see :mod:`hemosph.openbc`) follow the scheme below; inlet buffer particles (kind 3) move with the
+see :mod:`hemosph.run.openbc`) follow the scheme below; inlet buffer particles (kind 3) move with the
 velocity the inlet prescribes (x^{n+1} = x^n + dt v^{n+1/2}); wall and ghost particles keep their
 positions and velocities.  Every density is integrated by the same scheme.
 
@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import jit, pjit, prange
+from hemosph.physics._numba import jit, pjit, prange
 
 
 @jit

@@ -7,7 +7,7 @@ c = c_factor * U_max (Monaghan 1994), which keeps |rho - rho0|/rho0 ~ (U/c)^2 ~ 
 
 from __future__ import annotations
 
-from ._numba import pjit, prange
+from hemosph.physics._numba import pjit, prange
 
 
 @pjit

@@ -10,7 +10,7 @@ function
 
 that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no scatter), so
 the result is the same for any thread count. ``make_rates(..., pairing="symmetric")`` returns instead the
-pair-once loop of :mod:`hemosph.rates_symmetric` (same signature, same outputs to round-off; the solver's
+pair-once loop of :mod:`hemosph.physics.rates_symmetric` (same signature, same outputs to round-off; the solver's
 default, ``numerics.pair_loop``), which this module's gather form serves as a reference for. The
 ``gradient=True`` variant also writes the corrected velocity gradient of every fluid particle into ``dudx ..
 dvdy`` in the same neighbour pass (see below); the ``gradient=False`` variant never touches those four arrays
@@ -22,7 +22,7 @@ Fluid particles (kind 0) get the full equations; wall, ghost and open-boundary b
 The continuity equation uses kinematic velocities (u, v): wall and ghost particles never move, so
 they enter it at rest; the velocity ``uw, vw`` of a wall or ghost neighbour enters only the viscous
 term (no-slip): the prescribed wall velocity for ``morris`` (times Morris' beta), the dummy velocity
-2 v_w - v~ for ``adami`` (see :mod:`hemosph.walls`; the solver passes the right arrays).  Using the
+2 v_w - v~ for ``adami`` (see :mod:`hemosph.physics.walls`; the solver passes the right arrays).  Using the
 lid velocity in the continuity term would compress the fluid at the lid corners, where the kernel
 sums are one-sided.  ``rho0`` and ``delta`` are used only by the density-diffusion variants.
 
@@ -75,7 +75,7 @@ shear at a no-slip wall is that of the scene's wall condition.  Fused into the r
 multiply-adds per pair instead of a second neighbour pass.  Zero for non-fluid particles and where M is
 singular (|det M| < 1e-12).
 
-Particle shifting (``shifting=True``; ``numerics.shifting = "fickian"``, :mod:`hemosph.shifting` applies
+Particle shifting (``shifting=True``; ``numerics.shifting = "fickian"``, :mod:`hemosph.physics.shifting` applies
 it), Lind et al. (2012) with their anti-clumping factor (after Monaghan 2000, R = 0.2, n = 4):
 
     grad C_a = sum_b V_b [1 + R (W_ab / W(dx))^n] grad_a W_ab          over every neighbour b
@@ -102,8 +102,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels, walls
-from ._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
+from hemosph.physics import kernels, walls
+from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
+from hemosph.physics.pair_terms import corrected_gradient, pair_constants
 
 _CACHE: dict = {}
 
@@ -118,20 +119,6 @@ PERIOD_ARG = 20  # position of period_x in the rates arguments
 
 
 PAIRINGS = ("gather", "symmetric")
-
-
-@jit(fastmath=PAIR_FASTMATH)
-def corrected_gradient(m11, m12, m22, l11, l12, l21, l22):
-    """(du/dx, du/dy, dv/dx, dv/dy) = L M^-1 with the symmetric M = [[m11, m12], [m12, m22]] and
-    L = [[l11, l12], [l21, l22]] (Bonet & Lok 1999; Randles & Libersky 1996); zeros where |det M| < 1e-12."""
-    det = m11 * m22 - m12 * m12
-    if abs(det) < 1e-12:
-        return 0.0, 0.0, 0.0, 0.0
-    idet = 1.0 / det
-    i11 = m22 * idet
-    i12 = -m12 * idet
-    i22 = m11 * idet
-    return l11 * i11 + l12 * i12, l11 * i12 + l12 * i22, l21 * i11 + l22 * i12, l21 * i12 + l22 * i22
 
 
 def make_clear_outputs(with_shift: bool, with_grad: bool):
@@ -155,16 +142,6 @@ def make_clear_outputs(with_shift: bool, with_grad: bool):
     return clear
 
 
-@jit
-def pair_constants(q_max, norm, h, c, delta, rho0, w_dx):
-    """The per-call constants of the pair loops: (q_max h)^2 (the support squared), eta^2 = 0.01 h^2,
-    0.1 h (Morris' smallest wall distance), 2 delta h c (delta-SPH), rho0 / c^2 (the hydrostatic density),
-    1/h, norm / h^3 (dW/dr = that times dwq(r/h)) and norm / (h^2 W(dx)) (W / W(dx) = that times wq(r/h))."""
-    ih = 1.0 / h
-    return ((q_max * h) ** 2, 0.01 * h * h, 0.1 * h, 2.0 * delta * h * c, rho0 / (c * c), ih, norm * ih * ih * ih,
-            norm * ih * ih / w_dx)
-
-
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
                shifting: bool = False, periodic: bool | None = None, tensile: str = "none", pairing: str = "gather"):
     """Compile (once per process and combination) the rates function for a kernel, wall treatment,
@@ -179,7 +156,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     solver asks for its variant directly.
 
     ``pairing``: ``gather`` (this module's loop: each pair evaluated from both sides, every particle
-    writing only its own slot) or ``symmetric`` (:mod:`hemosph.rates_symmetric`: each pair evaluated
+    writing only its own slot) or ``symmetric`` (:mod:`hemosph.physics.rates_symmetric`: each pair evaluated
     once and added to both particles; the same outputs to round-off)."""
     if pairing not in PAIRINGS:
         raise ValueError(f"unknown pairing {pairing!r}; known: {', '.join(PAIRINGS)}")
@@ -216,7 +193,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     shift_r = SHIFT_R
     clear = make_clear_outputs(with_shift, with_grad)
     if pairing == "symmetric":
-        from .rates_symmetric import make_symmetric_rates
+        from hemosph.physics.rates_symmetric import make_symmetric_rates
 
         _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad,
                                            with_shift, tic, wrap, shift_r)

@@ -21,17 +21,18 @@ Dehnen & Aly 2012 normalisation) and ``cubic_spline`` (Monaghan & Lattanzio 1985
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba
 
-from ._numba import jit
+from hemosph.config import formulations
+from hemosph.physics._numba import jit
 
-_QUARTIC_ALPHA = 96.0 / (1199.0 * math.pi)
-_WENDLAND_ALPHA = 7.0 / (4.0 * math.pi)
-_CUBIC_ALPHA = 10.0 / (7.0 * math.pi)
+# the 2-D normalisations, from the kernels' records (module-level floats: numba freezes them as constants)
+_QUARTIC_ALPHA = formulations.kernel("quartic").norm
+_WENDLAND_ALPHA = formulations.kernel("wendland_c2").norm
+_CUBIC_ALPHA = formulations.kernel("cubic_spline").norm
 
 
 # --- quartic spline (the paper, eq. 2) --------------------------------------------------------
@@ -157,14 +158,14 @@ def cubic_spline_dw(r, h):
 
 @dataclass(frozen=True)
 class Kernel:
-    """One registered kernel (see the module docstring)."""
+    """One registered kernel (see the module docstring); its support and normalisation come from its record in
+    :mod:`hemosph.config.formulations`.  ``w(r, h)`` and ``dwdr(r, h)`` are numpy ufuncs, compiled on first use
+    (nothing is compiled when this module is imported)."""
 
     name: str
     q_max: float
     w_s: Callable
     dw_s: Callable
-    w: Callable
-    dwdr: Callable
     reference: str
     norm: float  # W = norm / h^2 * wq(r / h), dW/dr = norm / h^3 * dwq(r / h)
     wq_s: Callable
@@ -174,24 +175,40 @@ class Kernel:
         """Support radius in metres for smoothing length h."""
         return self.q_max * h
 
+    @property
+    def w(self) -> Callable:
+        """W(r, h) as a numpy ufunc."""
+        return _ufunc(self.w_s)
+
+    @property
+    def dwdr(self) -> Callable:
+        """dW/dr(r, h) as a numpy ufunc."""
+        return _ufunc(self.dw_s)
+
+
+_UFUNCS: dict = {}
+
 
 def _ufunc(f):
-    return numba.vectorize(["float64(float64, float64)"], nopython=True)(f.py_func)
+    if f not in _UFUNCS:
+        _UFUNCS[f] = numba.vectorize(["float64(float64, float64)"], nopython=True)(f.py_func)
+    return _UFUNCS[f]
 
 
 REGISTRY: dict[str, Kernel] = {}
 
 
-def register(name, q_max, w_s, dw_s, reference, norm, wq_s, dwq_s):
-    REGISTRY[name] = Kernel(name, q_max, w_s, dw_s, _ufunc(w_s), _ufunc(dw_s), reference, norm, wq_s, dwq_s)
+def register(name, w_s, dw_s, wq_s, dwq_s):
+    """Register the compiled functions of the kernel ``name``, whose record (support, normalisation, reference)
+    is in :mod:`hemosph.config.formulations`."""
+    rec = formulations.kernel(name)
+    REGISTRY[name] = Kernel(name, rec.q_max, w_s, dw_s, rec.reference, rec.norm, wq_s, dwq_s)
 
 
-register("quartic", 2.5, quartic_w, quartic_dw, "Violeau & Issa 2007; Shahriari et al. 2010 eq. 2",
-         _QUARTIC_ALPHA, quartic_wq, quartic_dwq)
-register("wendland_c2", 2.0, wendland_c2_w, wendland_c2_dw, "Wendland 1995; Dehnen & Aly 2012",
-         _WENDLAND_ALPHA, wendland_c2_wq, wendland_c2_dwq)
-register("cubic_spline", 2.0, cubic_spline_w, cubic_spline_dw, "Monaghan & Lattanzio 1985",
-         _CUBIC_ALPHA, cubic_spline_wq, cubic_spline_dwq)
+register("quartic", quartic_w, quartic_dw, quartic_wq, quartic_dwq)
+register("wendland_c2", wendland_c2_w, wendland_c2_dw, wendland_c2_wq, wendland_c2_dwq)
+register("cubic_spline", cubic_spline_w, cubic_spline_dw, cubic_spline_wq, cubic_spline_dwq)
+assert set(REGISTRY) == set(formulations.choices("numerics.kernel")), "a kernel record without compiled code"
 
 
 def get(name: str) -> Kernel:

@@ -1,0 +1,1 @@
+"""Application layer: the command line, the main job, the sweep and the pytest plugin. May import everything."""

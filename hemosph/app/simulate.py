@@ -1,0 +1,203 @@
+"""``simulate``: run a scene into a store (the Python API behind ``hemosph run``).
+
+Contract
+--------
+* :func:`simulate` builds a :class:`hemosph.run.solver.Simulation`, drives it to ``t_end`` and records
+  frames, samples, globals, events, checkpoints and the particles table through
+  :class:`hemosph.io.store.Recorder` at the scene's output intervals; ``resume=True`` continues a store from
+  its newest checkpoint, bit for bit.
+* The store is closed with the run's status (``finished``, ``failed``, ``interrupted``) and its message.
+* This module joins the run layer (the solver) to the io layer (the store), so it sits above both.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hemosph.config.kinds import Kind
+from hemosph.config.scene import Scene, SceneError, dump_scene
+from hemosph.physics._numba import get_threads
+from hemosph.run.diagnostics import Unstable
+from hemosph.run.solver import Simulation
+
+FLUSH_WALL_S = 20.0  # commit buffered output at least this often (wall-clock seconds)
+
+
+@dataclass
+class RunResult:
+    out: Path | None
+    steps: int
+    t: float
+    wall_s: float
+    n_particles: int
+    n_fluid: int
+    status: str
+    message: str | None = None
+    resumed_from: int | None = None  # the checkpoint step a resumed run continued from
+
+    @property
+    def particle_steps_per_s(self) -> float:
+        return self.n_particles * self.steps / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+# scene keys that may differ when resuming: they do not change the results
+_RESUME_FREE = {("numerics", "threads"), ("output", "progress"), ("run", "t_end")}
+
+
+def _stored_scene_text(scene: Scene, out: Path) -> str:
+    """The store's scene.toml, checked against ``scene`` (equal up to :data:`_RESUME_FREE`)."""
+    from hemosph.config.scene import load_scene, to_dict
+
+    path = out / "scene.toml"
+    if not path.exists():
+        return dump_scene(scene)
+    stored, given = to_dict(load_scene(path)), to_dict(scene)
+    diff = [f"{t}.{k}" for t, tab in given.items() for k, v in tab.items()
+            if (t, k) not in _RESUME_FREE and stored.get(t, {}).get(k) != v]
+    if diff:
+        raise SceneError(f"cannot resume {out}: the scene differs from its scene.toml in {', '.join(diff)}")
+    return path.read_text(encoding="utf-8")
+
+
+def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = None, *,
+             progress: bool | None = None, meta: dict | None = None, resume: bool = False) -> RunResult:
+    """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given.
+
+    ``resume=True`` continues the store at ``out`` from its newest checkpoint (from the start when it has
+    none; a fresh run when ``out`` holds no store): what was recorded after that checkpoint is dropped
+    (:meth:`hemosph.io.store.Recorder.rewind`, the particles table too) and recorded again, so the store ends
+    holding the rows of an uninterrupted run, bit for bit.  The scene must equal the store's scene.toml up
+    to numerics.threads, output.progress and run.t_end (else :class:`SceneError`).  Every checkpoint hands
+    the pending events to the store and is followed by a neighbour-list rebuild, which the resumed run
+    repeats (:meth:`Simulation.rebuild_neighbors`).
+    """
+    from hemosph.io.store import Recorder, read_checkpoint
+
+    t_end = scene.run.t_end if t_end is None else float(t_end)
+    if not (t_end > 0 and math.isfinite(t_end)):
+        raise ValueError(f"t_end must be > 0, got {t_end!r}")
+    if resume and out is None:
+        raise ValueError("resume needs the run directory (out)")
+    show = scene.output.progress if progress is None else progress
+    sim = Simulation(scene)
+    rec = None
+    ckpt = None
+    if out is not None:
+        info = {"threads": get_threads(), "n_particles": sim.P.n,
+                "n_fluid": int(np.count_nonzero(sim.P.kind == 0)), "c": sim.c, "h": sim.h}
+        info.update(meta or {})
+        resume = resume and (Path(out) / "manifest.json").exists()
+        text = _stored_scene_text(scene, Path(out)) if resume else dump_scene(scene)
+        rec = Recorder(Path(out), text, meta=info, resume=resume)
+        if resume:
+            ckpt = read_checkpoint(out)
+            if ckpt is not None:
+                sim.restore(ckpt[2], ckpt[3])
+            # forget what the killed run recorded after the checkpoint; the particles table is rewritten
+            rec.rewind(ckpt[0] if ckpt is not None else -1, drop=("particles",))
+    fi, gi = scene.output.frame_interval, scene.output.globals_interval
+    ci = scene.output.checkpoint_interval
+    next_frame, next_glob = 0.0, 0.0
+    next_ckpt = ci if ci > 0 else math.inf
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=t_end, unit="s(sim)", desc=scene.scene.name, dynamic_ncols=True,
+                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s sim [{elapsed}<{remaining}{postfix}]")
+    n_fluid = int(np.count_nonzero(sim.P.kind == 0))
+    t_wall0 = time.perf_counter()
+    status, message = "finished", None
+
+    last = {"frame": -1, "glob": -1, "sample": -1}
+    si = scene.tracking.interval
+    next_sample = 0.0 if scene.tracking.select != "none" else math.inf
+    if ckpt is not None:  # the output schedule as it was at the checkpoint
+        sched = ckpt[3]["schedule"]
+        next_frame, next_glob, next_ckpt, next_sample = (sched[k] for k in ("frame", "glob", "ckpt", "sample"))
+        last.update(sched["last"])
+    if rec is None:  # nothing to record: no output times to stop at (they would never move on)
+        next_frame = next_glob = next_ckpt = next_sample = math.inf
+
+    def record(force=False):
+        nonlocal next_frame, next_glob, next_sample
+        if rec is None:
+            return
+        if (sim.t >= next_sample - 1e-12 or (force and next_sample < math.inf)) and last["sample"] != sim.step_count:
+            last["sample"] = sim.step_count
+            rows = sim.sample_arrays()
+            if rows is not None:
+                rec.add_rows("samples", rows)
+            while next_sample <= sim.t + 1e-12:
+                next_sample += si
+        if (sim.t >= next_glob - 1e-12 or force) and last["glob"] != sim.step_count:
+            last["glob"] = sim.step_count
+            row = {"step": sim.step_count, "t": sim.t, "dt": sim.last_dt,
+                   "kinetic_energy": sim.kinetic_energy(),
+                   "max_density_variation": float(getattr(sim, "max_density_variation", 0.0)),
+                   "n_fluid": int(np.count_nonzero(sim.P.kind == Kind.fluid)),
+                   "wall_s": time.perf_counter() - t_wall0}
+            if sim.openings:
+                row.update(sim.ledger_row())
+            rec.add_globals(row)
+            sim.flush_events(rec)
+            while next_glob <= sim.t + 1e-12:
+                next_glob += gi
+        if (sim.t >= next_frame - 1e-12 or force) and last["frame"] != sim.step_count:
+            last["frame"] = sim.step_count
+            rec.add_frame(sim.step_count, sim.t, sim.snapshot_arrays())
+            while next_frame <= sim.t + 1e-12:
+                next_frame += fi
+
+    try:
+        sim.check_guards()
+        record()
+        max_steps = scene.run.max_steps
+        last_bar = 0.0
+        last_flush = [time.perf_counter()]
+        while sim.t < t_end - 1e-12:
+            target = min(next_frame, next_glob, next_ckpt, next_sample, t_end)
+            sim.advance(target, max_steps=(max_steps - sim.step_count) if max_steps else 0)
+            record()
+            if rec is not None and time.perf_counter() - last_flush[0] > FLUSH_WALL_S:
+                rec.flush()  # commit what is buffered: a killed run loses at most this much
+                last_flush[0] = time.perf_counter()
+            if rec is not None and sim.t >= next_ckpt - 1e-12:
+                while next_ckpt <= sim.t + 1e-12:
+                    next_ckpt += ci
+                sim.flush_events(rec)  # every row up to this step is committed before the checkpoint
+                arrays, state = sim.checkpoint_state()
+                state["schedule"] = {"frame": next_frame, "glob": next_glob, "ckpt": next_ckpt,
+                                     "sample": next_sample, "last": dict(last)}
+                rec.write_checkpoint(sim.step_count, sim.t, arrays, state)
+                sim.rebuild_neighbors()  # as the run resumed from this checkpoint does
+            if bar is not None:
+                bar.update(min(sim.t, t_end) - last_bar)
+                last_bar = min(sim.t, t_end)
+                bar.set_postfix_str(f"step {sim.step_count}, drho {sim.max_density_variation:.2%}")
+            if max_steps and sim.step_count >= max_steps:
+                break
+        if rec is not None and sim.t > 0:
+            record(force=True)
+        if rec is not None:
+            sim.flush_events(rec)
+            rec.add_rows("particles", sim.particles_table())
+    except Unstable as e:
+        status, message = "failed", str(e)
+        raise
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted at step {sim.step_count}, t = {sim.t:.6g} s"
+        raise
+    finally:
+        wall = time.perf_counter() - t_wall0
+        if bar is not None:
+            bar.close()
+        if rec is not None:
+            rec.close(status=status, message=message)
+    return RunResult(Path(out) if out is not None else None, sim.step_count, sim.t, wall, sim.P.n, n_fluid,
+                     status, message, ckpt[0] if ckpt is not None else None)
