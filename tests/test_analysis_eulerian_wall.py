@@ -1,0 +1,74 @@
+"""analysis.residence_eulerian and analysis.wall_shear on flows with exact answers: the residence time of a plug
+through-flow channel (T = x / U), the particles' ages of a synthetic plug-flow store against it, and the wall
+shear stress of plane Poiseuille flow (tau_w = mu G H)."""
+
+import numpy as np
+import pandas as pd
+
+from analysis import residence_eulerian as RE
+from analysis import wall_shear as WS
+from analysis.ftle import GridVelocity
+
+
+def plug(U=0.1, L=0.01, H=0.002, nx=51, ny=11, t1=1.0):
+    x, y = np.linspace(0, L, nx), np.linspace(0, H, ny)
+    shape = (2, ny, nx)
+    return GridVelocity(x, y, np.array([0.0, t1]), np.full(shape, U), np.zeros(shape))
+
+
+def test_eulerian_residence_time_of_plug_flow_is_x_over_u():
+    U, L = 0.1, 0.01
+    g = plug(U, L)
+    res = RE.solve(g, 0.0, 2.0 * L / U, dt=0.25 * (L / 50) / U)
+    np.testing.assert_allclose(res.T, res.X / U, rtol=0, atol=1e-9)
+
+
+def test_eulerian_residence_time_grows_with_time_where_no_inflow_reached_yet():
+    U, L = 0.1, 0.01
+    g = plug(U, L)
+    t = 0.4 * L / U
+    res = RE.solve(g, 0.0, t, dt=0.5 * (L / 50) / U)
+    # beyond the scheme's domain of dependence (one cell per step from the inlet) the inflow has not arrived,
+    # and T = t to round-off (nearer, the front x = U t is smeared by the linear interpolation)
+    far = res.X > res.steps * (L / 50) + 1e-12
+    assert far.sum() > 10
+    np.testing.assert_allclose(res.T[far], t, rtol=1e-12)
+
+
+def test_particle_ages_of_a_plug_flow_store_match_the_eulerian_residence_time(tmp_path):
+    import hemosph
+    from hemosph import testing
+
+    store = hemosph.open_store(testing.write_synthetic_store(tmp_path / "duct", "duct", n_samples=50))
+    fr = store.frames()
+    t0, t1 = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])
+    g = GridVelocity.from_store(store, t0, t1, h=0.0005, nx=51, ny=11, bounds=(0.0, 0.01, 0.0, 0.002))
+    first = store.samples(columns=["t", "age"])
+    assert np.allclose(first[first["t"] == first["t"].min()]["age"], 0.0)  # every age starts at 0: T0 = 0
+    res = RE.solve(g, t0, t1, dt=0.002)
+    df, rms = RE.compare_ages(store, res)
+    assert len(df) > 50 and df["age"].max() > 0.08  # plug flow at 0.1 m/s through 10 mm: ages up to 0.1 s
+    # the interpolated field is masked in the first grid cell at the inlet (no fluid particles behind it), so
+    # the Eulerian clock starts one cell (0.2 mm, 2 ms at 0.1 m/s) late; apart from that offset they agree
+    cell = 0.01 / 50 / 0.1
+    assert rms < 1.1 * cell, rms
+    assert df["diff"].abs().max() < 2 * cell
+
+
+def test_wall_shear_of_plane_poiseuille_flow():
+    H, L, n = 0.002, 0.004, 40
+    dx = H / n
+    G = 50.0  # u = G y (H - y): tau_w = mu G H at y = 0
+    xs = (np.arange(round(L / dx)) + 0.5) * dx
+    ys = (np.arange(n) + 0.5) * dx
+    Xp, Yp = np.meshgrid(xs, ys)
+    rho0, mu = 1000.0, 1e-3
+    snap = pd.DataFrame({"x": Xp.ravel(), "y": Yp.ravel(), "u": G * Yp.ravel() * (H - Yp.ravel()),
+                         "v": 0.0, "m": rho0 * dx * dx, "rho": rho0, "kind": "fluid"})
+    wall = np.array([[0.25 * L, 0.0], [0.75 * L, 0.0]])  # the bottom wall, fluid on its left (above)
+    out = WS.wall_shear(snap, wall, mu, 1.25 * dx)
+    assert len(out) > 10 and out["tau_w"].notna().all()
+    np.testing.assert_allclose(out["tau_w"], mu * G * H, rtol=0.02)
+    # the top wall walked right to left (fluid on its left): the flow runs against the polyline, tau_w < 0
+    top = np.array([[0.75 * L, H], [0.25 * L, H]])
+    np.testing.assert_allclose(WS.wall_shear(snap, top, mu, 1.25 * dx)["tau_w"], -mu * G * H, rtol=0.02)
