@@ -102,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     sh = sub.add_parser("show", help="print the resolved scene")
     sh.add_argument("scene")
     sh.add_argument("--set", action="append", metavar="KEY=VALUE")
+    from hemosph.app.animate import add_cli as add_animate_cli
     from hemosph.app.sweep import add_cli as add_sweep_cli
     from hemosph.io.export import add_cli as add_export_cli
     from hemosph.io.store import add_store_cli
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     add_store_cli(sub)
     add_export_cli(sub)
     add_sweep_cli(sub)
+    add_animate_cli(sub)
     rep = sub.add_parser("report", help="write the analysis report of a run (figures, tables, summary.md)")
     rep.add_argument("run", help="run directory (store)")
     rep.add_argument("--out", help="report directory (default: RUN/report)")
