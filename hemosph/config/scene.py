@@ -2,12 +2,20 @@
 
 Contract
 --------
-* :func:`load_scene` takes a built-in scene name (a TOML file in the ``geometries`` package) or a path,
-  applies overrides given as ``{"numerics.dx": 0.025}`` (or keyword ``numerics__dx=0.025``), and
-  returns a validated, frozen :class:`Scene`.
+* :func:`load_scene` takes a built-in scene name (a TOML file in the ``geometries`` package installed with
+  hemosph, whatever the working directory holds) or a path (a file; see :func:`scene_source`), applies
+  overrides given as ``{"numerics.dx": 0.025}`` (or keyword ``numerics__dx=0.025``), and returns a
+  validated, frozen :class:`Scene`.
 * Every table and key is declared below; an unknown table or key is an error, and so is a value of the
   wrong type or outside its range.  The error names the dotted key and the allowed range, e.g.
-  ``numerics.dx must be > 0, got -0.01``.  All problems of one scene are reported together.
+  ``numerics.dx must be > 0, got -0.01``.  All problems of one scene are reported together.  Every number,
+  alone or in a list (checked element by element: ``fluid.body_force[0] must be finite``), must be finite;
+  an integer key takes integers only (within int64); ``scene.name`` is a plain name (no path: it names the
+  run directory); ``geometry.builder`` a module of the geometries package.
+* Beyond the per-key checks: cross-field checks (kernel support against the domain, openings on the
+  outline, cohort keys) and the work budget of :mod:`hemosph.config.budget` (estimated steps and
+  particles against ``guards.max_steps_estimate`` and ``guards.max_particles_estimate``), so that a scene
+  that would run for days is refused before it starts.
 * :func:`dump_scene` writes the resolved scene (every key, defaults included) as TOML; loading that
   text gives back an equal scene.  A copy is saved with every run.
 """
@@ -15,13 +23,19 @@ Contract
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import importlib.util
 import math
+import numbers
+import os
+import sys
 import tomllib
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from hemosph.config import budget
 from hemosph.config import formulations as F
 
 SCENE_TYPES = ("cavity", "channel", "vessel")
@@ -32,9 +46,16 @@ class SceneError(ValueError):
 
 
 def _f(default, *, gt=None, ge=None, le=None, lt=None, choices=None, doc="", length=None, points=False,
-       shape=False, shapes=False):
+       shape=False, shapes=False, plain_name=False, module=False):
+    """A scene key: its default (which fixes its type), range, choices, meaning and shape.
+
+    ``gt``/``ge``/``lt``/``le``: bounds of a number; ``choices``: the allowed strings; ``length``: of a list of
+    numbers; ``points``: a list of [x, y]; ``shape``: a box or polygon; ``shapes``: named shapes;
+    ``plain_name``: a name that becomes a directory name (no path); ``module``: a module of the geometries
+    package (or empty).  Every number, alone or in a list, must be finite; an integer key takes integers only.
+    """
     meta = dict(gt=gt, ge=ge, le=le, lt=lt, choices=choices, doc=doc, length=length, points=points, shape=shape,
-                shapes=shapes)
+                shapes=shapes, plain_name=plain_name, module=module)
     if isinstance(default, list | tuple):
         return field(default_factory=lambda d=tuple(default): d, metadata=meta)
     return field(default=default, metadata=meta)
@@ -42,7 +63,8 @@ def _f(default, *, gt=None, ge=None, le=None, lt=None, choices=None, doc="", len
 
 @dataclass(frozen=True)
 class SceneInfo:
-    name: str = _f("unnamed", doc="scene name")
+    name: str = _f("unnamed", plain_name=True, doc="scene name (a plain name: the default run directory is "
+                                                     "runs/NAME)")
     type: str = _f("cavity", choices=SCENE_TYPES, doc="which builder makes the particles")
     description: str = _f("", doc="free text")
 
@@ -52,7 +74,8 @@ class Geometry:
     length: float = _f(1.0, gt=0, doc="cavity side L, or channel length (periodic in x), m")
     height: float = _f(0.0, ge=0, doc="channel height, m (channel scenes; 0 = same as length)")
     outline: tuple = _f((), points=True, doc="closed outline of the fluid region [[x, y], ...], m (vessel)")
-    builder: str = _f("", doc="module in the geometries package whose build_outline() makes the outline (vessel)")
+    builder: str = _f("", module=True,
+                      doc="module in the geometries package whose build_outline() makes the outline (vessel)")
 
 
 @dataclass(frozen=True)
@@ -151,7 +174,8 @@ class Numerics:
     neighbors: str = _f("cell_list", choices=("cell_list", "all_pairs"), doc="neighbour search")
     skin_factor: float = _f(0.1, ge=0, le=1, doc="Verlet skin as a fraction of the kernel support")
     reorder_every: int = _f(20, ge=0, doc="reorder particles by cell every N neighbour builds (0: never)")
-    threads: int = _f(0, ge=0, doc="worker threads (0: numba's default)")
+    threads: int = _f(0, ge=0, doc="worker threads (0: numba's default; at most NUMBA_NUM_THREADS, checked "
+                                   "when the run starts)")
 
 
 @dataclass(frozen=True)
@@ -178,6 +202,13 @@ class Guards:
                                       "(clumping; 0: off, the default, since accurate cavity runs at Re = 1000 "
                                       "already bring pairs to 0.01-0.04 dx, validation/cavity); checked from "
                                       "the neighbour list every check_every steps")
+    max_steps_estimate: float = _f(2e7, ge=0,
+                                   doc="refuse a scene whose estimated number of steps (run.t_end over the first "
+                                       "time step, or run.max_steps when smaller) exceeds this (0: no limit; "
+                                       "hemosph.config.budget)")
+    max_particles_estimate: float = _f(1e8, ge=0,
+                                       doc="refuse a scene whose estimated number of fluid particles (its area over "
+                                           "numerics.dx^2) exceeds this (0: no limit; hemosph.config.budget)")
 
 
 @dataclass(frozen=True)
@@ -262,7 +293,10 @@ class Scene:
         g = math.hypot(*self.fluid.body_force)
         height = self.channel_height
         # Poiseuille peak g H^2 / (8 nu) for a body-force-driven channel
-        u_pois = g * height**2 / (8 * self.fluid.nu) if self.fluid.nu > 0 else 0.0
+        try:
+            u_pois = g * height**2 / (8 * self.fluid.nu) if self.fluid.nu > 0 else 0.0
+        except OverflowError:  # an absurd height: the step budget (hemosph.config.budget) refuses the scene
+            u_pois = math.inf
         return max(abs(self.walls.top_u), abs(self.walls.bottom_u), u_pois)
 
     @property
@@ -290,6 +324,92 @@ def _table_classes() -> dict[str, type]:
     }
 
 
+INT_MAX = 2**63 - 1  # integer keys are stored in int64 (numpy, numba)
+
+
+def _is_number(val: Any) -> bool:
+    """A real number (int, float, numpy scalar), not a bool."""
+    return isinstance(val, numbers.Real) and not isinstance(val, bool)
+
+
+def _to_float(val: Any) -> float:
+    """float(val), inf for an int beyond the float range."""
+    try:
+        return float(val)
+    except OverflowError:
+        return math.inf
+
+
+def _number(key: str, val: Any, errors: list[str]) -> float | None:
+    """A finite float, or None after reporting why not."""
+    if not _is_number(val):
+        errors.append(f"{key} must be a number, got {val!r}")
+        return None
+    x = _to_float(val)
+    if not math.isfinite(x):
+        errors.append(f"{key} must be finite, got {val!r}")
+        return None
+    return x
+
+
+def _integer(key: str, val: Any, errors: list[str]) -> int | None:
+    """An integer (a whole float such as 3.0 too) within int64, or None after reporting why not."""
+    if isinstance(val, numbers.Integral) and not isinstance(val, bool):
+        n = int(val)
+    elif _is_number(val) and math.isfinite(_to_float(val)) and _to_float(val).is_integer():
+        n = int(val)
+    else:
+        errors.append(f"{key} must be an integer, got {val!r}")
+        return None
+    if abs(n) > INT_MAX:
+        errors.append(f"{key} must be a 64-bit integer (|n| <= 2**63 - 1), got {n}")
+        return None
+    return n
+
+
+def _numbers(key: str, val: Any, errors: list[str], length: int | None = None) -> Any:
+    """A list of finite numbers -> tuple of floats, element by element."""
+    if not isinstance(val, list | tuple) or (length and len(val) != length):
+        errors.append(f"{key} must be a list of {length or 'any number of'} numbers, got {val!r}")
+        return val
+    n_err = len(errors)
+    out = tuple(_number(f"{key}[{i}]", v, errors) for i, v in enumerate(val))
+    return val if len(errors) > n_err else out
+
+
+def _points(key: str, val: Any, errors: list[str]) -> Any:
+    """A list of [x, y] points of finite numbers -> tuple of (x, y) float pairs."""
+    if not isinstance(val, list | tuple) or any(not isinstance(pt, list | tuple) or len(pt) != 2 for pt in val):
+        errors.append(f"{key} must be a list of [x, y] points, got {val!r}")
+        return val
+    n_err = len(errors)
+    out = tuple((_number(f"{key}[{i}][0]", pt[0], errors), _number(f"{key}[{i}][1]", pt[1], errors))
+                for i, pt in enumerate(val))
+    return val if len(errors) > n_err else out
+
+
+#: characters a plain name may not hold: path separators, a drive colon, control characters
+_NOT_IN_NAMES = set("/\\:") | {chr(c) for c in range(32)} | {chr(127)}
+
+
+def plain_name_problem(val: str) -> str | None:
+    """Why ``val`` cannot be a plain name (one directory name, no path), or None when it can."""
+    if not val.strip():
+        return "must not be empty"
+    if val in (".", "..") or val != val.strip():
+        return "must be a plain name (not . or .., no leading or trailing blanks)"
+    bad = sorted(set(val) & _NOT_IN_NAMES)
+    if bad:
+        return f"must be a plain name without path separators or control characters (has {''.join(bad)!r})"
+    return None
+
+
+def geometry_modules() -> list[str]:
+    """The modules of the geometries package (candidates for geometry.builder)."""
+    return sorted(p.name[:-3] for p in _geometries_files().iterdir()
+                  if p.name.endswith(".py") and not p.name.startswith("_"))
+
+
 def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) -> Any:
     default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
     meta = f.metadata
@@ -298,43 +418,34 @@ def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) ->
             errors.append(f"{key} must be true or false, got {val!r}")
         return val
     if isinstance(default, int):
-        if isinstance(val, bool) or not isinstance(val, int | float) or int(val) != val:
-            errors.append(f"{key} must be an integer, got {val!r}")
+        n = _integer(key, val, errors)
+        if n is None:
             return val
-        val = int(val)
+        val = n
     elif isinstance(default, float):
-        if isinstance(val, bool) or not isinstance(val, int | float):
-            errors.append(f"{key} must be a number, got {val!r}")
+        x = _number(key, val, errors)
+        if x is None:
             return val
-        val = float(val)
-        if not math.isfinite(val):
-            errors.append(f"{key} must be finite, got {val!r}")
-            return val
+        val = x
     elif isinstance(default, str):
         if not isinstance(val, str):
             errors.append(f"{key} must be a string, got {val!r}")
+            return val
+        if meta.get("plain_name") and (why := plain_name_problem(val)):
+            errors.append(f"{key} {why}, got {val!r}")
+            return val
+        if meta.get("module") and val and val not in geometry_modules():
+            errors.append(f"{key} must be a module of the geometries package ({', '.join(geometry_modules())}) "
+                          f"or empty, got {val!r}")
             return val
     elif meta.get("shape"):
         return _check_shape(key, val, errors)
     elif meta.get("shapes"):
         return _check_shapes(key, val, errors)
     elif meta.get("points"):
-        try:
-            val = tuple(tuple(float(c) for c in pt) for pt in val)
-            if any(len(pt) != 2 for pt in val):
-                raise ValueError
-        except (TypeError, ValueError):
-            errors.append(f"{key} must be a list of [x, y] points, got {val!r}")
-        return val
+        return _points(key, val, errors)
     elif isinstance(default, tuple):
-        if not isinstance(val, list | tuple) or (meta.get("length") and len(val) != meta["length"]):
-            errors.append(f"{key} must be a list of {meta.get('length')} numbers, got {val!r}")
-            return val
-        try:
-            val = tuple(float(v) for v in val)
-        except (TypeError, ValueError):
-            errors.append(f"{key} must be a list of numbers, got {val!r}")
-        return val
+        return _numbers(key, val, errors, meta.get("length"))
     for op, bound, txt in (("gt", meta["gt"], ">"), ("ge", meta["ge"], ">="),
                            ("lt", meta["lt"], "<"), ("le", meta["le"], "<=")):
         if bound is None:
@@ -355,18 +466,19 @@ def _check_shape(key: str, val: Any, errors: list[str]) -> Any:
         return val
     if not val:
         return ()
-    if all(isinstance(c, int | float) and not isinstance(c, bool) for c in val):
-        box = tuple(float(c) for c in val)
+    if all(_is_number(c) for c in val):
+        box = tuple(map(_to_float, val))
         if len(box) != 4 or not all(map(math.isfinite, box)):
             errors.append(bad)
         elif box[1] <= box[0] or box[3] <= box[2]:
             errors.append(f"{key} = {list(box)}: a box [xmin, xmax, ymin, ymax] needs xmin < xmax and ymin < ymax")
         return box
-    try:
-        pts = tuple(tuple(float(c) for c in pt) for pt in val)
-        if len(pts) < 3 or any(len(pt) != 2 or not all(map(math.isfinite, pt)) for pt in pts):
-            raise ValueError
-    except (TypeError, ValueError):
+    if len(val) < 3 or not all(isinstance(pt, list | tuple) and len(pt) == 2 and all(map(_is_number, pt))
+                               for pt in val):
+        errors.append(bad)
+        return val
+    pts = tuple((_to_float(pt[0]), _to_float(pt[1])) for pt in val)
+    if not all(math.isfinite(c) for pt in pts for c in pt):
         errors.append(bad)
         return val
     return pts
@@ -464,6 +576,8 @@ def _check_scene(s: Scene) -> None:
                           "duct): its rates are reused across steps, and the inlet and outlet change the "
                           "particle set between them; use pc")
         _check_vessel(s, support, errors)
+        if not errors:
+            budget.check_budget(s, errors)
         if errors:
             raise SceneError("invalid scene:\n  " + "\n  ".join(errors))
         return
@@ -481,6 +595,8 @@ def _check_scene(s: Scene) -> None:
         )
     if s.u_max <= 0:
         errors.append("numerics.u_max must be > 0 when the scene has no moving wall or body force")
+    if not errors:
+        budget.check_budget(s, errors)
     if errors:
         raise SceneError("invalid scene:\n  " + "\n  ".join(errors))
 
@@ -500,12 +616,18 @@ def _check_vessel(s: Scene, support: float, errors: list[str]) -> None:
                 errors.append(f"geometry.outline spans {size:g} m, less than two kernel supports (2 x {support:g} m "
                               f"for numerics.dx = {s.numerics.dx:g}); refine numerics.dx")
     for name, seg in (("inlet.segment", inl.segment), ("outlet.segment", out.segment)):
-        if seg and len(seg) != 2:
+        if not seg and not g.builder:
+            errors.append(f"{name} is required for a vessel scene with geometry.outline: two points "
+                          "[[x0, y0], [x1, y1]], an edge of the outline (or give geometry.builder)")
+        elif seg and len(seg) != 2:
             errors.append(f"{name} must be two points [[x0, y0], [x1, y1]], got {len(seg)}")
         elif seg:
-            w = ((seg[1][0] - seg[0][0]) ** 2 + (seg[1][1] - seg[0][1]) ** 2) ** 0.5
+            w = math.hypot(seg[1][0] - seg[0][0], seg[1][1] - seg[0][1])
             if w < 3 * s.numerics.dx:
                 errors.append(f"{name} is {w:g} m wide, less than 3 particle spacings; refine numerics.dx")
+            elif g.outline and not g.builder and not _is_edge(seg, g.outline, 1e-9 + 1e-6 * s.numerics.dx):
+                errors.append(f"{name} = {[list(p) for p in seg]} is not an edge of geometry.outline (two "
+                              "consecutive points); split the outline at the opening's ends")
     if inl.segment or inl.u_peak or inl.u_table:
         if inl.waveform == "table":
             if len(inl.t_table) < 2 or len(inl.t_table) != len(inl.u_table):
@@ -516,6 +638,21 @@ def _check_vessel(s: Scene, support: float, errors: list[str]) -> None:
             errors.append(f"inlet.period must be > 0 for the {inl.waveform} waveform, got {inl.period:g}")
     if s.u_max <= 0:
         errors.append("numerics.u_max must be > 0 (or give the inlet a speed)")
+
+
+def _is_edge(seg, outline, tol: float) -> bool:
+    """Whether the segment joins two consecutive outline points (either way round), within ``tol``, as
+    hemosph.setup.builders matches the openings to the outline's edges (numpy.allclose: |a - p| <= tol +
+    1e-5 |p| per coordinate, p the segment's point)."""
+    def close(a, p):
+        return all(abs(a[k] - p[k]) <= tol + 1e-5 * abs(p[k]) for k in (0, 1))
+
+    n = len(outline)
+    for i in range(n):
+        a, b = outline[i], outline[(i + 1) % n]
+        if (close(a, seg[0]) and close(b, seg[1])) or (close(a, seg[1]) and close(b, seg[0])):
+            return True
+    return False
 
 
 def to_dict(scene: Scene) -> dict:
@@ -544,7 +681,7 @@ def _parse_value(text: str) -> Any:
 
 def apply_overrides(data: dict, overrides: dict) -> dict:
     """Apply ``{"table.key": value}`` (value may be a string from the CLI) to nested tables."""
-    data = {k: dict(v) for k, v in data.items()}
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     errors = []
     for dotted, val in overrides.items():
         dotted = dotted.replace("__", ".")
@@ -554,30 +691,93 @@ def apply_overrides(data: dict, overrides: dict) -> dict:
         tname, key = dotted.split(".", 1)
         if isinstance(val, str):
             val = _parse_value(val)
-        data.setdefault(tname, {})[key] = val
+        if not isinstance(data.setdefault(tname, {}), dict):
+            errors.append(f"override {dotted!r}: [{tname}] is not a table in the scene, got {data[tname]!r}")
+            continue
+        data[tname][key] = val
     if errors:
         raise SceneError("invalid overrides:\n  " + "\n  ".join(errors))
     return data
 
 
+def _geometries_package():
+    """The ``geometries`` package installed with hemosph, imported.
+
+    A folder named ``geometries`` without ``__init__.py`` in the working directory is a namespace package
+    that the path finder returns before a finder that sits behind it (an editable install's): when
+    ``geometries`` resolves to such a folder, the regular package is looked up among the other finders and
+    put in its place in ``sys.modules``, so that the built-in scenes and the geometry builders
+    (``geometries.NAME``) are hemosph's whatever the working directory holds.
+    """
+    mod = sys.modules.get("geometries")
+    if mod is None:
+        try:
+            mod = importlib.import_module("geometries")
+        except ImportError:
+            mod = None
+    if mod is not None and getattr(mod, "__file__", None):
+        return mod
+    for finder in sys.meta_path:
+        find = getattr(finder, "find_spec", None)
+        try:
+            spec = find("geometries", None) if find else None
+        except (ImportError, ValueError):
+            continue
+        if spec is not None and spec.loader is not None and spec.origin and spec.origin.endswith("__init__.py"):
+            real = importlib.util.module_from_spec(spec)
+            sys.modules["geometries"] = real
+            spec.loader.exec_module(real)
+            return real
+    raise SceneError("the built-in scenes are missing: the geometries package installed with hemosph was not found")
+
+
+def _geometries_files():
+    return resources.files(_geometries_package())
+
+
 def builtin_names() -> list[str]:
-    files = resources.files("geometries")
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+    return sorted(p.name[:-5] for p in _geometries_files().iterdir() if p.name.endswith(".toml"))
+
+
+def _read_scene_file(p: Path) -> str:
+    """The text of the scene file ``p``; SceneError for a missing, unreadable or binary one."""
+    if p.is_dir():
+        raise SceneError(f"scene file {p} is a directory, not a TOML file")
+    if not p.exists():
+        raise SceneError(f"scene file {p} does not exist")
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise SceneError(f"scene file {p} is not a text (UTF-8 TOML) file") from None
+    except OSError as e:
+        raise SceneError(f"scene file {p} cannot be read: {e.strerror or e}") from None
 
 
 def scene_source(name_or_path: str | Path) -> tuple[str, str]:
-    """(text, origin) of a built-in scene name or a TOML path."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise SceneError(f"scene file {p} does not exist")
-        return p.read_text(), str(p)
-    name = str(name_or_path)
-    res = resources.files("geometries") / f"{name}.toml"
-    if not res.is_file():
-        known = ", ".join(builtin_names())
-        raise SceneError(f"unknown scene {name!r}: not a file, and the built-in scenes are {known}")
-    return res.read_text(), f"built-in:{name}"
+    """(text, origin) of a built-in scene name or a TOML path.
+
+    A :class:`~pathlib.Path`, or a string written as a path (ending in ``.toml``, or holding a path separator,
+    e.g. ``./cavity``), is a path.  A bare name is a built-in scene (read from the ``geometries`` package,
+    never from the working directory) when there is one by that name, else a path when a file of that name
+    exists; anything else is a :class:`SceneError` that says which.
+    """
+    text = str(name_or_path)
+    seps = {"/", "\\", *filter(None, (os.sep, os.altsep))}
+    if isinstance(name_or_path, Path) or text.endswith(".toml") or any(c in text for c in seps):
+        return _read_scene_file(Path(name_or_path)), text
+    if not text:
+        raise SceneError("empty scene name; give a built-in scene name or a TOML path")
+    res = _geometries_files() / f"{text}.toml"
+    if res.is_file():
+        return res.read_text(encoding="utf-8"), f"built-in:{text}"
+    p = Path(text)
+    if p.is_file():
+        return _read_scene_file(p), text
+    known = ", ".join(builtin_names())
+    if p.is_dir():
+        raise SceneError(f"unknown scene {text!r}: not a built-in scene, and {text} is a directory, not a TOML "
+                         f"file; the built-in scenes are {known}")
+    raise SceneError(f"unknown scene {text!r}: not a file, and the built-in scenes are {known}")
 
 
 def load_scene(name_or_path: str | Path, overrides: dict | None = None, **kw) -> Scene:
