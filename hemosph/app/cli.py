@@ -2,6 +2,7 @@
 
     hemosph run SCENE [--set KEY=VALUE ...] [--t-end SECONDS] [--out DIR] [--threads N] [--no-progress]
                 [--resume]     continue a killed run in DIR (default runs/NAME) from its last checkpoint
+                               (prints the estimated steps and particles first; guards.max_steps_estimate)
     hemosph keys                    every scene key with its default, range and meaning
     hemosph scenes                  the built-in scenes
     hemosph show SCENE [--set ...]  the resolved scene as TOML
@@ -9,17 +10,31 @@
     hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
     hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
     hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K]   the analysis report of a run
+    hemosph --version               also: python -m hemosph ...
 
-Exit codes: 0 success, 2 bad input (scene, overrides, arguments), 3 the run went unstable (a guard
-stopped it; the store and its last checkpoint stay readable), 130 interrupted; ``sweep``: 1 when some
-task did not finish (its row in the results table says why).
+SCENE is a built-in scene name (``hemosph scenes``; a folder of that name in the working directory does not
+shadow it) or a TOML file (a name ending in .toml or holding a path separator is always a path).
+
+Exit codes: 0 success, 2 bad input (scene, overrides, arguments, an output directory that cannot be
+written, an optional package that is not installed), 3 the run went unstable (a guard stopped it; the
+store and its last checkpoint stay readable), 1 the store could not be written during the run (an OS
+error), 130 interrupted, 141 the output pipe was closed (``hemosph keys | head``); ``sweep``: 1 when
+some task did not finish (its row in the results table says why).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path
+
+from hemosph.config.scene import SceneError  # plain Python: the CLI's start loads no numba
+
+#: optional packages -> the extra that installs them (pyproject.toml)
+EXTRAS = {"distributed": "sweep", "xarray": "xarray", "duckdb": "big", "dask": "big"}
 
 
 def _overrides(pairs: list[str]) -> dict:
@@ -47,24 +62,72 @@ def _default_out(name: str) -> Path:
     return Path("runs") / f"{name}-{k}"
 
 
+def _check_out(out: Path, resume: bool) -> str | None:
+    """Why the run directory ``out`` cannot take a store (None: it can).  Creates it, as the store would."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out} exists and is not a directory"
+    if (out / "manifest.json").exists() and not resume:
+        return f"run directory {out} already holds a store; pass a new --out or --resume"
+    anc = out
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if anc.exists() and not anc.is_dir():
+        return f"cannot create the run directory {out}: {anc} is a file, not a directory"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as e:
+        return f"cannot write the run directory {out}: {e.strerror or e}"
+    return None
+
+
+def _max_threads() -> int:
+    """The most worker threads numba can start (NUMBA_NUM_THREADS, by default the CPU count)."""
+    from numba import config
+
+    return int(config.NUMBA_NUM_THREADS)
+
+
+def _print_budget(scene, t_end: float | None) -> None:
+    from hemosph.config import budget
+
+    f = budget.first_step(scene)
+    n = budget.estimate_steps(scene, t_end)
+    p = budget.estimate_particles(scene)
+    parts = f"about {p:.3g} fluid particles, " if p is not None else ""
+    print(f"{scene.scene.name}: {parts}about {n:.3g} steps (first time step {f.dt:.3g} s, bound by the {f.bound}; "
+          f"limit guards.max_steps_estimate = {scene.guards.max_steps_estimate:g})", flush=True)
+
+
 def cmd_run(a) -> int:
     from hemosph.config.scene import SceneError, load_scene
-    from hemosph.run.diagnostics import Unstable
-    from hemosph.app.simulate import simulate
 
+    if a.t_end is not None and not (a.t_end > 0 and math.isfinite(a.t_end)):
+        return _fail(f"--t-end must be > 0 and finite, got {a.t_end}")
     try:
         ov = _overrides(a.set)
         if a.threads is not None:
             ov["numerics.threads"] = a.threads
+        if a.t_end is not None:  # the scene records the end time it runs to, and its step budget uses it
+            ov["run.t_end"] = a.t_end
         scene = load_scene(a.scene, ov)
     except SceneError as e:
         return _fail(str(e))
+    if scene.numerics.threads > _max_threads():
+        return _fail(f"numerics.threads = {scene.numerics.threads} is more than the {_max_threads()} worker threads "
+                     "numba can start here (NUMBA_NUM_THREADS, by default the CPU count)")
     if a.out:
         out = Path(a.out)
     else:
         out = Path("runs") / scene.scene.name if a.resume else _default_out(scene.scene.name)
-    if a.t_end is not None and not a.t_end > 0:
-        return _fail(f"--t-end must be > 0, got {a.t_end}")
+    why = _check_out(out, a.resume)
+    if why:
+        return _fail(why)
+    _print_budget(scene, a.t_end)
+    from hemosph.app.simulate import simulate
+    from hemosph.run.diagnostics import Unstable
+
     try:
         res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume)
     except (FileExistsError, SceneError) as e:
@@ -75,6 +138,9 @@ def cmd_run(a) -> int:
     except KeyboardInterrupt:
         print(f"hemosph: interrupted; the store at {out} holds what was committed.", file=sys.stderr)
         return 130
+    except OSError as e:
+        print(f"hemosph: error: the store at {out} could not be written: {e}", file=sys.stderr)
+        return 1
     if a.resume:
         print("resumed from " + (f"the checkpoint at step {res.resumed_from}" if res.resumed_from is not None
                                  else "the start (no checkpoint)"))
@@ -84,8 +150,42 @@ def cmd_run(a) -> int:
     return 0
 
 
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``hemosph keys | head``): no traceback, and none at exit either."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (captured in tests)
+        pass
+    return 141
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; bad input, a closed pipe and a missing optional package end in a message."""
+    try:
+        rc = _main(argv)
+        sys.stdout.flush()
+        return rc
+    except BrokenPipeError:
+        return _stdout_closed()
+    except SceneError as e:  # e.g. the built-in scenes cannot be found
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        print("hemosph: interrupted", file=sys.stderr)
+        return 130
+    except ModuleNotFoundError as e:
+        top = (e.name or "").split(".")[0]
+        if top not in EXTRAS:
+            raise
+        return _fail(f"this command needs the optional package {top!r}, which is not installed: "
+                     f"pip install 'hemosph[{EXTRAS[top]}]'")
+
+
+def _main(argv: list[str] | None) -> int:
+    import hemosph
+
     p = argparse.ArgumentParser(prog="hemosph", description="Lagrangian hemodynamics with SPH")
+    p.add_argument("--version", action="version", version=f"hemosph {hemosph.__version__}")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene and write its store")
     r.add_argument("scene", help="built-in scene name or path to a TOML file")

@@ -215,6 +215,17 @@ def _scene_of(sw: dict, origin: Path | None) -> str:
     return scene
 
 
+def _name_of(sw: dict, default: str) -> str:
+    """sweep.name (default: the file's stem): a plain name, since the default --out is runs/sweeps/NAME."""
+    from hemosph.config.scene import plain_name_problem
+
+    name = _check_type("name", sw.get("name", default), str, "a string")
+    why = plain_name_problem(name)
+    if why:
+        raise SweepError(f"sweep.name: {why}, got {name!r}")
+    return name
+
+
 def _tasks_of(data: dict) -> list[dict]:
     if ("grid" in data) == ("tasks" in data):
         raise SweepError("grid/tasks: give exactly one of [grid] (a cartesian product) or [[tasks]] (a list)")
@@ -268,6 +279,7 @@ def parse_sweep(data: dict, *, name: str = "sweep", origin: Path | None = None) 
     bad = set(sw) - SWEEP_KEYS
     if bad:
         raise SweepError(f"sweep.{sorted(bad)[0]}: unknown key; allowed: {sorted(SWEEP_KEYS)}")
+    name = _name_of(sw, name)
     scene = _scene_of(sw, origin)
     tasks = _tasks_of(data)
     if not isinstance(data.get("base", {}), dict):
@@ -275,7 +287,7 @@ def parse_sweep(data: dict, *, name: str = "sweep", origin: Path | None = None) 
     base = _flatten(data.get("base", {}), "base")
     opts = _options(sw)
     _check_base(scene, base, opts["errors"])
-    return Sweep(name=str(sw.get("name", name)), scene=scene, tasks=tasks, base=base, **opts)
+    return Sweep(name=name, scene=scene, tasks=tasks, base=base, **opts)
 
 
 def load_sweep(path: str | Path) -> Sweep:
