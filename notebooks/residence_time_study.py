@@ -40,27 +40,17 @@
 #   `runs/notebooks`).
 
 # %%
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 import hemosph
 from analysis import plots, residence
-from hemosph.app.mainjob import study_store
+from hemosph.app.mainjob import notebook_setup, study_store
 
-SMALL = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
-OUT = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / "residence_time_study"
-OUT.mkdir(parents=True, exist_ok=True)
-GIVEN = os.environ.get("HEMOSPH_NOTEBOOK_STORE")
-_pkg_root = Path(hemosph.__file__).resolve().parent.parent
-ROOT = _pkg_root if (_pkg_root / "pyproject.toml").is_file() else Path.cwd()  # the checkout (editable install)
-pd.set_option("display.width", 160)
-pd.set_option("display.max_columns", 20)
-T_START = time.perf_counter()
-print(f"small = {SMALL}, writing below {OUT}")
+NB = notebook_setup("residence_time_study")  # environment switches, output folder, checkout root
+SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
 
 # %% [markdown]
 # ## The run

@@ -41,8 +41,8 @@ sys.path.insert(0, str(ROOT))
 
 import hemosph  # noqa: E402
 from analysis import fields, fv_compare, vortex  # noqa: E402
-from hemosph.physics import neighbors  # noqa: E402
 from hemosph.io.store import open_store  # noqa: E402
+from hemosph.physics import neighbors  # noqa: E402
 from hemosph.run.diagnostics import closest_fluid_pair  # noqa: E402
 
 RESULTS = ROOT / "validation" / "lv_simplified"

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 
@@ -87,6 +88,37 @@ def study_store(out: Path, *, small: bool, given: str | None, root: Path) -> Pat
         write_synthetic_store(run_dir, "duct", n_samples=50)  # 0.245 s of plug flow, two flow-through times
         return run_dir
     return finished_lv_store(root, run_if_missing=True)
+
+
+@dataclass(frozen=True)
+class Notebook:
+    """What a study notebook starts from (:func:`notebook_setup`)."""
+
+    small: bool  # HEMOSPH_NOTEBOOK_SMALL=1: the synthetic duct instead of the main job's store
+    out: Path  # where the notebook writes (HEMOSPH_NOTEBOOK_OUT, default runs/notebooks, / its name)
+    given: str | None  # HEMOSPH_NOTEBOOK_STORE: a store to analyse instead
+    root: Path  # the checkout (editable install), else the working directory
+    t_start: float  # perf_counter at set-up, for the notebook's closing time line
+
+
+def notebook_setup(name: str) -> Notebook:
+    """The shared start of the study notebooks: environment switches, the output folder (created), the checkout
+    root and pandas' display width; prints one line saying where it writes."""
+    import os
+
+    import pandas as pd
+
+    import hemosph
+
+    small = os.environ.get("HEMOSPH_NOTEBOOK_SMALL", "0") == "1"
+    out = Path(os.environ.get("HEMOSPH_NOTEBOOK_OUT", "runs/notebooks")) / name
+    out.mkdir(parents=True, exist_ok=True)
+    pkg_root = Path(hemosph.__file__).resolve().parent.parent
+    root = pkg_root if (pkg_root / "pyproject.toml").is_file() else Path.cwd()
+    pd.set_option("display.width", 160)
+    pd.set_option("display.max_columns", 20)
+    print(f"small = {small}, writing below {out}")
+    return Notebook(small, out, os.environ.get("HEMOSPH_NOTEBOOK_STORE"), root, time.perf_counter())
 
 
 def lv_job(out: Path, cycles: int, dx: float | None) -> int:

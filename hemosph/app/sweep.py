@@ -364,9 +364,9 @@ def _clear(run_dir: Path) -> None:
 
 def _simulate(spec: dict, row: dict) -> None:
     """Load, run and analyse one task, filling ``row`` (raises on failure)."""
+    from hemosph.app.simulate import simulate
     from hemosph.config.scene import load_scene
     from hemosph.io.store import open_store
-    from hemosph.app.simulate import simulate
 
     scene = load_scene(spec["scene"], spec["overrides"])
     _warm(scene)
