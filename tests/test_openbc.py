@@ -201,7 +201,8 @@ def test_outlet_buffer_holds_the_chosen_pressure(compiled, inflow):
     sel = np.flatnonzero(sim.P.tag == op.index)
     un = np.where(np.arange(sel.size) % 2 == 0, 0.3, -0.2)  # inward (reverse flow) / outward
     sim.P.u[sel], sim.P.v[sel] = un * op.n[0], un * op.n[1]
-    sim._outlet_density()
+    outlet = next(b for b in sim.open_boundaries if b.op is op)
+    outlet.before_pressure(sim, sim.t)
     sim._pressure(sim.t)
     p_b = scene.numerics.background_pressure
     expect = 50.0 + p_b - (0.5 * scene.fluid.rho0 * np.maximum(un, 0.0) ** 2 if inflow == "total" else 0.0)

@@ -46,6 +46,10 @@ difference across them.
 Mass ledger: fluid mass changes only when a particle changes kind, so the solver counts
 ``mass_in`` (buffer -> fluid) and ``mass_out`` (fluid -> buffer or deleted) and the identity
 M_fluid(t) - M_fluid(0) = mass_in - mass_out holds to round-off.
+
+The openings' boundaries (:mod:`hemosph.run.boundaries.inlet`, :mod:`hemosph.run.boundaries.outlet`) do the
+above; this module holds what they share: the ledger, the column bins, the outlet's compiled acceleration
+and the kind changes :func:`to_fluid` and :func:`leave` (ledger and life records, :mod:`hemosph.run.lives`).
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ import numpy as np
 from hemosph.physics import kernels
 from hemosph.physics._numba import PAIR_FASTMATH, pjit, prange
 from hemosph.setup.openings import Opening
+from hemosph.setup.particles import Kind
 
 
 def inlet_speed(inlet, t: float) -> float:
@@ -164,3 +169,24 @@ def column_mean(b: np.ndarray, nb: int, values: np.ndarray) -> np.ndarray:
     """Per-column mean of ``values`` (0 for an empty column), length nb."""
     cnt = np.bincount(b, minlength=nb)
     return np.bincount(b, values, minlength=nb) / np.maximum(cnt, 1)
+
+
+def to_fluid(sim, idx: np.ndarray, op: Opening) -> None:
+    """Buffer particles ``idx`` of ``op`` become fluid: mass_in, an ``entered`` event, not exited any more."""
+    P, L = sim.P, sim.ledger
+    P.kind[idx] = Kind.fluid
+    P.tag[idx] = -1
+    L.mass_in += float(np.sum(P.m[idx]))
+    L.n_in += idx.size
+    sim.lives.record(P.id[idx], P.x[idx], P.y[idx], "entered", op.index, sim.t, sim.step_count)
+    sim.lives.entered(P.id[idx])
+
+
+def leave(sim, idx: np.ndarray, op: Opening, what: str) -> None:
+    """Fluid particles ``idx`` leave the fluid through ``op``: mass_out, a ``what`` event, their exit and
+    final age and integrals (the caller changes their kind or deletes them)."""
+    P, L = sim.P, sim.ledger
+    L.mass_out += float(np.sum(P.m[idx]))
+    L.n_out += idx.size
+    sim.lives.record(P.id[idx], P.x[idx], P.y[idx], what, op.index, sim.t, sim.step_count)
+    sim.lives.left(P.id[idx], P.age[idx], P.sacc[idx], P.dose[idx], sim.t, op.index)

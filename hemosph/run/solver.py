@@ -5,6 +5,10 @@ Contract
 * :class:`Simulation` holds the state of one run as plain arrays and advances it with
   :meth:`Simulation.step` (one predictor-corrector step) or :meth:`Simulation.advance` (to a time).
   It needs no store: tests drive it directly.
+* Boundaries are objects (:mod:`hemosph.run.boundaries`: the wall set, one inlet or outlet per opening)
+  whose hooks the step calls at fixed points (the order: :mod:`hemosph.run.boundaries.base`); the
+  creations and deletions they ask for are applied here (:meth:`Simulation._apply`).  The events and the
+  particles table's records are kept by :class:`hemosph.run.lives.Lives` (``Simulation.lives``).
 * :func:`simulate` runs a scene to ``t_end``, writing a store (``hemosph.io.store``) when ``out`` is
   given: the resolved scene, a frame every ``output.frame_interval`` (t = 0 included), a globals
   row every ``output.globals_interval``, the tracked particles (``tracking.select``, cohorts chosen by
@@ -36,6 +40,7 @@ from hemosph.physics.rates import make_rates
 from hemosph.physics.rates_symmetric import WORK_COLUMNS, n_blocks
 from hemosph.physics.shifting import shift
 from hemosph.physics.walls import make_wall_extrapolation, visc_velocity_source
+from hemosph.run import boundaries
 from hemosph.run.diagnostics import (
     GIERSIEPEN_EXPONENT,
     HINTS,
@@ -45,7 +50,8 @@ from hemosph.run.diagnostics import (
     guard_scan,
     outside_region,
 )
-from hemosph.run.openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
+from hemosph.run.lives import Lives
+from hemosph.run.openbc import Ledger
 from hemosph.run.tracking import Tracker
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind, Particles
@@ -56,7 +62,8 @@ _STATE = ("x", "y", "u", "v", "rho")
 class Simulation:
     """One run's state and stepping (see the module docstring)."""
 
-    def __init__(self, scene: Scene, layout: builders.Layout | None = None):
+    def __init__(self, scene: Scene, layout: builders.Layout | None = None, *, walls: str = "static"):
+        """``walls``: the kind of the wall set (a key of :data:`hemosph.run.boundaries.REGISTRY`)."""
         self.scene = scene
         if scene.numerics.threads:
             set_threads(scene.numerics.threads)
@@ -98,7 +105,7 @@ class Simulation:
         extrapolated = num.wall_pressure == "extrapolated" or (num.wall_pressure == "auto" and num.wall == "adami")
         self._wall_p = (make_wall_extrapolation(num.kernel, velocity=self._dummy_velocity, periodic=per)
                         if extrapolated else None)
-        self._ug = self._vg = self._aw = None  # dummy velocities, wall accelerations (allocated when used)
+        self._ug = self._vg = self._aw = self._awy = None  # dummy velocities; wall accelerations (the wall set's)
         self._extrap_nl = None  # the neighbour list the last extrapolation used
         self.t = 0.0
         self.step_count = 0
@@ -109,24 +116,23 @@ class Simulation:
         self._y_built = None
         self.timers = {"neighbors": 0.0, "rates": 0.0, "integrate": 0.0, "guards": 0.0, "openbc": 0.0,
                        "shear": 0.0, "shifting": 0.0}
-        # open boundaries: only assembled when the scene has openings
         self.openings = list(getattr(lay, "openings", []) or [])
-        self._outlets = [op for op in self.openings if op.kind == Kind.outlet]
-        self._outlet_acc = make_outlet_acceleration(scene.numerics.kernel) if self._outlets else None
         self.region = getattr(lay, "region", None)
         self.ledger = Ledger(mass0=self.fluid_mass())
         self.next_id = int(self.P.id.max()) + 1 if self.P.n else 0
-        self.events: list[tuple] = []  # (id, t, event, x, y, opening, step)
-        # one record per particle ever seen (fluid and buffers): [origin, birth t, x, y, m, exit t, opening]
-        P0 = self.P
-        self._lives = {int(i): ["initial", 0.0, float(a), float(b), float(mm), math.nan, -1]
-                       for i, a, b, mm, k in zip(P0.id, P0.x, P0.y, P0.m, P0.kind) if k in (0, 3, 4)}
-        self._finals: dict[int, tuple] = {}  # id -> (age, sacc, dose) when it left the fluid
+        self.lives = Lives(self.P)  # the events and one record per particle ever seen (hemosph.run.lives)
+        # the wall set, then one boundary per opening (hemosph.run.boundaries): the step loop's hooks
+        self.boundaries = boundaries.build(self, walls)
+        self.walls = self.boundaries[0]
+        self.open_boundaries = self.boundaries[1:]
         # which particles are tracked (cohorts) and their region crossings (hemosph.run.tracking)
         self.tracker = Tracker(scene.tracking, self.openings) if scene.tracking.select != "none" else None
-        if self.openings:
-            self._set_buffer_velocities(0.0)
-            self._outlet_density()
+        for b in self.boundaries:
+            b.kinematics(self, 0.0)
+        for b in self.boundaries:
+            b.before_rates(self, 0.0)
+        for b in self.boundaries:
+            b.before_pressure(self, 0.0)
         self._resize()  # work arrays for n particles, and the pressure
         if self.tracker is not None:
             self.tracker.start(self)
@@ -148,10 +154,11 @@ class Simulation:
     def _extrapolate(self, t: float):
         """Wall/ghost pressure, density and (Adami) dummy velocity from the fluid (hemosph.physics.walls)."""
         P, nl = self.P, self.nl
-        if self._aw is None or self._aw.shape[0] != P.n:
-            self._aw = np.zeros(P.n)  # wall accelerations: every wall hemosph builds is at rest or steady
+        if self._ug is None or self._ug.shape[0] != P.n:
             self._ug = P.uw.copy()
             self._vg = P.vw.copy()
+        # a_w(t) from the wall set (hemosph.run.boundaries.walls); the call passes a_x as a_y too: exact while equal
+        self._aw, self._awy = self.walls.acceleration(self, t)
         gx, gy = self.body_force(t)
         self._wall_p(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, self._aw, self._aw, nl.offset, nl.index,
                      self.h, gx, gy, self.rho0, self.c, self._p_ref, self.period_x, self._ug, self._vg)
@@ -196,185 +203,30 @@ class Simulation:
         if self._shifting:
             self._last_shift[:] = self._last_shift[:, order]
 
-    # --- open boundaries ----------------------------------------------------------------------
+    # --- boundaries ---------------------------------------------------------------------------
     def fluid_mass(self) -> float:
         return float(np.sum(self.P.m[self.P.kind == Kind.fluid]))
 
-    def _set_buffer_velocities(self, t: float):
-        """Inlet buffers: U(t) f(s) n.  Outlet buffers: each column moves along n with its mean normal velocity."""
-        t0 = time.perf_counter()
-        P = self.P
-        for op in self.openings:
-            sel = np.flatnonzero(P.tag == op.index)
-            s, _ = op.frame(P.x[sel], P.y[sel])
-            if op.kind == Kind.inlet:
-                U = inlet_speed(self.scene.inlet, t) * op.profile_weights(s)
-                P.u[sel] = U * op.n[0]
-                P.v[sel] = U * op.n[1]
-            elif sel.size:  # a plug moves along the opening's axis: only the normal component is kept
-                b, nb = column_bins(op, s)
-                un = column_mean(b, nb, P.u[sel] * op.n[0] + P.v[sel] * op.n[1])[b]
-                P.u[sel] = un * op.n[0]
-                P.v[sel] = un * op.n[1]
-        self.timers["openbc"] += time.perf_counter() - t0
-
-    def _outlet_acceleration(self, gx: float, gy: float):
-        """Outlet buffers: difference-form pressure acceleration, its normal component averaged per column
-        (hemosph.run.openbc)."""
-        P, nl = self.P, self.nl
-        for op in self._outlets:
-            sel = np.flatnonzero(P.tag == op.index)
-            if not sel.size:
-                continue
-            self._outlet_acc(sel, P.x, P.y, P.rho, P.p, P.m, nl.offset, nl.index, self.h, self.period_x, gx, gy,
-                             self.ax, self.ay)
-            s, _ = op.frame(P.x[sel], P.y[sel])
-            b, nb = column_bins(op, s)
-            an = column_mean(b, nb, self.ax[sel] * op.n[0] + self.ay[sel] * op.n[1])[b]
-            self.ax[sel] = an * op.n[0]
-            self.ay[sel] = an * op.n[1]
-
-    def _column_velocity(self, op):
-        """Normal velocity (inward positive) of the outlet buffer at each lattice column, m/s."""
-        P = self.P
-        sel = np.flatnonzero(P.tag == op.index)
-        s, _ = op.frame(P.x[sel], P.y[sel])
-        b, nb = column_bins(op, s)
-        un = column_mean(b, nb, P.u[sel] * op.n[0] + P.v[sel] * op.n[1])
-        return un[column_bins(op, op.columns)[0]]
-
-    def _outlet_density(self):
-        """Outlet buffers hold the outlet pressure: rho = rho0 + p_out / c^2 (then the EOS); with
-        ``outlet.inflow = "total"`` an inward-moving column holds p_out - rho0 u_n^2 / 2 (hemosph.run.openbc)."""
-        P = self.P
-        for op in self.openings:
-            if op.kind == Kind.outlet:
-                sel = np.flatnonzero(P.tag == op.index)
-                if op.inflow == "total":
-                    un = np.maximum(P.u[sel] * op.n[0] + P.v[sel] * op.n[1], 0.0)
-                    P.rho[sel] = self.rho0 + (op.pressure - 0.5 * self.rho0 * un * un) / self.c**2
-                else:
-                    P.rho[sel] = self.rho0 + op.pressure / self.c**2
-
-    def _open_boundaries(self, dt: float):
-        """Kind changes, creation and deletion at the openings after a step (see hemosph.run.openbc)."""
-        t0 = time.perf_counter()
+    def _apply(self, changes: boundaries.Changes) -> None:
+        """Creations and deletions the boundaries asked for in a step: deleted slots go, new particles (fresh
+        ids, ``created`` events, life records) are appended; then the work arrays are sized anew."""
+        if not (changes.new or changes.delete):
+            return
         P, L = self.P, self.ledger
-        new_parts, delete = [], []
-        for op in self.openings:
-            buf = np.flatnonzero(P.tag == op.index)
-            s, d = op.frame(P.x[buf], P.y[buf])
-            if op.kind == Kind.inlet:
-                enter = buf[d > 0]
-                if enter.size:
-                    self._to_fluid(enter, op)
-                    # a new buffer particle one depth behind each that entered, same column
-                    q = Particles.make(P.x[enter] - op.depth * op.n[0], P.y[enter] - op.depth * op.n[1],
-                                       Kind.inlet, self.rho0, P.m[enter])
-                    q.u[:] = P.u[enter]
-                    q.v[:] = P.v[enter]
-                    q.tag[:] = op.index
-                    new_parts.append(q)
-                    L.inlet_volume += float(np.sum(P.m[enter])) / self.rho0
-                # fluid pushed back into an inlet buffer leaves the domain there
-                f = np.flatnonzero(P.kind == Kind.fluid)
-                sf, df = op.frame(P.x[f], P.y[f])
-                back = f[(df < 0) & (sf >= 0) & (sf <= op.width)]
-                if back.size:
-                    self._leave(back, op, "exited")
-                    delete.append(back)
-            else:
-                f = np.flatnonzero(P.kind == Kind.fluid)
-                sf, df = op.frame(P.x[f], P.y[f])
-                out = f[(df < 0) & (sf >= -0.5 * op.dx) & (sf <= op.width + 0.5 * op.dx)]
-                if out.size:
-                    self._leave(out, op, "exited")
-                    P.kind[out] = Kind.outlet
-                    P.tag[out] = op.index
-                back_in = buf[d > 0]
-                if back_in.size:
-                    self._to_fluid(back_in, op)
-                gone = buf[d < -op.depth]
-                if gone.size:
-                    self._record(gone, "deleted", op)
-                    delete.append(gone)
-                    L.deleted += gone.size
-                # reverse flow: fill the back of the buffer column by column
-                un = self._column_velocity(op)
-                op.acc = np.where(un > 0, op.acc + np.maximum(un, 0.0) * dt, 0.0)
-                k = np.flatnonzero(op.acc >= op.dx)
-                if k.size:
-                    dpos = -op.depth + op.acc[k]
-                    op.acc[k] -= op.dx
-                    x, y = op.point(op.columns[k], dpos)
-                    q = Particles.make(x, y, Kind.outlet, self.rho0, self.rho0 * op.dx**2)
-                    q.u[:] = un[k] * op.n[0]
-                    q.v[:] = un[k] * op.n[1]
-                    q.tag[:] = op.index
-                    new_parts.append(q)
-        if new_parts or delete:
-            keep = np.ones(P.n, bool)
-            for idx in delete:
-                keep[idx] = False
-            parts = [P.take(np.flatnonzero(keep))]
-            for q in new_parts:
-                q.id[:] = np.arange(self.next_id, self.next_id + q.n)
-                self.next_id += q.n
-                L.created += q.n
-                parts.append(q)
-            self.P = Particles.concat(parts, renumber=False)
-            for q in new_parts:
-                self._record_arrays(q.id, q.x, q.y, "created", q.tag[0] if q.n else -1)
-                origin = "inlet" if q.kind[0] == Kind.inlet else "outlet"
-                for i, a, b, mm in zip(q.id, q.x, q.y, q.m):
-                    self._lives[int(i)] = [origin, self.t, float(a), float(b), float(mm), math.nan, -1]
-            self._resize()
-        self.timers["openbc"] += time.perf_counter() - t0
-
-    def _to_fluid(self, idx, op):
-        P = self.P
-        if op.kind == Kind.inlet:
-            P.age[idx] = 0.0  # residence time starts at the inlet
-        P.kind[idx] = Kind.fluid
-        P.tag[idx] = -1
-        self.ledger.mass_in += float(np.sum(P.m[idx]))
-        self.ledger.n_in += idx.size
-        self._record(idx, "entered", op)
-        for i in P.id[idx]:  # back in (reverse flow): not exited any more
-            self._lives[int(i)][5:7] = [math.nan, -1]
-            self._finals.pop(int(i), None)
-
-    def _leave(self, idx, op, what):
-        P = self.P
-        self.ledger.mass_out += float(np.sum(P.m[idx]))
-        self.ledger.n_out += idx.size
-        self._record(idx, what, op)
-        for i, a, s, d in zip(P.id[idx], P.age[idx], P.sacc[idx], P.dose[idx]):
-            self._lives[int(i)][5:7] = [self.t, op.index]
-            self._finals[int(i)] = (float(a), float(s), float(d))
-
-    def particles_table(self) -> dict[str, np.ndarray]:
-        """One row per particle ever seen (fluid and buffers): origin, birth, mass, exit time and opening
-        (NaN / -1 while inside), and the final age and integrals (at exit, or now)."""
-        P = self.P
-        now = {int(i): (float(a), float(s), float(d))
-               for i, a, s, d, k in zip(P.id, P.age, P.sacc, P.dose, P.kind) if k == Kind.fluid}
-        ids = np.array(sorted(self._lives), np.int64)
-        rows = [self._lives[int(i)] for i in ids]
-        fin = [self._finals.get(int(i), now.get(int(i), (math.nan, math.nan, math.nan))) for i in ids]
-        col = lambda k: np.array([r[k] for r in rows])  # noqa: E731
-        return {"id": ids, "origin": np.array([r[0] for r in rows]), "birth_t": col(1), "birth_x": col(2),
-                "birth_y": col(3), "m": col(4), "exit_t": col(5), "exit_opening": col(6).astype(np.int16),
-                "final_age": np.array([f[0] for f in fin]), "final_sacc": np.array([f[1] for f in fin]),
-                "final_dose": np.array([f[2] for f in fin])}
-
-    def _record(self, idx, what, op):
-        P = self.P
-        self._record_arrays(P.id[idx], P.x[idx], P.y[idx], what, op.index)
-
-    def _record_arrays(self, ids, x, y, what, opening):
-        t, st = self.t, self.step_count
-        self.events.extend((int(i), t, what, float(a), float(b), int(opening), st) for i, a, b in zip(ids, x, y))
+        keep = np.ones(P.n, bool)
+        for idx in changes.delete:
+            keep[idx] = False
+        parts = [P.take(np.flatnonzero(keep))]
+        for q, _ in changes.new:
+            q.id[:] = np.arange(self.next_id, self.next_id + q.n)
+            self.next_id += q.n
+            L.created += q.n
+            parts.append(q)
+        self.P = Particles.concat(parts, renumber=False)
+        for q, origin in changes.new:
+            self.lives.record(q.id, q.x, q.y, "created", q.tag[0] if q.n else -1, self.t, self.step_count)
+            self.lives.born(q.id, q.x, q.y, q.m, origin, self.t)
+        self._resize()
 
     def _resize(self):
         n = self.P.n
@@ -438,8 +290,8 @@ class Simulation:
             rates(*args, self._pair_work)
         else:
             rates(*args)
-        if self._outlets:
-            self._outlet_acceleration(gx, gy)
+        for b in self.boundaries:
+            b.after_rates(self, gx, gy)
         self.timers["rates"] += time.perf_counter() - t0
 
     def _shift(self, dt: float) -> bool:
@@ -468,8 +320,7 @@ class Simulation:
         if num.integrator == "kdk":
             return self._step_kdk()
         self._neighbors(force=self.nl is None)
-        if self.openings:
-            self._set_buffer_velocities(self.t)
+        self._before_rates(self.t)
         P = self.P
         self._eval_rates(self.t)
         dt = time_step(self.ax, self.ay, P.kind, self.h, self.c, self.nu, num.cfl, num.force_factor,
@@ -480,9 +331,11 @@ class Simulation:
             old[k][:] = getattr(P, k)
         predict(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
-        if self.openings:
-            self._set_buffer_velocities(self.t + 0.5 * dt)
-            self._outlet_density()
+        for b in self.boundaries:
+            b.kinematics(self, self.t + 0.5 * dt)
+        self._before_rates(self.t + 0.5 * dt)
+        for b in self.boundaries:
+            b.before_pressure(self, self.t + 0.5 * dt)
         self._pressure(self.t + 0.5 * dt)
         self.timers["integrate"] += time.perf_counter() - t0
         self._eval_rates(self.t + 0.5 * dt, corrector=True)
@@ -494,17 +347,29 @@ class Simulation:
         self._shift(dt)
         if self.period_x > 0:
             wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
-        if self.openings:
-            self._outlet_density()
+        for b in self.boundaries:
+            b.kinematics(self, self.t + dt)
+        for b in self.boundaries:
+            b.before_pressure(self, self.t + dt)
         self._pressure(self.t + dt)
         self.timers["integrate"] += time.perf_counter() - t0
         self._advance_clock(dt)
-        if self.openings:
-            n_ev = len(self.events)
-            self._open_boundaries(dt)
+        n_ev = len(self.events)
+        t0 = time.perf_counter()
+        changes = boundaries.Changes()
+        for b in self.boundaries:
+            b.after_step(self, dt, changes)
+        self._apply(changes)
+        self.timers["openbc"] += time.perf_counter() - t0
         if self.tracker is not None:
-            self.tracker.after_step(self, self.events[n_ev:] if self.openings else [])
+            self.tracker.after_step(self, self.events[n_ev:])
         return dt
+
+    def _before_rates(self, t: float) -> None:
+        t0 = time.perf_counter()
+        for b in self.boundaries:
+            b.before_rates(self, t)
+        self.timers["openbc"] += time.perf_counter() - t0
 
     def _step_kdk(self) -> float:
         """Kick-drift-kick (hemosph.physics.integrate): one rates evaluation per step, at the drifted positions; its
@@ -525,6 +390,8 @@ class Simulation:
                    P.kind, dt)
         if self.period_x > 0:
             wrap_x(P.x, P.kind, self.layout.x0, self.period_x)
+        for b in self.boundaries:
+            b.kinematics(self, self.t + dt)
         self.timers["integrate"] += time.perf_counter() - t0
         self._neighbors()  # the evaluation is at x^{n+1}: the skin check comes before it
         self._pressure(self.t + dt)
@@ -608,26 +475,35 @@ class Simulation:
         return {k: v[sel].copy() for k, v in self.snapshot_arrays().items()}
 
     def ledger_row(self) -> dict:
-        """Mass ledger and flow figures for the globals table (kg/m and m^2/s per unit depth)."""
+        """Mass ledger and flow figures for the globals table (kg/m and m^2/s per unit depth): the ledger's,
+        and each boundary's (the inlet's volume and speed)."""
         L = self.ledger
         mass = self.fluid_mass()
-        return {"fluid_mass": mass, "mass_in": L.mass_in, "mass_out": L.mass_out, "ledger_error": L.error(mass),
-                "inlet_volume": L.inlet_volume, "inlet_speed": inlet_speed(self.scene.inlet, self.t),
-                "n_created": L.created, "n_deleted": L.deleted}
+        row = {"fluid_mass": mass, "mass_in": L.mass_in, "mass_out": L.mass_out, "ledger_error": L.error(mass)}
+        for b in self.boundaries:
+            row.update(b.ledger(self))
+        row.update({"n_created": L.created, "n_deleted": L.deleted})
+        return row
+
+    @property
+    def events(self) -> list[tuple]:
+        """The events collected since the last :meth:`flush_events` (:class:`hemosph.run.lives.Lives`)."""
+        return self.lives.events
+
+    @events.setter
+    def events(self, value: list[tuple]) -> None:
+        self.lives.events = value
+
+    def particles_table(self) -> dict[str, np.ndarray]:
+        """One row per particle ever seen (:meth:`hemosph.run.lives.Lives.table`)."""
+        return self.lives.table(self.P)
 
     def flush_events(self, rec) -> None:
-        """Hand the events collected since the last call to a Recorder (table ``events``)."""
-        if not self.events:
-            return
-        ev = self.events
-        self.events = []
-        cols = {"id": np.array([e[0] for e in ev], np.int64), "t": np.array([e[1] for e in ev]),
-                "event": np.array([e[2] for e in ev]), "x": np.array([e[3] for e in ev]),
-                "y": np.array([e[4] for e in ev]), "opening": np.array([e[5] for e in ev], np.int16),
-                "step": np.array([e[6] for e in ev], np.int64)}
-        if self.tracker is not None and self.tracker.regions:  # tracking.regions: the region's name, else ""
-            cols["region"] = np.array([e[7] if len(e) > 7 else "" for e in ev], dtype=str)
-        rec.add_rows("events", cols)
+        """Hand the events collected since the last call to a Recorder (table ``events``; with a ``region``
+        column when tracking.regions are declared)."""
+        cols = self.lives.pop_events(self.tracker is not None and bool(self.tracker.regions))
+        if cols is not None:
+            rec.add_rows("events", cols)
 
     def sample_arrays(self) -> dict[str, np.ndarray] | None:
         """Rows of the tracked particles for the samples table (None when nothing is tracked)."""
@@ -656,20 +532,10 @@ class Simulation:
         store before (they are not part of a checkpoint), and :meth:`rebuild_neighbors` must follow.
         """
         arrays = dict(self.P.arrays())
-        origins = sorted({r[0] for r in self._lives.values()})
-        lid = np.array(sorted(self._lives), np.int64)
-        rows = [self._lives[int(i)] for i in lid]
-        arrays.update({"sim_lives_id": lid,
-                       "sim_lives_origin": np.array([origins.index(r[0]) for r in rows], np.int8),
-                       "sim_lives_f": np.array([r[1:6] for r in rows], np.float64).reshape(-1, 5),
-                       "sim_lives_opening": np.array([r[6] for r in rows], np.int64)})
-        fid = np.array(sorted(self._finals), np.int64)
-        arrays["sim_finals_id"] = fid
-        arrays["sim_finals_f"] = np.array([self._finals[int(i)] for i in fid], np.float64).reshape(-1, 3)
-        for op in self.openings:
-            for name, val in vars(op).items():
-                if isinstance(val, np.ndarray):
-                    arrays[f"sim_op{op.index}_{name}"] = val
+        lives, origins = self.lives.state()
+        arrays.update(lives)
+        for b in self.boundaries:
+            arrays.update(b.state())
         if self.tracker is not None:
             arrays.update({f"trk_{k}": v for k, v in self.tracker.state().items()})
         if self._shifting:
@@ -692,17 +558,9 @@ class Simulation:
         self.last_dt = float(state["last_dt"])
         self.max_density_variation = float(state["max_density_variation"])
         self.ledger = Ledger(**state["ledger"])
-        for op in self.openings:
-            for name in list(vars(op)):
-                key = f"sim_op{op.index}_{name}"
-                if key in arrays:
-                    setattr(op, name, np.array(arrays[key]))
-        origins = state["origins"]
-        self._lives = {int(i): [origins[o], *map(float, f), int(k)] for i, o, f, k in
-                       zip(arrays["sim_lives_id"], arrays["sim_lives_origin"], arrays["sim_lives_f"],
-                           arrays["sim_lives_opening"])}
-        self._finals = {int(i): tuple(map(float, f)) for i, f in zip(arrays["sim_finals_id"], arrays["sim_finals_f"])}
-        self.events = []
+        for b in self.boundaries:
+            b.restore(arrays)
+        self.lives.restore(arrays, state["origins"])
         if self.tracker is not None:
             self.tracker.restore({k[4:]: v for k, v in arrays.items() if k.startswith("trk_")})
         self._resize()  # work arrays; recomputes p from the EOS without the wall extrapolation...
