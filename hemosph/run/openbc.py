@@ -50,45 +50,14 @@ M_fluid(t) - M_fluid(0) = mass_in - mass_out holds to round-off.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from hemosph.config.inflow import inlet_speed, inlet_volume  # noqa: F401 -- the inflow law, re-exported
 from hemosph.physics import kernels
 from hemosph.physics._numba import PAIR_FASTMATH, pjit, prange
 from hemosph.setup.openings import Opening
-
-
-def inlet_speed(inlet, t: float) -> float:
-    """Mean inflow speed U(t), m/s.
-
-    constant:  U = u_peak
-    parabolic: U = u_peak (1 - ((t' - T/2) / (T/2))^2), t' = t mod T (the simplified LV's pulse)
-    table:     U = periodic linear interpolation of (t_table, u_table), t' = t mod T
-    times the start-up ramp (1 - cos(pi t / ramp)) / 2 for t < ramp.
-    """
-    T = inlet.period
-    tp = t % T if T > 0 else t
-    if inlet.waveform == "constant":
-        U = inlet.u_peak
-    elif inlet.waveform == "parabolic":
-        half = 0.5 * T
-        U = inlet.u_peak * max(0.0, 1.0 - ((tp - half) / half) ** 2)
-    else:
-        ts = np.asarray(inlet.t_table, float)
-        us = np.asarray(inlet.u_table, float)
-        U = float(np.interp(tp, ts, us, period=T))
-    if inlet.ramp > 0 and t < inlet.ramp:
-        U *= 0.5 * (1.0 - math.cos(math.pi * t / inlet.ramp))
-    return U
-
-
-def inlet_volume(inlet, width: float, t0: float, t1: float, n: int = 20001) -> float:
-    """Prescribed inflow volume per unit depth, int_{t0}^{t1} U(t) W dt (trapezoid on n points), m^2."""
-    ts = np.linspace(t0, t1, n)
-    us = np.array([inlet_speed(inlet, t) for t in ts])
-    return float(np.trapezoid(us, ts) * width)
 
 
 @dataclass

@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from hemosph.config.inflow import inlet_speed
 from hemosph.config.scene import Scene
 from hemosph.physics import eos, neighbors
 from hemosph.physics._numba import set_threads
@@ -45,7 +46,7 @@ from hemosph.run.diagnostics import (
     guard_scan,
     outside_region,
 )
-from hemosph.run.openbc import Ledger, column_bins, column_mean, inlet_speed, make_outlet_acceleration
+from hemosph.run.openbc import Ledger, column_bins, column_mean, make_outlet_acceleration
 from hemosph.run.tracking import Tracker
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind, Particles
