@@ -6,13 +6,15 @@
   ``(trajectory, obs)`` float64 padded with NaN (``step`` too); ``row_size(trajectory)`` the number of
   observations of each trajectory; the particles table's columns (``origin``, ``birth_t``, ``exit_t``,
   ...) as ``(trajectory)`` variables.  Units come from the manifest (``units`` attributes), falling back
-  on :data:`hemosph.io.store.SAMPLE_UNITS`.
+  on :data:`hemosph.io.store.SAMPLE_UNITS`; long names, which columns are coordinates (those with a CF
+  ``axis``) and the CF attributes come from the per-particle schema :mod:`hemosph.config.fields`.
 * :func:`to_vtk` -- ``OUT/frames/frame_{step:010d}.vtp`` per frame (one vertex per particle, point data
   ``id``, ``kind`` (code into :data:`hemosph.setup.particles.KIND_NAMES`, also in the field data
   ``kind_names``), ``u``, ``v``, ``velocity``, ``rho``, ``p`` and any other numeric frame column),
   ``OUT/frames.pvd`` (the time series for ParaView) and ``OUT/pathlines.vtp``: one polyline per tracked
   particle through its samples, sorted by step, with every sample column as point data (``t``, ``tau``,
-  ``age``, ``sacc``, ...) and ``id`` plus the particles table's numeric columns as cell data.
+  ``age``, ``sacc``, ...) and ``id`` plus the particles table's numeric columns as cell data (columns
+  whose schema field says ``vtk=False`` left out).
 
 xarray and pyvista are imported inside the functions: ``import hemosph`` stays fast and needs no display
 (pyvista writes files without rendering).  :func:`add_cli` adds ``hemosph export vtk|xarray``.
@@ -29,40 +31,46 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pandas as pd
 
+from hemosph.config import fields as particle_fields
 from hemosph.config.kinds import KIND_NAMES
 from hemosph.io.store import SAMPLE_UNITS, Store
 
 __all__ = ["to_xarray", "to_vtk", "write_netcdf", "add_cli"]
 
-_LONG_NAMES = {
-    "id": "particle id",
-    "step": "solver step",
-    "time": "simulated time since the start of the run",
-    "x": "x position",
-    "y": "y position",
-    "u": "x velocity",
-    "v": "y velocity",
-    "p": "pressure",
-    "rho": "density",
-    "tau": "scalar shear stress mu sqrt(2 D:D)",
-    "age": "residence time in the fluid region",
-    "sacc": "accumulated shear stress, integral of tau dt",
-    "dose": "damage dose, integral of tau^(2.416/0.785) dt",
-    "t_above_1": "time above the first shear-stress threshold",
-    "t_above_2": "time above the second shear-stress threshold",
-    "omega": "vorticity",
-    "row_size": "number of observations of this trajectory",
-    "origin": "where the particle came from: initial, inlet or outlet",
-    "birth_t": "time the particle was first seen",
-    "birth_x": "x position when first seen",
-    "birth_y": "y position when first seen",
-    "m": "mass per unit depth",
-    "exit_t": "time the particle left the fluid region (NaN: still inside)",
-    "exit_opening": "opening the particle left through (-1: none)",
-    "final_age": "residence time when last seen",
-    "final_sacc": "accumulated shear stress when last seen",
-    "final_dose": "damage dose when last seen",
-}
+# long names and CF attributes come from the per-particle schema (hemosph.config.fields); these are the
+# export's own variables
+_EXPORT_LONG_NAMES = {"row_size": "number of observations of this trajectory"}
+_CF_COLUMN = {f.cf_name: f.name for f in particle_fields.FIELDS if f.cf_name}  # CF variable -> store column
+
+
+def _cf_name(column: str) -> str:
+    f = particle_fields.BY_NAME.get(column)
+    return f.cf_name or column if f is not None else column
+
+
+def _is_coordinate(column: str) -> bool:
+    """A CF coordinate: a field with an ``axis`` attribute (t, x, y)."""
+    f = particle_fields.BY_NAME.get(column)
+    return f is not None and "axis" in dict(f.cf)
+
+
+def _variable_attrs(name: str, units: dict) -> dict:
+    """long_name, units and the schema's CF attributes of the xarray variable ``name``."""
+    col = _CF_COLUMN.get(name, name)
+    f = particle_fields.BY_NAME.get(col) or particle_fields.BY_NAME.get(col.removeprefix("particle_"))
+    attrs = {}
+    if f is None:
+        if name in _EXPORT_LONG_NAMES:
+            attrs["long_name"] = _EXPORT_LONG_NAMES[name]
+        if col in units:
+            attrs["units"] = units[col]
+        return attrs
+    attrs["long_name"] = f.long_name
+    if f.units:  # no units on ids, steps, codes and names
+        attrs["units"] = units.get(f.name, f.units)
+    if f.name == col:  # the schema's CF attributes on the samples' own variables, not on particle_* copies
+        attrs.update(dict(f.cf))
+    return attrs
 
 
 def _open(store) -> Store:
@@ -141,7 +149,7 @@ def to_xarray(store, ids=None):
 
     data_vars, coords = {}, {"id": ("trajectory", id_values)}
     for col in columns:
-        name = "time" if col == "t" else col
+        name = _cf_name(col)
         if df.empty:
             arr = np.full((ntraj, nobs), np.nan)
         else:
@@ -152,7 +160,7 @@ def to_xarray(store, ids=None):
             else:
                 arr = np.full((ntraj, nobs), "", dtype=object)
                 arr[inv, obs] = values.astype(str).to_numpy()
-        target = coords if name in ("time", "x", "y") else data_vars
+        target = coords if _is_coordinate(col) else data_vars
         target[name] = (("trajectory", "obs"), arr)
     data_vars["row_size"] = ("trajectory", counts.astype(np.int32))
     extra = _particles_by_id(st, id_values)
@@ -162,17 +170,7 @@ def to_xarray(store, ids=None):
 
     ds = xr.Dataset(data_vars=data_vars, coords=coords)
     for name, var in ds.variables.items():
-        src = "t" if name == "time" else name.removeprefix("particle_")
-        attrs = {}
-        if src in _LONG_NAMES or name in _LONG_NAMES:
-            attrs["long_name"] = _LONG_NAMES.get(name, _LONG_NAMES.get(src))
-        if src in units and src not in ("id", "step", "row_size", "origin", "exit_opening"):
-            attrs["units"] = units[src]
-        var.attrs.update(attrs)
-    ds["id"].attrs.update(cf_role="trajectory_id")
-    ds["time"].attrs.update(standard_name="time", axis="T")
-    ds["x"].attrs.update(axis="X")
-    ds["y"].attrs.update(axis="Y")
+        var.attrs.update(_variable_attrs(str(name), units))
     ds.attrs.update(
         featureType="trajectory",
         Conventions="CF-1.10",
@@ -212,6 +210,12 @@ def _xyz(df: pd.DataFrame) -> np.ndarray:
     return pts
 
 
+def _vtk(column: str) -> bool:
+    """Whether to_vtk writes the column: the schema's ``vtk`` flag (columns it does not know: yes)."""
+    f = particle_fields.BY_NAME.get(column)
+    return f is None or f.vtk
+
+
 def _kind_codes(kind: pd.Series) -> np.ndarray:
     return pd.Categorical(kind.astype(str), categories=list(KIND_NAMES)).codes.astype(np.int8)
 
@@ -248,7 +252,7 @@ def to_vtk(store, out_dir) -> Path:
         df = st.frame(int(step))
         mesh = pv.PolyData(_xyz(df))
         for col in df.columns:
-            if col in ("step", "t"):
+            if col in ("step", "t") or not _vtk(col):
                 continue
             if col == "kind":
                 mesh.point_data["kind"] = _kind_codes(df["kind"])
@@ -280,12 +284,16 @@ def to_vtk(store, out_dir) -> Path:
         lines[~is_header] = np.arange(n)
         mesh = pv.PolyData(_xyz(df), lines=lines)
         for col in df.columns:
+            if not _vtk(col):
+                continue
             arr = _numeric(df[col]) if col != "kind" else _kind_codes(df["kind"])
             if arr is not None:
                 mesh.point_data[col] = arr
         mesh.cell_data["id"] = uid
         extra = _particles_by_id(st, uid)
         for col in extra.columns:
+            if not _vtk(col):
+                continue
             arr = _numeric(extra[col])
             if arr is not None:
                 mesh.cell_data[col if col != "id" else "particle_id"] = arr

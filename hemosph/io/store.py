@@ -62,6 +62,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
+from hemosph.config import fields as particle_fields
 from hemosph.config.kinds import KIND_NAMES
 
 SCHEMA_VERSION = 1
@@ -70,45 +71,14 @@ COMPACT_PART_ROWS = 2_000_000  # rows per samples part written by compact()
 
 TABLES = ("frames", "samples", "particles", "events", "globals")
 STATUSES = ("running", "finished", "failed", "interrupted")
-FRAME_COLUMNS = ("id", "kind", "x", "y", "u", "v", "rho", "p", "m")
-DEFAULT_UNITS = {
-    "t": "s",
-    "dt": "s",
-    "x": "m",
-    "y": "m",
-    "u": "m/s",
-    "v": "m/s",
-    "rho": "kg/m^3",
-    "p": "Pa",
-    "m": "kg/m",  # 2-D: mass per unit depth
-}
-
+# the per-particle columns come from the schema (hemosph.config.fields): the columns every frame must have
+# (the store adds step and t), and the units of every per-particle column
+FRAME_COLUMNS = tuple(f.name for f in particle_fields.frame_fields())
 # units of the tracked-particle tables (samples, particles, events) as the solver records them; readers and
 # exporters fall back on these for columns the manifest's ``units`` does not name
-SAMPLE_UNITS = {
-    "t": "s",
-    "x": "m",
-    "y": "m",
-    "u": "m/s",
-    "v": "m/s",
-    "p": "Pa",
-    "rho": "kg/m^3",
-    "tau": "Pa",
-    "age": "s",
-    "sacc": "Pa s",
-    "dose": "Pa^(2.416/0.785) s",
-    "t_above_1": "s",
-    "t_above_2": "s",
-    "omega": "1/s",
-    "m": "kg/m",
-    "birth_t": "s",
-    "birth_x": "m",
-    "birth_y": "m",
-    "exit_t": "s",
-    "final_age": "s",
-    "final_sacc": "Pa s",
-    "final_dose": "Pa^(2.416/0.785) s",
-}
+SAMPLE_UNITS = dict(particle_fields.UNITS)
+# the manifest's ``units`` of a new store: the clock, then every per-particle column
+DEFAULT_UNITS = {"t": "s", "dt": "s", **SAMPLE_UNITS}
 
 _MANIFEST = "manifest.json"
 _SCENE = "scene.toml"

@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from hemosph.config.fields import frame_fields, sampled
 from hemosph.config.inflow import inlet_speed
 from hemosph.config.scene import Scene
 from hemosph.physics import eos, neighbors
@@ -597,9 +598,10 @@ class Simulation:
 
     # --- views --------------------------------------------------------------------------------
     def snapshot_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of a frame: every field of the schema's frames (hemosph.config.fields), read from
+        the Particles array it names (views, not copies)."""
         P = self.P
-        return {"id": P.id, "kind": P.kind, "x": P.x, "y": P.y, "u": P.u, "v": P.v, "rho": P.rho,
-                "p": P.p, "m": P.m}
+        return {f.name: getattr(P, f.attr) for f in frame_fields()}
 
     def fluid(self) -> dict[str, np.ndarray]:
         """Copies of the fluid particles' arrays, sorted by id."""
@@ -637,10 +639,10 @@ class Simulation:
         P = self.P
         idx = self.tracker.tracked_index(P)
         n = idx.size
-        return {"id": P.id[idx], "step": np.full(n, self.step_count, np.int64), "t": np.full(n, self.t),
-                "x": P.x[idx], "y": P.y[idx], "u": P.u[idx], "v": P.v[idx], "p": P.p[idx], "rho": P.rho[idx],
-                "age": P.age[idx], "tau": P.tau[idx], "omega": P.omega[idx], "sacc": P.sacc[idx],
-                "dose": P.dose[idx], "t_above_1": P.above1[idx], "t_above_2": P.above2[idx]}
+        # every sampled field of the schema (hemosph.config.fields): step and t from the clock, the others
+        # from the Particles array the field names
+        clock = {"step": np.full(n, self.step_count, np.int64), "t": np.full(n, self.t)}
+        return {f.name: clock[f.name] if f.name in clock else getattr(P, f.attr)[idx] for f in sampled()}
 
     def kinetic_energy(self) -> float:
         f = self.P.kind == 0

@@ -26,12 +26,15 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from hemosph.config.fields import PARTICLE_ARRAYS
 from hemosph.config.kinds import KIND_NAMES, Kind
 
 __all__ = ["KIND_NAMES", "Kind", "Particles", "box_walls", "fill_box"]
 
-_FLOAT_FIELDS = ("x", "y", "u", "v", "rho", "p", "m", "uw", "vw", "nx", "ny", "dwall", "age",
-                 "tau", "omega", "sacc", "dose", "above1", "above2")
+# the float64 arrays: the engine's own, then those the stored per-particle fields read
+# (hemosph.config.fields.PARTICLE_ARRAYS; a field naming an array not declared below fails in Particles.empty)
+_FLOAT_FIELDS = tuple(dict.fromkeys(("x", "y", "u", "v", "rho", "p", "m", "uw", "vw", "nx", "ny", "dwall", "age",
+                                     "tau", "omega", "sacc", "dose", "above1", "above2", *PARTICLE_ARRAYS)))
 
 
 @dataclass
