@@ -16,7 +16,7 @@ Contract
   its start time up to (not including) the first sample outside: the particle is followed until it
   leaves.  With ``include_exit`` the position of the exit event (its ``x, y, t``) is appended.
 * :func:`pathline_figure` draws them as line collections coloured by time, age or tau (or any sample
-  column), on the geometry outline of :func:`outline` (the store's scene.toml).
+  column), on the geometry outline of :func:`outline` (the store's geometry record).
 
 This module reads stores only and never imports the solver.
 """
@@ -60,8 +60,8 @@ _EXIT_EVENTS = ("exited", "deleted")
 
 # ---------------------------------------------------------------------------------------- geometry
 def outline(store) -> np.ndarray | None:
-    """The fluid-region polygon ((M, 2), m) of the store's scene, or None when the scene does not say
-    (:meth:`hemosph.io.store.Store.outline`)."""
+    """The fluid-region polygon ((M, 2), m) of the store's geometry record, or None when the scene has none
+    (:meth:`hemosph.io.store.Store.outline`, which raises GeometryMissing when the store does not record it)."""
     return store.outline()
 
 

@@ -42,10 +42,14 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
 * Robustness: every piece runs on its own; an exception in one (an expected :class:`Skip`, e.g. "no
   vortex core found", or any error) is caught, the piece is listed as skipped with its reason in
   summary.md and report.json, and the others are written.  Only an unreadable store raises.
-* The prescribed inflow (int U(t) W dt over the run and per cycle) uses the solver's own waveform,
-  :func:`hemosph.run.openbc.inlet_volume`, with the scene's ``[inlet]`` over the defaults of
-  :class:`hemosph.config.scene.Inlet`, and W the inlet segment's length (``inlet.segment``, else the geometry
-  builder's); the measured one is the globals' ``inlet_volume`` (else ``mass_in / rho0``).
+* Geometry (the outline, the inlet's segment and width, the inflow law) comes from the store's geometry
+  record (:meth:`hemosph.io.store.Store.geometry`), never from the geometry builder or the solver.  An old
+  store without the record is read from its scene.toml; what that does not hold (the outline and segments
+  of a scene made by a geometry builder) is named in summary.md, and the pieces go on without it (no
+  outline mask, no inlet release point, no prescribed inflow).
+* The prescribed inflow (int U(t) W dt over the run and per cycle, summed over the inlets) uses the solver's
+  own waveform, :func:`hemosph.config.inflow.inlet_volume`, with each inlet's recorded law and width W; the
+  measured one is the globals' ``inlet_volume`` (else ``mass_in / rho0``).
 * Progress messages go to stderr (``progress=False`` silences them).  SI units on every axis and in
   every table (2-D volumes are areas per unit depth, m^2); figures in the style of :mod:`analysis.plots`.
 * ``python -m analysis.report RUN [--out DIR] [--cycle-period T] [--cycle K]`` and
@@ -68,6 +72,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from hemosph.config.inflow import inlet_volume, law_from
+from hemosph.io import geometry
 from hemosph.io.store import Store, open_store
 
 from . import fields, pathlines, plots, residence, shear, vortex
@@ -165,6 +171,8 @@ class _Context:
         self.times = tuple(float(t) for t in times)
         self.release_points = release_points
         self._outline = self._inlet_seg = None
+        self._record: dict | None = None
+        self.geometry_notes: list[str] = []  # what the store's geometry does not tell, for summary.md
         self._geometry_done = False
         self._stays = None
         self._openings = None
@@ -173,21 +181,31 @@ class _Context:
 
     # geometry -------------------------------------------------------------------------------------
     def _geometry(self) -> None:
+        """Outline and inlet segment from the store's geometry record; what it lacks goes to geometry_notes."""
         if self._geometry_done:
             return
         self._geometry_done = True
-        self._outline = residence.store_outline(self.store)
-        seg = self.scene.get("inlet", {}).get("segment") or None
-        geo = self.scene.get("geometry", {})
-        if not seg and geo.get("builder"):
+        try:
+            self._record = self.store.geometry()
+        except (OSError, ValueError) as e:  # an unreadable geometry.json or scene.toml
+            self.geometry_notes.append(f"geometry unreadable: {e}")
+            return
+        try:
+            self._outline = geometry.outline(self._record, self.store.path)
+        except geometry.GeometryMissing as e:
+            self.geometry_notes.append(str(e))
+        inlets = geometry.inlets(self._record)
+        if inlets:
             try:
-                import importlib
+                self._inlet_seg = geometry.segment(inlets[0], self._record, self.store.path)
+            except geometry.GeometryMissing as e:
+                self.geometry_notes.append(str(e))
 
-                g = importlib.import_module(f"geometries.{geo['builder']}").build_outline()
-                seg = np.asarray(g["inlet"]["segment"], float).tolist()
-            except Exception:
-                seg = None
-        self._inlet_seg = np.asarray(seg, float) if seg else None
+    @property
+    def inlets(self) -> list[dict]:
+        """The inlet openings of the geometry record (kind, segment, width, law, ...)."""
+        self._geometry()
+        return geometry.inlets(self._record) if self._record is not None else []
 
     @property
     def outline(self):
@@ -601,20 +619,14 @@ def cycle_rel_rms(df: pd.DataFrame) -> float:
 
 
 def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:
-    """Prescribed inflow volume int U(t) W dt over [t0, t1] [m^2] from the scene's inlet (NaN if unknown)."""
-    inl = ctx.scene.get("inlet")
-    seg = ctx.inlet_segment
-    if not inl or seg is None:
+    """Prescribed inflow volume int U(t) W dt over [t0, t1] [m^2], summed over the inlets of the geometry record
+    (each with its recorded law and width); NaN without an inlet, :class:`hemosph.io.geometry.GeometryMissing`
+    when the store does not record an inlet's width."""
+    inlets = ctx.inlets
+    if not inlets:
         return math.nan
-    from types import SimpleNamespace
-
-    from hemosph.config.scene import Inlet
-    from hemosph.run.openbc import inlet_volume
-
-    kw = {f.name: f.default for f in dataclasses.fields(Inlet)}
-    kw.update({k: v for k, v in inl.items() if k in kw})
-    width = float(np.hypot(*(seg[1] - seg[0])))
-    return inlet_volume(SimpleNamespace(**kw), width, t0, t1)
+    return sum(inlet_volume(law_from(op["law"]), geometry.width(op, ctx._record, ctx.store.path), t0, t1)
+               for op in inlets)
 
 
 def _piece_components(ctx: _Context, piece: Piece) -> None:
@@ -834,6 +846,8 @@ def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
     else:
         cyc = f"none ({ctx.no_cycle})"
     rows.append(("cycle", cyc))
+    ctx._geometry()
+    notes += ctx.geometry_notes
     return rows, notes
 
 

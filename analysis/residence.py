@@ -14,8 +14,9 @@ Contract
   that leaves and comes back (reverse flow) has several stays.  :func:`stays` builds them from the events.
 * Openings: each ``entered`` / ``exited`` event names its opening.  The *inflow* openings (default: those of
   kind inlet, the mitral orifice of the LV) and the *outflow* openings (default: the outlets, the aortic
-  outlet) are told apart by :func:`opening_kinds` (the store's ``created`` events and particle origins, else
-  the vessel scenes' numbering :data:`VESSEL_OPENINGS`); every cycle-based function takes ``inflow=`` /
+  outlet) are told apart by :func:`opening_kinds` (the store's geometry record; for a store without one
+  the created events and particle origins over the vessel scenes' numbering); every cycle-based function
+  takes ``inflow=`` /
   ``outflow=`` to choose others.  A *visit* (:func:`visits`) joins a particle's stays across an exit and
   re-entry through the same opening (an excursion into that opening's buffer strip, often a few solver
   steps long).  Blood that enters through an outflow opening is *backflow*: with an always-open pressure
@@ -142,11 +143,12 @@ def _max_statistic(path, column: str) -> float | None:
 
 
 def store_outline(store) -> np.ndarray | None:
-    """The fluid region's outline ((M, 2) array [m]) from the scene, or None where it cannot be told
-    (:meth:`hemosph.io.store.Store.outline`; also None when the geometry builder fails)."""
+    """The fluid region's outline ((M, 2) array [m]) from the store's geometry record, or None where it
+    cannot be told (:meth:`hemosph.io.store.Store.outline`: also None for an old store whose scene took its
+    outline from a geometry builder; :meth:`~hemosph.io.store.Store.outline` itself says why)."""
     try:
         return as_store(store).outline()
-    except Exception:
+    except (LookupError, ValueError):  # GeometryMissing, an unreadable scene.toml or geometry.json
         return None
 
 
@@ -257,24 +259,25 @@ def stays(store) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------------------- openings, visits
-#: Opening indices of hemosph's vessel scenes (``hemosph.setup.builders``: the ``[inlet]`` is opening 0, the
-#: ``[outlet]`` opening 1), used where the store's own records do not tell an opening's kind.
+#: Opening indices of hemosph's vessel scenes (the ``[inlet]`` is opening 0, the ``[outlet]`` opening 1): what
+#: the geometry record derived from the scene.toml of a store without ``geometry.json`` says.
 VESSEL_OPENINGS = {0: "inlet", 1: "outlet"}
 
 
 def opening_kinds(store) -> dict[int, str]:
     """Kind (``'inlet'`` or ``'outlet'``) of each opening index of the store's events.
 
-    From the store's records first: the opening at which a particle of particles-table origin ``inlet``
-    or ``outlet`` was ``created`` is an opening of that kind (the buffers of an opening create the
-    particles that flow in through it).  Where they do not tell (no ``created`` events, no origin), a
-    scene of type ``vessel`` has the solver's numbering :data:`VESSEL_OPENINGS`.  Empty when neither
-    says (e.g. a cavity, which has no openings).
+    From the store's geometry record (:meth:`hemosph.io.store.Store.openings`), which a run writes.  For a
+    store without one (written before the record, or by hand) the record derived from scene.toml gives a
+    vessel scene the solver's numbering :data:`VESSEL_OPENINGS`, and the store's events override it: the
+    opening at which a particle of particles-table origin ``inlet`` or ``outlet`` was ``created`` is an
+    opening of that kind (the buffers of an opening create the particles that flow in through it).  Empty
+    when neither says (e.g. a cavity, which has no openings).
     """
     st = as_store(store)
-    kinds: dict[int, str] = {}
-    if scene_dict(st).get("scene", {}).get("type") == "vessel":
-        kinds.update(VESSEL_OPENINGS)
+    kinds = {int(op["index"]): str(op["kind"]) for op in st.openings()}
+    if st.geometry().get("source") == "run":
+        return dict(sorted(kinds.items()))
     ev = st.events()
     parts = st.particles()
     if not ev.empty and {"event", "id", "opening"} <= set(ev.columns) and {"id", "origin"} <= set(parts.columns):

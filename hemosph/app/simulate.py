@@ -76,6 +76,7 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     the pending events to the store and is followed by a neighbour-list rebuild, which the resumed run
     repeats (:meth:`Simulation.rebuild_neighbors`).
     """
+    from hemosph.io.geometry import geometry_record
     from hemosph.io.store import Recorder, read_checkpoint
 
     t_end = scene.run.t_end if t_end is None else float(t_end)
@@ -94,6 +95,7 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         resume = resume and (Path(out) / "manifest.json").exists()
         text = _stored_scene_text(scene, Path(out)) if resume else dump_scene(scene)
         rec = Recorder(Path(out), text, meta=info, resume=resume)
+        rec.write_geometry(geometry_record(scene, sim.layout, sim.openings))  # the store is self-contained
         if resume:
             ckpt = read_checkpoint(out)
             if ckpt is not None:

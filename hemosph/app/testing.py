@@ -16,8 +16,8 @@ Fixtures
 Assertion helpers (each takes a Store and raises AssertionError naming the particle and step)
 ---------------------------------------------------------------------------------------------
 * :func:`assert_no_wall_crossing` -- every fluid sample (and every fluid particle of every frame) lies in
-  the fluid region: ``geometry.outline`` (or ``geometry.builder``'s outline) of a vessel scene, the box
-  ``[0, L] x [0, H]`` of a cavity or channel.
+  the fluid region: the outline of the store's geometry record (:meth:`hemosph.io.store.Store.outline`; a
+  vessel's outline, the box ``[0, L] x [0, H]`` of a cavity or channel).
 * :func:`assert_age_rate` -- between consecutive samples of one particle that is fluid at both, the
   residence time ``age`` grows exactly as fast as ``t``.
 * :func:`assert_exits_have_origins` -- every ``exited``/``deleted`` id was ``created`` or present initially.
@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hemosph.io import geometry
 from hemosph.io.store import SAMPLE_UNITS, Recorder, Store
 
 __all__ = [
@@ -129,12 +130,15 @@ def _scene_dict(store: Store) -> dict:
 
 
 def fluid_region(store: Store) -> np.ndarray:
-    """The fluid polygon ((M, 2) array, m) of the store's scene, from its scene.toml (:meth:`Store.outline`)."""
+    """The fluid polygon ((M, 2) array, m) of the store's geometry record (:meth:`Store.outline`)."""
     _scene_dict(store)  # a clear AssertionError for a scene.toml that is not TOML
-    poly = store.outline()
+    try:
+        poly = store.outline()
+    except geometry.GeometryMissing as e:
+        raise AssertionError(str(e)) from None
     if poly is None:
-        raise AssertionError(f"store {store.path}: the scene has no outline (geometry.outline, geometry.builder "
-                             "or a cavity/channel box)")
+        raise AssertionError(f"store {store.path}: the scene has no outline (its geometry record holds none: "
+                             "not a vessel, cavity or channel)")
     return poly
 
 

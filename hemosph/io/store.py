@@ -6,6 +6,7 @@ A run directory ``RUN`` holds::
 
     RUN/
       scene.toml        the resolved scene text, exactly as run
+      geometry.json     the geometry record: outline, openings and their laws (hemosph.io.geometry)
       manifest.json     the index of everything committed (see below)
       frames/           part-{s0:010d}-{s1:010d}.parquet: full snapshots, rows sorted by (step, id)
       samples/          tracked particles, long format, rows sorted by (id, step)
@@ -18,8 +19,14 @@ A run directory ``RUN`` holds::
   ``hemosph_version``, ``created`` (ISO time), ``parts`` ({table: [part file names]}), ``frames``
   ([[step, t], ...] of committed frames, increasing step), ``last_committed_step`` (highest step held
   by any committed part, or null), ``last_checkpoint`` (file name or null), ``status`` ("running",
-  "finished", "failed" or "interrupted"; a killed run stays "running"), ``message`` (str or null) and
-  ``meta`` (the caller's free dict).
+  "finished", "failed" or "interrupted"; a killed run stays "running"), ``message`` (str or null),
+  ``meta`` (the caller's free dict) and, once :meth:`Recorder.write_geometry` has written it, ``geometry``
+  (the file name of the geometry record, ``geometry.json``).
+* The store is self-contained: its readers (:class:`Store`, the exports, the analysis) take the domain and
+  the openings from the geometry record (:meth:`Store.geometry`), never from the geometry builder or the
+  solver.  A store without a record (written before it existed) is read from its scene.toml
+  (:func:`hemosph.io.geometry.from_scene`); what that cannot tell raises
+  :class:`~hemosph.io.geometry.GeometryMissing` naming it.
 * Only what the manifest lists exists.  A part is written to a hidden temp file in its table folder,
   fsync'd and renamed to its final name; the manifest is then replaced atomically (hidden temp file,
   fsync, ``os.replace``, fsync of the directory).  A crash therefore leaves at worst orphan parts or
@@ -64,6 +71,7 @@ import pyarrow.parquet as pq
 
 from hemosph.config import fields as particle_fields
 from hemosph.config.kinds import KIND_NAMES
+from hemosph.io import geometry
 
 SCHEMA_VERSION = 1
 ROW_GROUP_ROWS = 65_536  # rows per Parquet row group in the long tables (selective id statistics)
@@ -425,6 +433,23 @@ class Recorder:
     def _write_manifest(self) -> None:
         _write_text_atomic(self.path / _MANIFEST, json.dumps(self.manifest, indent=1) + "\n")
 
+    def write_geometry(self, record: dict) -> Path:
+        """Write the geometry record (:mod:`hemosph.io.geometry`) as ``geometry.json`` (temp file, fsync,
+        rename), then list it in the manifest.  A resumed store keeps the record it has (a warning when the
+        new one differs)."""
+        self._check_open()
+        text = json.dumps(geometry.check(record), indent=1) + "\n"
+        path = self.path / geometry.GEOMETRY_FILE
+        if self.manifest.get("geometry") and path.exists():
+            if path.read_text(encoding="utf-8") != text:
+                warnings.warn(f"resuming {self.path} with a geometry that differs from its "
+                              f"{geometry.GEOMETRY_FILE}; keeping the original", stacklevel=2)
+            return path
+        _write_text_atomic(path, text)
+        self.manifest["geometry"] = path.name
+        self._write_manifest()
+        return path
+
     # ------------------------------------------------------------------------------- checkpoints
     def write_checkpoint(self, step: int, t: float, arrays: dict[str, np.ndarray], state: dict) -> Path:
         """Flush, then save ``checkpoints/ckpt-{step:010d}.npz`` atomically; keep the newest few."""
@@ -573,6 +598,7 @@ class Store:
         self.path = Path(path)
         self._meta_cache: dict[Path, tuple[tuple[int, int], pq.FileMetaData, pa.Schema]] = {}
         self.last_read: dict = {}
+        self._geometry: dict | None = None
         self.refresh()
         scene = self.path / _SCENE
         self.scene_text = scene.read_text(encoding="utf-8") if scene.exists() else ""
@@ -584,25 +610,33 @@ class Store:
 
         return tomllib.loads(self.scene_text) if self.scene_text else {}
 
-    def outline(self) -> np.ndarray | None:
-        """The fluid-region polygon ((M, 2) array, m) of the scene, or None when the scene does not say:
-        ``geometry.outline``, else ``geometries.<geometry.builder>.build_outline()["outline"]``, else the box
-        ``[0, L] x [0, H]`` of a cavity (square) or channel."""
-        import importlib
+    def geometry(self) -> dict:
+        """The geometry record (:mod:`hemosph.io.geometry`): ``geometry.json`` when the manifest lists it,
+        else derived from scene.toml (``source = "scene.toml"``, what it cannot tell listed in ``missing``)."""
+        if self._geometry is None:
+            name = self.manifest.get("geometry")
+            if name:
+                path = self.path / name
+                if not path.is_file():
+                    raise FileNotFoundError(f"store {self.path}: the manifest lists the geometry record {name} "
+                                            "but the file is missing")
+                try:
+                    self._geometry = geometry.check(json.loads(path.read_text(encoding="utf-8")))
+                except ValueError as e:
+                    raise ValueError(f"store {self.path}: {name}: {e}") from None
+            else:
+                self._geometry = geometry.from_scene(self.scene())
+        return self._geometry
 
-        sc = self.scene()
-        geo = sc.get("geometry", {})
-        kind = sc.get("scene", {}).get("type", "")
-        if geo.get("outline"):
-            return np.asarray(geo["outline"], dtype=np.float64)
-        if geo.get("builder"):
-            mod = importlib.import_module(f"geometries.{geo['builder']}")
-            return np.asarray(mod.build_outline()["outline"], dtype=np.float64)
-        if kind in ("cavity", "channel") and "length" in geo:
-            L = float(geo["length"])
-            H = L if kind == "cavity" else (float(geo.get("height", 0.0)) or L)
-            return np.array([[0.0, 0.0], [L, 0.0], [L, H], [0.0, H]])
-        return None
+    def outline(self) -> np.ndarray | None:
+        """The fluid-region polygon ((M, 2) array, m) of the geometry record (:meth:`geometry`), or None when
+        the scene has none; :class:`hemosph.io.geometry.GeometryMissing` when the store does not record it
+        (a store without ``geometry.json`` whose scene took the outline from a geometry builder)."""
+        return geometry.outline(self.geometry(), self.path)
+
+    def openings(self) -> list[dict]:
+        """The openings of the geometry record, by index (kind, name, segment, normal, width, law, ...)."""
+        return geometry.openings(self.geometry())
 
     def refresh(self) -> None:
         """Re-read the manifest (to follow a run still in progress)."""
@@ -613,6 +647,7 @@ class Store:
         version = self.manifest.get("schema_version")
         if not isinstance(version, int) or version > SCHEMA_VERSION:
             raise ValueError(f"store {self.path} has unsupported schema_version {version!r}")
+        self._geometry = None
 
     @property
     def status(self) -> str:
@@ -818,6 +853,8 @@ def compact(run_dir, out_dir=None, *, part_rows: int = COMPACT_PART_ROWS,
         (out / table).mkdir(exist_ok=True)
     if (src.path / _SCENE).exists():
         shutil.copy2(src.path / _SCENE, out / _SCENE)
+    if src.manifest.get("geometry"):
+        shutil.copy2(src.path / src.manifest["geometry"], out / src.manifest["geometry"])
     for table, names in src.manifest["parts"].items():
         if table == "samples":
             continue
