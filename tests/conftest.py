@@ -12,3 +12,12 @@ def compiled():
     sim.step()
     sim.step()
     return True
+
+
+def pytest_configure(config):
+    """Register hemosph's pytest plugin (the hemosph_store fixture) when the installed package's ``pytest11``
+    entry point does not: an install made before the plugin moved to hemosph.app.pytest_plugin."""
+    import hemosph.app.pytest_plugin as plugin
+
+    if not config.pluginmanager.is_registered(plugin):
+        config.pluginmanager.register(plugin, "hemosph.app.pytest_plugin")

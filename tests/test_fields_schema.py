@@ -61,6 +61,17 @@ def test_store_units_are_the_schema():
     assert SAMPLE_UNITS["dose"] == "Pa^(2.416/0.785) s" and "id" not in SAMPLE_UNITS and "origin" not in SAMPLE_UNITS
 
 
+def test_synthetic_store_columns_and_units_are_the_schema(duct):
+    samples = duct.schema("samples").names
+    assert samples == [f.name for f in F.sampled() if f.name in samples]
+    assert set(duct.schema("particles").names) <= {f.name for f in F.final_fields()}
+    assert duct.manifest["units"] == {**DEFAULT_UNITS, **F.UNITS}
+    with pytest.raises(ValueError, match=r"\['speed'\] are not samples fields"):
+        from hemosph.app.testing import _schema_columns
+
+        _schema_columns("samples", {"id": np.zeros(1), "speed": np.zeros(1)})
+
+
 def test_xarray_attributes_are_the_schema(duct):
     pytest.importorskip("xarray")
     ds = export.to_xarray(duct)

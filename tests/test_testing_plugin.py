@@ -1,7 +1,12 @@
 """hemosph.app.testing: each assertion helper passes on a good synthetic store and fails, naming the particle and
-step, on a broken copy; the hemosph_store fixture and its ini options (solver replaced by a fake)."""
+step, on a broken copy; the helpers import without pytest; the plugin hemosph.app.pytest_plugin: its registration,
+the hemosph_store fixture and its ini options (solver replaced by a fake)."""
 
+import subprocess
+import sys
+import tomllib
 from importlib.metadata import entry_points
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -174,10 +179,57 @@ def test_mass_ledger_fails_on_an_error_of_a_particle_mass(good, cavity, tmp_path
 
 
 # ---------------------------------------------------------------------------------------- fixtures
+PLUGIN = "hemosph.app.pytest_plugin"
+ROOT = Path(__file__).resolve().parents[1]
+
+
 def _plugin_args():
-    registered = any(ep.value == "hemosph.app.testing" for ep in entry_points(group="pytest11"))
+    """-p PLUGIN unless the installed package's entry point registers it (an install older than the plugin module
+    registers hemosph.app.testing, which holds no fixtures now)."""
+    registered = any(ep.value == PLUGIN for ep in entry_points(group="pytest11"))
     quiet = ["-W", "ignore::pytest.PytestAssertRewriteWarning"]
-    return quiet if registered else [*quiet, "-p", "hemosph.app.testing"]
+    return quiet if registered else [*quiet, "-p", PLUGIN]
+
+
+def test_pyproject_registers_the_plugin_module():
+    """The pytest11 entry point names the plugin module, which holds the fixtures; the helpers module holds none."""
+    import hemosph.app.pytest_plugin as plugin
+    import hemosph.app.testing as helpers
+
+    eps = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["entry-points"]["pytest11"]
+    assert eps == {"hemosph": PLUGIN}
+    for name in ("pytest_addoption", "hemosph_scene", "hemosph_t_end", "hemosph_store"):
+        assert hasattr(plugin, name) and not hasattr(helpers, name), name
+
+
+NO_PYTEST = """
+import sys
+sys.modules["pytest"] = None  # any import of pytest now raises ImportError
+sys.modules["_pytest"] = None
+import hemosph
+from hemosph import testing
+import hemosph.app.mainjob, hemosph.app.cli, analysis.report  # the run-time callers of the helpers
+store = hemosph.open_store(testing.write_synthetic_store(sys.argv[1], "duct", n_samples=6, flush_every=3))
+for check in (testing.assert_no_wall_crossing, testing.assert_age_rate, testing.assert_exits_have_origins,
+              testing.assert_ids_unique, testing.assert_mass_ledger):
+    check(store)
+assert testing.__name__ == "hemosph.app.testing"
+print("ok")
+"""
+
+
+def test_testing_helpers_need_no_pytest(tmp_path):
+    """Regression: hemosph.app.testing imported pytest at the top, and mainjob, the notebooks and the benchmarks
+    import it at run time; with pytest unimportable the helpers, mainjob, the CLI and the report must load and
+    the assertions run."""
+    res = subprocess.run([sys.executable, "-c", NO_PYTEST, str(tmp_path / "duct")], capture_output=True, text=True,
+                         cwd=ROOT, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-3000:]
+    # the check can fail: the same script, importing the plugin module, does
+    bad = subprocess.run([sys.executable, "-c", NO_PYTEST.replace("from hemosph import testing",
+                                                                  "import hemosph.app.pytest_plugin"),
+                          str(tmp_path / "duct2")], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert bad.returncode != 0 and "pytest" in bad.stderr
 
 
 @pytest.fixture
@@ -255,3 +307,14 @@ def test_synthetic_store_scene_records_its_shear_thresholds(good, cavity):
         s = store.samples(columns=["tau", "age", "t_above_1", "t_above_2"])
         for col, thr in zip(("t_above_1", "t_above_2"), store_thresholds(store)):
             np.testing.assert_array_equal(s[col], np.where(s["tau"] > thr, s["age"], 0.0))
+
+
+def test_synthetic_stores_record_their_geometry(good, cavity):
+    """The synthetic stores write geometry.json as a run does (derived from their scene, source 'synthetic')."""
+    rec = good.geometry()
+    assert good.manifest["geometry"] == "geometry.json" and rec["source"] == "synthetic"
+    inlet, outlet = good.openings()
+    assert (inlet["kind"], inlet["normal"], outlet["kind"], outlet["normal"]) == ("inlet", [1.0, 0.0], "outlet",
+                                                                                  [-1.0, 0.0])
+    assert inlet["law"]["u_peak"] == 0.1 and inlet["width"] == 0.002
+    assert cavity.geometry()["openings"] == [] and cavity.geometry()["source"] == "synthetic"

@@ -1,17 +1,9 @@
-"""pytest plugin and assertion helpers for hemosph stores (registered as the ``pytest11`` entry point
-``hemosph``).
+"""Assertion helpers and synthetic stores for tests of hemosph stores (no pytest: importable at run time).
 
-Fixtures
---------
-* ``hemosph_scene`` (session): the :class:`hemosph.Scene` that ``hemosph_store`` runs.  By default the
-  ``duct`` scene with :data:`DEFAULT_OVERRIDES`; the ini options ``hemosph_scene`` (a built-in name or a
-  TOML path) and ``hemosph_overrides`` (``KEY=VALUE`` lines) change it.  With ``hemosph_scene`` set, only
-  the ini overrides apply; without it, the ini overrides are applied over the defaults.  A conftest may
-  also override the fixture itself.
-* ``hemosph_t_end`` (session): simulated end time, ini option ``hemosph_t_end`` (default 0.05 s).
-* ``hemosph_store`` (session): runs the scene once per session with
-  ``hemosph.simulate(scene, out=..., t_end=..., progress=False)`` into a session temp folder and returns
-  its :class:`hemosph.io.store.Store`.
+``from hemosph import testing`` gives this module; ``mainjob``, the notebooks and the benchmarks call its
+helpers, so it imports neither pytest nor the solver at import time (numpy, pandas and the store only).  The
+pytest fixtures (``hemosph_scene``, ``hemosph_t_end``, ``hemosph_store``) and ini options live in the plugin
+:mod:`hemosph.app.pytest_plugin` (the ``pytest11`` entry point ``hemosph``).
 
 Assertion helpers (each takes a Store and raises AssertionError naming the particle and step)
 ---------------------------------------------------------------------------------------------
@@ -32,8 +24,8 @@ makes it fluid from that step on, an ``exited`` or ``deleted`` event not fluid f
 
 :func:`write_synthetic_store` writes a small, self-consistent store (duct with inflow and outflow, or a
 rotating cavity) through :class:`~hemosph.io.store.Recorder`, for tests and benchmarks that must not run the
-solver.  This module imports only numpy, pandas and the store at import time; the solver is imported
-only when ``hemosph_store`` runs.
+solver: its columns and units are those of the per-particle schema :mod:`hemosph.config.fields`, and it
+records its geometry as a run does (``geometry.json``, :mod:`hemosph.io.geometry`).
 """
 
 from __future__ import annotations
@@ -44,14 +36,15 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 
+from hemosph.config import fields as particle_fields
 from hemosph.io import geometry
-from hemosph.io.store import SAMPLE_UNITS, Recorder, Store
+from hemosph.io.store import Recorder, Store
 
 __all__ = [
     "DEFAULT_SCENE",
     "DEFAULT_OVERRIDES",
+    "DEFAULT_T_END",
     "assert_no_wall_crossing",
     "assert_age_rate",
     "assert_exits_have_origins",
@@ -62,6 +55,7 @@ __all__ = [
     "write_synthetic_store",
 ]
 
+# what the hemosph_store fixture of hemosph.app.pytest_plugin runs by default
 DEFAULT_SCENE = "duct"
 # numerics.dx = 0.0003: the coarsest lattice the duct (2 mm high) accepts -- the scene check needs two kernel
 # supports (2 x 2.5 x 1.25 dx) across it, so 0.0004 is refused
@@ -72,53 +66,6 @@ _SHOW = 5  # offenders named in a message
 KIND_FLUID, KIND_WALL, KIND_INLET, KIND_OUTLET = 0, 1, 3, 4
 DOSE_EXPONENT = 2.416 / 0.785
 TAU_THRESHOLDS = (1.0, 2.0)  # Pa: t_above_1 / t_above_2 of the synthetic stores, their tracking.thresholds
-
-
-# ------------------------------------------------------------------------------------------- pytest
-def pytest_addoption(parser):
-    parser.addini("hemosph_scene", "scene (built-in name or TOML path) run by the hemosph_store fixture; "
-                  f"default {DEFAULT_SCENE} with {DEFAULT_OVERRIDES}", default="")
-    parser.addini("hemosph_overrides", "dotted KEY=VALUE scene overrides for the hemosph_store fixture, one a line",
-                  type="linelist", default=[])
-    parser.addini("hemosph_t_end", f"simulated end time (s) of the hemosph_store run, default {DEFAULT_T_END}",
-                  default=str(DEFAULT_T_END))
-
-
-def _ini_overrides(lines) -> dict:
-    out = {}
-    for line in lines:
-        if "=" not in line:
-            raise pytest.UsageError(f"hemosph_overrides expects KEY=VALUE lines, got {line!r}")
-        k, v = line.split("=", 1)
-        out[k.strip()] = v.strip()
-    return out
-
-
-@pytest.fixture(scope="session")
-def hemosph_scene(pytestconfig):
-    """The scene hemosph_store runs (see the module docstring); override it in a conftest to change it."""
-    import hemosph
-
-    name = pytestconfig.getini("hemosph_scene").strip()
-    ov = _ini_overrides(pytestconfig.getini("hemosph_overrides"))
-    if not name:
-        name, ov = DEFAULT_SCENE, {**DEFAULT_OVERRIDES, **ov}
-    return hemosph.load_scene(name, ov)
-
-
-@pytest.fixture(scope="session")
-def hemosph_t_end(pytestconfig) -> float:
-    return float(pytestconfig.getini("hemosph_t_end"))
-
-
-@pytest.fixture(scope="session")
-def hemosph_store(hemosph_scene, hemosph_t_end, tmp_path_factory) -> Store:
-    """Run ``hemosph_scene`` once per session to ``hemosph_t_end`` and return its store."""
-    import hemosph
-
-    out = tmp_path_factory.mktemp("hemosph-store")
-    hemosph.simulate(hemosph_scene, out=out, t_end=hemosph_t_end, progress=False)
-    return hemosph.open_store(out)
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -408,6 +355,24 @@ thresholds = [{thr1!r}, {thr2!r}]
 """
 
 
+def _schema_columns(table: str, cols: dict) -> dict:
+    """``cols`` in the order of the schema's ``table`` fields (:mod:`hemosph.config.fields`); ValueError for a
+    column the schema does not list there."""
+    names = [f.name for f in particle_fields.in_table(table)]
+    unknown = sorted(set(cols) - set(names))
+    if unknown:
+        raise ValueError(f"synthetic {table} columns {unknown} are not {table} fields of hemosph.config.fields")
+    return {n: cols[n] for n in names if n in cols}
+
+
+def _recorder(path, text: str, synthetic: str, kw) -> Recorder:
+    """A Recorder with the schema's units that has written the store's geometry record (from its scene)."""
+    rec = Recorder(path, text, meta={"synthetic": synthetic}, units=dict(particle_fields.UNITS), flush_rows=10**12,
+                   **kw)
+    rec.write_geometry(geometry.from_scene(tomllib.loads(text), source="synthetic"))
+    return rec
+
+
 def _ceil_steps(t: np.ndarray, dt: float) -> np.ndarray:
     return np.ceil(np.asarray(t) / dt - 1e-9).astype(np.int64)
 
@@ -480,7 +445,6 @@ def _synthetic_duct(path, rng, n_samples, sps, dt, frame_every, flush_every, dx,
     wall = {"id": np.arange(nw, dtype=np.int64), "kind": np.full(nw, KIND_WALL, np.int8),
             "x": np.concatenate([wall_x, wall_x]),
             "y": np.concatenate([np.zeros(wall_x.size), np.full(wall_x.size, H)])}
-    units = dict(SAMPLE_UNITS)
     text = _DUCT_SCENE.format(L=L, H=H, U=U, rho0=rho0, nu=nu, dx=dx, interval=interval, thr1=TAU_THRESHOLDS[0],
                               thr2=TAU_THRESHOLDS[1])
     events = []
@@ -493,7 +457,7 @@ def _synthetic_duct(path, rng, n_samples, sps, dt, frame_every, flush_every, dx,
     events = pd.concat(events, ignore_index=True).sort_values(["step", "id"], kind="stable")
     n_fluid0 = int(np.count_nonzero(initial & ~enters))
     final = {"age": np.zeros(ids.size), "sacc": np.zeros(ids.size), "dose": np.zeros(ids.size)}
-    with Recorder(path, text, meta={"synthetic": "duct"}, units=units, flush_rows=10**12, **kw) as rec:
+    with _recorder(path, text, "duct", kw) as rec:
         prev = -1
         for k in range(n_samples):
             s = k * sps
@@ -507,7 +471,7 @@ def _synthetic_duct(path, rng, n_samples, sps, dt, frame_every, flush_every, dx,
             age = np.maximum(age, 0.0)
             cols = _sample_columns(rng, n, t, x, y[a], np.full(n, U), np.zeros(n), rho0, c,
                                    np.where(s >= step_e[a], tau[a], 0.0), age, omega[a])
-            rec.add_rows("samples", {"id": ids[a], "step": np.full(n, s, np.int64), **cols})
+            rec.add_rows("samples", _schema_columns("samples", {"id": ids[a], "step": np.full(n, s, np.int64), **cols}))
             final["age"][a], final["sacc"][a], final["dose"][a] = age, cols["sacc"], cols["dose"]
             new_ev = events[(events["step"] > prev) & (events["step"] <= s)]
             if len(new_ev):
@@ -533,11 +497,11 @@ def _synthetic_duct(path, rng, n_samples, sps, dt, frame_every, flush_every, dx,
                 rec.flush()
             prev = s
         gone = step_x <= last_step
-        rec.add_rows("particles", {
+        rec.add_rows("particles", _schema_columns("particles", {
             "id": ids, "origin": np.where(initial, "initial", "inlet").astype(object),
             "birth_t": step_c * dt, "birth_x": x0 + U * step_c * dt, "birth_y": y, "m": np.full(ids.size, m),
             "exit_t": np.where(gone, step_x * dt, np.nan), "exit_opening": np.where(gone, 1, -1).astype(np.int16),
-            "final_age": final["age"], "final_sacc": final["sacc"], "final_dose": final["dose"]})
+            "final_age": final["age"], "final_sacc": final["sacc"], "final_dose": final["dose"]}))
     return path
 
 
@@ -559,8 +523,7 @@ def _synthetic_cavity(path, rng, n_samples, sps, dt, frame_every, flush_every, n
     nw = s_w.size
     text = _CAVITY_SCENE.format(L=L, rho0=rho0, nu=nu, interval=sps * dt, thr1=TAU_THRESHOLDS[0],
                                 thr2=TAU_THRESHOLDS[1])
-    with Recorder(path, text, meta={"synthetic": "cavity"}, units=dict(SAMPLE_UNITS), flush_rows=10**12,
-                  **kw) as rec:
+    with _recorder(path, text, "cavity", kw) as rec:
         for k in range(n_samples):
             s = k * sps
             t = s * dt
@@ -570,7 +533,7 @@ def _synthetic_cavity(path, rng, n_samples, sps, dt, frame_every, flush_every, n
             u = -w * r * np.sin(th)
             v = w * r * np.cos(th)
             cols = _sample_columns(rng, n, t, x, y, u, v, rho0, c, tau, np.full(n, t), vort)
-            rec.add_rows("samples", {"id": ids, "step": np.full(n, s, np.int64), **cols})
+            rec.add_rows("samples", _schema_columns("samples", {"id": ids, "step": np.full(n, s, np.int64), **cols}))
             rec.add_globals({"step": s, "t": t, "dt": dt, "n_fluid": n,
                              "kinetic_energy": float(0.5 * m * np.sum(u * u + v * v))})
             if k % frame_every == 0:
@@ -584,9 +547,10 @@ def _synthetic_cavity(path, rng, n_samples, sps, dt, frame_every, flush_every, n
             if (k + 1) % flush_every == 0:
                 rec.flush()
         final_t = (n_samples - 1) * sps * dt
-        rec.add_rows("particles", {
+        rec.add_rows("particles", _schema_columns("particles", {
             "id": ids, "origin": np.full(n, "initial", dtype=object), "birth_t": np.zeros(n),
             "birth_x": centre + r * np.cos(th0), "birth_y": centre + r * np.sin(th0), "m": np.full(n, m),
             "exit_t": np.full(n, np.nan), "exit_opening": np.full(n, -1, np.int16),
-            "final_age": np.full(n, final_t), "final_sacc": tau * final_t, "final_dose": tau**DOSE_EXPONENT * final_t})
+            "final_age": np.full(n, final_t), "final_sacc": tau * final_t,
+            "final_dose": tau**DOSE_EXPONENT * final_t}))
     return path
