@@ -12,7 +12,8 @@ Contract
   and 1000, with a boolean ``misprint`` column flagging the known misprint (Re = 400,
   x = 0.9063, v = -0.23827) so strict pointwise checks can skip it.
 * :func:`errors_at_ghia` compares profiles at Ghia's 17 points (in units of U);
-  :func:`primary_vortex_centre` locates the primary vortex from the stream function.
+  :func:`primary_vortex_centre` locates the primary vortex from the stream function;
+  :func:`centreline_figure` draws the profiles over Ghia's points (style of :mod:`analysis.plots`).
 * :data:`MORRIS_C10` and :data:`SHIFT_C20`: the scene overrides of the cavity's formulation until and since
   2026-12-16, for scripts whose results must keep meaning the same formulation when the default changes.
 
@@ -21,14 +22,15 @@ This module never imports the solver.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.integrate import cumulative_trapezoid
 
-from . import fields
+from . import fields, plots
 
 __all__ = [
     "GHIA_RE",
@@ -39,6 +41,7 @@ __all__ = [
     "interp_profiles",
     "errors_at_ghia",
     "primary_vortex_centre",
+    "centreline_figure",
 ]
 
 GHIA_RE = (100, 400, 1000)
@@ -351,3 +354,32 @@ def primary_vortex_centre(
             xc, yc = float(s[i] + ox), float(s[j] + oy)
             pc = float(a + b * ox + c * oy + d * ox**2 + e * ox * oy + f * oy**2)
     return xc, yc, pc
+
+
+def centreline_figure(profiles: Mapping[str, tuple], re: int, path) -> Path:
+    """Cavity centreline profiles against Ghia et al. (1982).
+
+    ``profiles`` maps a legend label to ``(prof_u, prof_v)`` DataFrames as returned by
+    :func:`strip_profiles` / :func:`interp_profiles` (columns
+    ``y, u`` and ``x, v``, normalised by L and U).  Left panel: u/U against y/L on x = L/2;
+    right panel: v/U against x/L on y = L/2; Ghia's points as open circles (the flagged misprint
+    as a cross).  Saves a PNG and returns its path.
+    """
+    tu, tv = ghia(re)
+    fig, axes = plots.new_figure(2, 1)
+    axu, axv = axes[0]
+    for label, (pu, pv) in profiles.items():
+        axu.plot(pu["u"].to_numpy(float), pu["y"].to_numpy(float), label=str(label))
+        axv.plot(pv["x"].to_numpy(float), pv["v"].to_numpy(float), label=str(label))
+    for ax, tab, c, q in ((axu, tu, "y", "u"), (axv, tv, "x", "v")):
+        good = ~tab["misprint"].to_numpy(bool)
+        a, b = (tab[q], tab[c]) if q == "u" else (tab[c], tab[q])
+        ax.plot(a[good], b[good], label=f"Ghia et al. 1982, Re={int(re)}", **plots.REF_STYLE)
+        if (~good).any():
+            ax.plot(a[~good], b[~good], "x", color="0.5", label="Ghia (misprint)")
+    plots.apply_style(axu, xlabel="u/U [-]", ylabel="y/L [-]", title="u on x = L/2")
+    plots.apply_style(axv, xlabel="x/L [-]", ylabel="v/U [-]", title="v on y = L/2")
+    for ax in (axu, axv):
+        ax.legend(loc="best", fontsize=plots.STYLE["legend.fontsize"])
+    fig.suptitle(f"Lid-driven cavity, Re = {int(re)}", fontsize=plots.STYLE["axes.titlesize"])
+    return plots.save(fig, path)

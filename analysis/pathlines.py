@@ -344,4 +344,4 @@ def pathline_figure(paths: pd.DataFrame, path, *, colour_by: str = "t", label: s
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
-    return plots._save(fig, path)
+    return plots.save(fig, path)

@@ -10,20 +10,21 @@ Contract
 * Functions take the output path (parent folders are created), save, and return it as a
   :class:`pathlib.Path`.
 
-This module never imports the solver.
+Case figures live with their case (the cavity's centreline figure in :mod:`analysis.cavity`): this
+module knows no case.  It never imports the solver.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import cavity, fields
+from . import fields
 
-__all__ = ["DPI", "STYLE", "apply_style", "new_figure", "centreline_figure", "vector_map"]
+__all__ = ["DPI", "STYLE", "REF_STYLE", "apply_style", "new_figure", "save", "vector_map"]
 
 DPI = 120
 
@@ -38,7 +39,8 @@ STYLE = {
     "cmap": "viridis",
 }
 
-_REF_STYLE = {"marker": "o", "linestyle": "none", "markerfacecolor": "none", "color": "k"}
+#: reference data points (e.g. Ghia et al.'s table in :func:`analysis.cavity.centreline_figure`): open black circles
+REF_STYLE = {"marker": "o", "linestyle": "none", "markerfacecolor": "none", "color": "k"}
 
 
 def apply_style(
@@ -64,40 +66,12 @@ def new_figure(ncols: int = 1, nrows: int = 1, *, size: tuple[float, float] = (4
     return fig, axes
 
 
-def _save(fig: Figure, path) -> Path:
+def save(fig: Figure, path) -> Path:
+    """Save ``fig`` as a PNG at :data:`DPI` (parent folders created) and return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, format="png")
     return path
-
-
-def centreline_figure(profiles: Mapping[str, tuple], re: int, path) -> Path:
-    """Cavity centreline profiles against Ghia et al. (1982).
-
-    ``profiles`` maps a legend label to ``(prof_u, prof_v)`` DataFrames as returned by
-    :func:`analysis.cavity.strip_profiles` / :func:`analysis.cavity.interp_profiles` (columns
-    ``y, u`` and ``x, v``, normalised by L and U).  Left panel: u/U against y/L on x = L/2;
-    right panel: v/U against x/L on y = L/2; Ghia's points as open circles (the flagged misprint
-    as a cross).  Saves a PNG and returns its path.
-    """
-    tu, tv = cavity.ghia(re)
-    fig, axes = new_figure(2, 1)
-    axu, axv = axes[0]
-    for label, (pu, pv) in profiles.items():
-        axu.plot(pu["u"].to_numpy(float), pu["y"].to_numpy(float), label=str(label))
-        axv.plot(pv["x"].to_numpy(float), pv["v"].to_numpy(float), label=str(label))
-    for ax, tab, c, q in ((axu, tu, "y", "u"), (axv, tv, "x", "v")):
-        good = ~tab["misprint"].to_numpy(bool)
-        a, b = (tab[q], tab[c]) if q == "u" else (tab[c], tab[q])
-        ax.plot(a[good], b[good], label=f"Ghia et al. 1982, Re={int(re)}", **_REF_STYLE)
-        if (~good).any():
-            ax.plot(a[~good], b[~good], "x", color="0.5", label="Ghia (misprint)")
-    apply_style(axu, xlabel="u/U [-]", ylabel="y/L [-]", title="u on x = L/2")
-    apply_style(axv, xlabel="x/L [-]", ylabel="v/U [-]", title="v on y = L/2")
-    for ax in (axu, axv):
-        ax.legend(loc="best", fontsize=STYLE["legend.fontsize"])
-    fig.suptitle(f"Lid-driven cavity, Re = {int(re)}", fontsize=STYLE["axes.titlesize"])
-    return _save(fig, path)
 
 
 def vector_map(
@@ -133,4 +107,4 @@ def vector_map(
         ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=1.0)
     ax.set_aspect("equal", adjustable="datalim")
     apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
-    return _save(fig, path)
+    return save(fig, path)

@@ -336,7 +336,7 @@ def velocity_figure(X, Y, U, V, path, *, outline=None, vmax: float | None = None
     w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
     fig, axes = plots.new_figure(1, 1, size=(6.0, float(np.clip(5.0 * hh / w + 1.0, 2.4, 7.0))))
     draw_vectors(fig, axes[0, 0], X, Y, U, V, outline=outline, vmax=vmax, title=title)
-    return plots._save(fig, path)
+    return plots.save(fig, path)
 
 
 def _piece_velocity(ctx: _Context, piece: Piece) -> None:
@@ -396,7 +396,7 @@ def _piece_velocity(ctx: _Context, piece: Piece) -> None:
                       title=label + (f"\n(frame t = {tf:.4g} s)" if off else ""),
                       colorbar=ax is axes[0, -1])
     fig.suptitle(f"{ctx.name}: velocity, {words}", fontsize=plots.STYLE["axes.titlesize"])
-    plots._save(fig, ctx.out / "velocity_maps.png")
+    plots.save(fig, ctx.out / "velocity_maps.png")
     piece.files.insert(0, "velocity_maps.png")
     piece.markdown = (f"Velocity interpolated (SPH, Shepard-normalised, h = {_g(ctx.h)} m, {ctx.kernel} kernel) "
                       f"onto a grid of {spacing:.3g} m masked to the fluid; arrows coloured by speed on one "

@@ -533,4 +533,4 @@ def track_figure(tracks: pd.DataFrame, path, *, outline=None, field=None, title:
         ax.plot(np.r_[ol[:, 0], ol[0, 0]], np.r_[ol[:, 1], ol[0, 1]], "-", color="k", linewidth=1.0)
     ax.set_aspect("equal", adjustable="datalim")
     plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title or "vortex-centre tracks (red: CCW)")
-    return plots._save(fig, path)
+    return plots.save(fig, path)

@@ -166,7 +166,7 @@ def _is_png(path):
 
 def test_plots_write_pngs(tmp_path):
     tu, tv = cavity.ghia(400)
-    p = plots.centreline_figure({"ghia": (tu, tv)}, 400, tmp_path / "sub" / "centre.png")
+    p = cavity.centreline_figure({"ghia": (tu, tv)}, 400, tmp_path / "sub" / "centre.png")
     assert p.stat().st_size > 0 and _is_png(p)
     df = lattice(0.1, 10)
     df["u"], df["v"] = -df.y, df.x

@@ -164,8 +164,8 @@ def analyse(name, out: Path) -> dict:
     wall = float(g.wall_s.iloc[-1])
     steps = int(g.step.iloc[-1])
     centre = C.GHIA_VORTEX_CENTRE[re]
-    plots.centreline_figure({"SPH strip (paper)": (strip_u, strip_v), "SPH interpolation": (int_u, int_v)},
-                            re, OUT / f"{name}_centrelines.png")
+    C.centreline_figure({"SPH strip (paper)": (strip_u, strip_v), "SPH interpolation": (int_u, int_v)},
+                        re, OUT / f"{name}_centrelines.png")
     fig, axes = plots.new_figure(size=(6.0, 3.5))
     ax = axes[0, 0]
     ax.semilogy(ke.index, ke.values, color="C0")

@@ -139,7 +139,7 @@ def cavity_job(out: Path, t_end: float, dx: float) -> int:
     qu, qv = C.interp_profiles(snap, L, U, scene.h, scene.numerics.kernel)
     re = int(round(U * L / scene.fluid.nu))
     e1, e2 = C.errors_at_ghia(pu, pv, re), C.errors_at_ghia(qu, qv, re)
-    plots.centreline_figure({"SPH strip": (pu, pv), "SPH interpolation": (qu, qv)}, re, rep / "centrelines.png")
+    C.centreline_figure({"SPH strip": (pu, pv), "SPH interpolation": (qu, qv)}, re, rep / "centrelines.png")
     plots.vector_map(snap, rep / "vectors.png", stride=2, title=f"cavity Re = {re}, t = {res.t:.1f} s")
     xc, yc, _ = C.primary_vortex_centre(snap, L, scene.h, scene.numerics.kernel, U=U)
     gx, gy = C.GHIA_VORTEX_CENTRE[re]
