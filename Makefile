@@ -24,6 +24,7 @@ run: install
 
 test: install
 	$(BIN)/ruff check hemosph geometries analysis tests benchmarks validation
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q tests
 
 validate: install
