@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.inflow import inlet_speed
 from hemosph.run.boundaries.base import Changes, OpeningBoundary
-from hemosph.run.openbc import inlet_speed, leave, to_fluid
+from hemosph.run.openbc import leave, to_fluid
 from hemosph.setup.particles import Kind, Particles
 
 
