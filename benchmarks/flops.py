@@ -51,6 +51,7 @@ from analysis.cavity import MORRIS_C10
 from hemosph.physics import kernels, neighbors
 from hemosph.physics._numba import get_threads, set_threads
 from hemosph.physics.rates import make_rates
+from hemosph.physics.rates_args import RatesConstants, pack
 from hemosph.physics.rates_symmetric import n_blocks
 
 RES = Path(__file__).resolve().parent / "results"
@@ -120,15 +121,15 @@ def main(argv=None) -> None:
         sim.step()
     P, nl, num = sim.P, sim.nl, scene.numerics
     L = [np.zeros(P.n) for _ in range(4)]
-    args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-            sim.h, sim.nu, num.beta_max, 0.0, 0.0, sim.period_x, num.alpha, sim.c, sim.rho0, num.delta,
-            sim.drho, sim.ax, sim.ay, *L, 1.0, np.zeros((2, P.n)), np.zeros((5, P.n)))
+    k = RatesConstants(sim.h, sim.nu, sim.c, sim.rho0, sim.period_x, num.beta_max, num.alpha, num.delta)
+    args = pack(P, nl, k, (0.0, 0.0), sim.drho, sim.ax, sim.ay, gradient=L, last_shift=np.zeros((2, P.n)),
+                shift_sums=np.zeros((5, P.n)))
     t = _timed(sim._rates, args, a.repeat)
     # the same physics by the pair-once loop (hemosph.physics.rates_symmetric) on its half list
     sym = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=sim.period_x > 0,
                      tensile=num.tensile_control, pairing="symmetric")
     neighbors.halve(nl, n_blocks(P.n))
-    t_sym = _timed(sym, args[:13] + (nl.half_offset, nl.half_index) + args[15:], a.repeat)
+    t_sym = _timed(sym, args._replace(offset=nl.half_offset, index=nl.half_index), a.repeat)
     counts = pair_counts(sim)
     flops, parts = flop_count(counts)
     ghz = clock_ghz()

@@ -10,10 +10,12 @@ from naive import wall_extrapolation as naive_extrapolation
 from states import disturbed_cavity
 
 import hemosph
+from hemosph.config import formulations as F
 from hemosph.config.scene import SceneError
 from hemosph.physics import eos, kernels, neighbors
 from hemosph.physics.rates import make_rates
-from hemosph.physics.walls import make_wall_extrapolation
+from hemosph.physics.rates_args import RatesConstants, pack, pack_extrapolation
+from hemosph.physics.walls import make_wall_extrapolation, visc_velocity_source
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind, Particles
 
@@ -29,6 +31,11 @@ def _disturbed_cavity(kernel="quartic", seed=0):
     return disturbed_cavity(kernel, seed, c=C, nu=NU, rho0=RHO0)
 
 
+def _K(h):
+    """The constants of the compiled passes in these tests."""
+    return RatesConstants(h, NU, C, RHO0, beta_max=BETA_MAX, delta=DELTA)
+
+
 def _nl(P, kernel, h, period_x=0.0):
     return neighbors.build("cell_list", P.x, P.y, kernels.get(kernel).support(h) * 1.1, period_x)
 
@@ -37,11 +44,8 @@ def _rates(P, kernel, wall, diffusion, h, nl, uw=None, vw=None, g=G, delta=DELTA
     """drho, ax, ay (and with ``gradient`` the four velocity-gradient components) of the compiled rates."""
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
     grad = [np.full(P.n, np.nan) for _ in range(4)]
-    make_rates(kernel, wall, diffusion, gradient)(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind,
-                                                  P.uw if uw is None else uw, P.vw if vw is None else vw,
-                                                  P.nx, P.ny, P.dwall, nl.offset, nl.index, h, NU, BETA_MAX,
-                                                  g[0], g[1], 0.0, 0.0, c, RHO0, delta, drho, ax, ay, *grad,
-                                                  1.0, grad[0], grad[0])
+    k = RatesConstants(h, NU, c, RHO0, beta_max=BETA_MAX, delta=delta)
+    make_rates(kernel, wall, diffusion, gradient)(*pack(P, nl, k, g, drho, ax, ay, uw=uw, vw=vw, gradient=grad))
     if gradient:
         return drho, ax, ay, grad
     assert all(np.isnan(a).all() for a in grad)  # the variant without the gradient never writes it
@@ -65,9 +69,7 @@ def test_compiled_variants_match_naive_reference(kernel, wall, diffusion):
     if wall == "adami":  # any dummy velocity will do for the comparison; take the real extrapolation
         ug, vg = P.uw.copy(), P.vw.copy()
         aw = np.zeros(P.n)
-        make_wall_extrapolation(kernel, velocity=True)(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, aw, aw,
-                                                       nl.offset, nl.index, h, G[0], G[1], RHO0, C, 0.0, 0.0,
-                                                       ug, vg)
+        make_wall_extrapolation(kernel, velocity=True)(*pack_extrapolation(P, nl, _K(h), G, 0.0, aw, aw, ug, vg))
         arr = dict(P.arrays(), ug=ug, vg=vg)
         uw, vw = ug, vg
     got = _rates(P, kernel, wall, diffusion, h, nl, uw, vw)
@@ -159,9 +161,7 @@ def test_wall_extrapolation_matches_naive_reference():
     want = naive_extrapolation(P.arrays(), h, "quartic", G, {i: (awx[i], awy[i]) for i in range(P.n)},
                                RHO0, C, p_ref)
     p_fluid = P.p[P.kind == 0].copy()
-    make_wall_extrapolation("quartic", velocity=True)(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, awx, awy,
-                                                      nl.offset, nl.index, h, G[0], G[1], RHO0, C, p_ref, 0.0,
-                                                      ug, vg)
+    make_wall_extrapolation("quartic", velocity=True)(*pack_extrapolation(P, nl, _K(h), G, p_ref, awx, awy, ug, vg))
     w = np.array(sorted(want))
     assert np.array_equal(w, np.flatnonzero((P.kind == 1) | (P.kind == 2)))
     for col, arr in enumerate((P.p, P.rho, ug, vg)):
@@ -189,8 +189,7 @@ def test_wall_extrapolation_reproduces_a_hydrostatic_pressure():
     P.p[f] = 2.0 + RHO0 * (g[0] * P.x[f] + g[1] * P.y[f])
     z = np.zeros(P.n)
     ug, vg = P.uw.copy(), P.vw.copy()
-    make_wall_extrapolation("quartic")(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, z, z, nl.offset, nl.index,
-                                       h, g[0], g[1], RHO0, C, 0.0, 0.0, ug, vg)
+    make_wall_extrapolation("quartic")(*pack_extrapolation(P, nl, _K(h), g, 0.0, z, z, ug, vg))
     seen = np.array([any(P.kind[j] == 0 and np.hypot(P.x[i] - P.x[j], P.y[i] - P.y[j]) < 2.5 * h
                          for j in nl.index[nl.offset[i]:nl.offset[i + 1]]) for i in range(P.n)])
     wall = ~f & seen
@@ -221,6 +220,19 @@ def test_adami_with_continuity_wall_pressure_is_refused():
     assert s.numerics.wall_pressure == "auto"
     with pytest.raises(SceneError, match="numerics.density_diffusion must be one of none, molteni, fourtakas"):
         hemosph.load_scene("cavity", {"numerics.density_diffusion": "antuono"})
+
+
+def test_wall_pressure_and_viscous_velocity_follow_the_treatments_record():
+    """What the engine does with a wall treatment comes from its record (hemosph.config.formulations)."""
+    assert F.wall_pressure("morris") == "continuity"
+    assert F.wall_pressure("adami") == "extrapolated"
+    assert F.wall_pressure("morris", "extrapolated") == "extrapolated"
+    assert F.wall_pressure("adami", "extrapolated") == "extrapolated"
+    with pytest.raises(ValueError, match="contradicts numerics.wall = adami"):
+        F.wall_pressure("adami", "continuity")
+    assert (visc_velocity_source("morris"), visc_velocity_source("adami")) == ("wall", "dummy")
+    with pytest.raises(ValueError, match="unknown wall treatment"):
+        visc_velocity_source("xyz")
 
 
 def test_no_diffusion_code_unless_chosen():

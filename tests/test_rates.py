@@ -1,6 +1,8 @@
 """Tier 2 and 1: the compiled rates against the slow reference, momentum conservation, and results
 independent of the thread count (bit for bit)."""
 
+import inspect
+
 import numpy as np
 import pytest
 from naive import rates as naive_rates
@@ -8,8 +10,10 @@ from states import disturbed_cavity
 
 import hemosph
 from hemosph.physics import kernels, neighbors
-from hemosph.physics._numba import get_threads, set_threads
-from hemosph.physics.rates import make_rates
+from hemosph.physics._numba import by_period, get_threads, set_threads
+from hemosph.physics.rates import PAIRINGS, make_rates
+from hemosph.physics.rates_args import ExtrapolationArgs, RatesArgs, RatesConstants, pack
+from hemosph.physics.walls import make_wall_extrapolation
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind, Particles
 
@@ -21,9 +25,8 @@ def _disturbed_cavity(kernel, seed=0):
 def _compiled_rates(P, nl, h, kernel, g, tensile="none"):
     """drho, ax, ay of the compiled rates (Morris walls, nu = 0.01; no gradient, no shift) on state P."""
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
-    make_rates(kernel, "morris", tensile=tensile)(
-        P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-        h, 0.01, 1.5, g[0], g[1], 0.0, 0.0, 1.0, 1.0, 0.1, drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)
+    k = RatesConstants(h, nu=0.01, c=1.0, rho0=1.0)
+    make_rates(kernel, "morris", tensile=tensile)(*pack(P, nl, k, g, drho, ax, ay))
     return drho, ax, ay
 
 
@@ -125,3 +128,25 @@ def test_result_bit_identical_for_any_thread_count(compiled, overrides):
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert np.any(a["u"] != 0)
+
+
+@pytest.mark.parametrize("pairing", PAIRINGS)
+def test_rates_args_name_the_compiled_arguments_in_order(pairing):
+    """pack() builds the tuple every caller passes: its fields are the compiled loops' parameters, in order."""
+    fn = make_rates("quartic", "morris", periodic=False, pairing=pairing)
+    names = list(inspect.signature(fn.py_func).parameters)
+    assert names[:len(RatesArgs._fields)] == list(RatesArgs._fields)
+    assert names[len(RatesArgs._fields):] == ([] if pairing == "gather" else ["work"])
+    ex = make_wall_extrapolation("quartic", periodic=False)
+    assert list(inspect.signature(ex.py_func).parameters) == list(ExtrapolationArgs._fields)
+
+
+def test_period_dispatch_finds_the_period_by_name():
+    either = by_period(lambda *a: "flat", lambda *a: "periodic", RatesArgs._fields)
+    args = RatesArgs(*(float(q) + 2.0 for q in range(len(RatesArgs._fields))))
+    assert either(*args._replace(period_x=0.0)) == "flat"
+    assert either(*args._replace(period_x=0.5)) == "periodic"
+    either = by_period(lambda *a: "flat", lambda *a: "periodic", ExtrapolationArgs._fields)
+    args = ExtrapolationArgs(*(float(q) + 2.0 for q in range(len(ExtrapolationArgs._fields))))
+    assert either(*args._replace(period_x=0.0)) == "flat"
+    assert either(*args._replace(period_x=0.5)) == "periodic"

@@ -12,6 +12,7 @@ from hemosph.config.scene import SceneError
 from hemosph.physics import eos, neighbors
 from hemosph.physics._numba import get_threads, set_threads
 from hemosph.physics.rates import make_rates
+from hemosph.physics.rates_args import RatesConstants, pack
 from hemosph.physics.rates_symmetric import BLOCK_PARTICLES, MAX_BLOCKS, WORK_COLUMNS, n_blocks
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind
@@ -55,8 +56,8 @@ def _rates(fn, scene, P, offset, index, alpha=0.0, period=0.0, g=(0.1, -0.2)):
     out = [np.full(n, np.nan) for _ in range(7)]
     last = rng.normal(0, 1e-4, (2, n))
     sums = np.full((5, n), np.nan)
-    fn(P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, offset, index,
-       scene.h, 0.01, 1.5, g[0], g[1], period, alpha, 1.0, 1.0, 0.1, *out, 0.7, last, sums)
+    k = RatesConstants(scene.h, nu=0.01, c=1.0, rho0=1.0, period_x=period, alpha=alpha, delta=0.1, w_dx=0.7)
+    fn(*pack(P, (offset, index), k, g, *out[:3], gradient=out[3:], last_shift=last, shift_sums=sums))
     return out + list(sums)
 
 

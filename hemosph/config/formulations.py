@@ -9,6 +9,10 @@ Contract
 * The scene's allowed values (:mod:`hemosph.config.scene`), ``hemosph keys`` and the physics layer's compiled
   registries (:mod:`hemosph.physics.kernels`, :mod:`hemosph.physics.walls`) all derive from these records;
   a new choice is one record here plus its compiled code in the physics layer.
+* A wall treatment's record says what the rest of the engine does with it: which velocity the viscous term sees
+  (``visc_velocity``), which wall pressure ``numerics.wall_pressure = "auto"`` picks and whether it is the only
+  one it works with (:func:`wall_pressure`), and where the builders put its first wall layer
+  (``dummy_offset``).
 * Plain data: no numba, so the store readers and the analysis may import it.
 """
 
@@ -30,6 +34,11 @@ class Formulation:
     needs: str = ""  # what it requires or rules out
     q_max: float = 0.0  # kernels: support radius / h
     norm: float = 0.0  # kernels: W = norm / h^2 * wq(r / h)
+    # wall treatments (numerics.wall):
+    visc_velocity: str = ""  # a wall neighbour's velocity in the viscous term: "wall" (v_w) or "dummy" (2 v_w - v~)
+    wall_pressure: str = ""  # what numerics.wall_pressure = "auto" picks: "continuity" or "extrapolated"
+    wall_pressure_only: bool = False  # the treatment works only with that wall pressure
+    dummy_offset: float = 0.0  # the first wall layer's distance outside the wall surface, in units of dx
 
     def support(self, h: float) -> float:
         """A kernel's support radius in metres for smoothing length h."""
@@ -44,10 +53,12 @@ _RECORDS = (
     Formulation("numerics.kernel", "cubic_spline", "cubic B-spline", "Monaghan & Lattanzio 1985",
                 "kernel shape and gradient inlined into every pair loop", q_max=2.0, norm=10.0 / (7.0 * math.pi)),
     Formulation("numerics.wall", "morris", "ghost particles with the velocity extrapolated along the wall normal",
-                "Morris, Fox & Zhu 1997", "the beta factor in the viscous term", "wall normals and distances"),
+                "Morris, Fox & Zhu 1997", "the beta factor in the viscous term", "wall normals and distances",
+                visc_velocity="wall", wall_pressure="continuity"),
     Formulation("numerics.wall", "adami", "dummy particles with Shepard-extrapolated pressure and velocity "
                 "2 v_w - v~", "Adami, Hu & Adams 2012", "the wall extrapolation pass before each rates pass",
-                "wall_pressure = extrapolated (auto picks it)"),
+                "wall_pressure = extrapolated (auto picks it)", visc_velocity="dummy", wall_pressure="extrapolated",
+                wall_pressure_only=True, dummy_offset=0.5),
     Formulation("numerics.eos", "absolute", "P = c^2 rho (the paper)", "Shahriari et al. 2010 eq. 5"),
     Formulation("numerics.eos", "relative", "P = c^2 (rho - rho0) + p_b", "Morris et al. 1997"),
     Formulation("numerics.integrator", "pc", "predictor-corrector, two rates passes per step",
@@ -93,3 +104,16 @@ def get(key: str, name: str) -> Formulation:
 def kernel(name: str) -> Formulation:
     """The record of a kernel (its support radius and normalisation)."""
     return get("numerics.kernel", name)
+
+
+def wall_pressure(wall: str, chosen: str = "auto") -> str:
+    """``numerics.wall_pressure`` resolved for the wall treatment ``wall``: ``auto`` gives the treatment's own
+    (``continuity`` for Morris, ``extrapolated`` for Adami); ValueError where ``chosen`` contradicts a treatment that
+    works with its own only (Adami's dummies take the extrapolated fluid pressure)."""
+    rec = get("numerics.wall", wall)
+    if chosen == "auto":
+        return rec.wall_pressure
+    if rec.wall_pressure_only and chosen != rec.wall_pressure:
+        raise ValueError(f"numerics.wall_pressure = {chosen} contradicts numerics.wall = {wall}, whose wall "
+                         f"particles need the {rec.wall_pressure} pressure; use auto or {rec.wall_pressure}")
+    return chosen

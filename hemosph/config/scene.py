@@ -454,9 +454,10 @@ def _check_scene(s: Scene) -> None:
     """Cross-field checks: the domain must hold the kernel support, the step must be positive, ..."""
     errors = []
     _check_tracking(s, errors)
-    if s.numerics.wall == "adami" and s.numerics.wall_pressure == "continuity":
-        errors.append("numerics.wall_pressure = continuity contradicts numerics.wall = adami, whose dummy "
-                      "particles take the extrapolated fluid pressure; use auto or extrapolated")
+    try:  # a wall treatment that works with one wall pressure only (its record says which)
+        F.wall_pressure(s.numerics.wall, s.numerics.wall_pressure)
+    except ValueError as e:
+        errors.append(str(e))
     support = F.kernel(s.numerics.kernel).support(s.h)
     if s.scene.type == "vessel":
         if s.numerics.integrator == "kdk":

@@ -47,9 +47,12 @@ def pjit(fn=None, **kw):
 prange = numba.prange
 
 
-def by_period(flat, periodic, arg: int):
-    """A function calling ``periodic`` when its argument number ``arg`` (a period, 0 for none) is > 0,
-    else ``flat``: for callers that do not pick the compiled variant of a pair loop themselves."""
+def by_period(flat, periodic, fields, name: str = "period_x"):
+    """A function calling ``periodic`` when its argument ``name`` (a period, 0 for none) is > 0, else ``flat``:
+    for callers that do not pick the compiled variant of a pair loop themselves.  ``fields`` names the
+    arguments in order (a NamedTuple class's ``_fields``, e.g. :class:`hemosph.physics.rates_args.RatesArgs`), so
+    the period is found by its name."""
+    arg = list(fields).index(name)
 
     def either(*args):
         return (periodic if args[arg] > 0.0 else flat)(*args)

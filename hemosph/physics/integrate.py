@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID, INLET, OUTLET
 from hemosph.physics._numba import jit, pjit, prange
 
 
@@ -40,7 +41,7 @@ def time_step(ax, ay, kind, h, c, nu, cfl, force_factor, visc_factor):
     """dt = min(cfl h/c, force_factor sqrt(h/|a|max), visc_factor h^2/nu) (Morris et al. 1997 eqs. 34-36)."""
     amax2 = 0.0
     for i in range(ax.shape[0]):
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             a2 = ax[i] * ax[i] + ay[i] * ay[i]
             if a2 > amax2:
                 amax2 = a2
@@ -63,12 +64,12 @@ def predict(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
     for i in prange(x0.shape[0]):
         rho[i] = rho0[i] + hdt * drho[i]
         k = kind[i]
-        if k == 0 or k == 4:
+        if k == FLUID or k == OUTLET:
             u[i] = u0[i] + hdt * ax[i]
             v[i] = v0[i] + hdt * ay[i]
             x[i] = x0[i] + hdt * u0[i]
             y[i] = y0[i] + hdt * v0[i]
-        elif k == 3:  # inlet buffers: prescribed velocity, kinematic motion
+        elif k == INLET:  # inlet buffers: prescribed velocity, kinematic motion
             x[i] = x0[i] + hdt * u0[i]
             y[i] = y0[i] + hdt * v0[i]
 
@@ -81,10 +82,10 @@ def correct(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
         rc = rho0[i] + hdt * drho[i]
         rho[i] = 2.0 * rc - rho0[i]
         k = kind[i]
-        if k == 3:  # inlet buffers: x^{n+1} = x^n + dt v(t^{n+1/2}) (v set by the inlet)
+        if k == INLET:  # inlet buffers: x^{n+1} = x^n + dt v(t^{n+1/2}) (v set by the inlet)
             x[i] = x0[i] + dt * u[i]
             y[i] = y0[i] + dt * v[i]
-        elif k == 0 or k == 4:
+        elif k == FLUID or k == OUTLET:
             uc = u0[i] + hdt * ax[i]
             vc = v0[i] + hdt * ay[i]
             xc = x0[i] + hdt * uc
@@ -99,7 +100,7 @@ def correct(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
 def wrap_x(x, kind, x0, period):
     """Periodic wrap of fluid positions into [x0, x0 + period)."""
     for i in prange(x.shape[0]):
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             xi = x[i]
             if xi < x0:
                 x[i] = xi + period
@@ -115,7 +116,7 @@ def accumulate_age(age, kind, dt):
     residence time runs from first entry to final exit; a particle created at the outlet for reverse flow
     ages from its creation.  Inlet buffers do not: the age is set to 0 when they enter."""
     for i in prange(age.shape[0]):
-        if kind[i] == 0 or kind[i] == 4:
+        if kind[i] == FLUID or kind[i] == OUTLET:
             age[i] += dt
 
 
@@ -128,7 +129,7 @@ def kick_drift(uh, vh, rhoh, x, y, u, v, rho, drho, ax, ay, kind, dt):
     for i in prange(x.shape[0]):
         rhoh[i] = rho[i] + hdt * drho[i]
         rho[i] = rhoh[i] + hdt * drho[i]
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             uh[i] = u[i] + hdt * ax[i]
             vh[i] = v[i] + hdt * ay[i]
             x[i] += dt * uh[i]
@@ -143,6 +144,6 @@ def final_kick(uh, vh, rhoh, u, v, rho, drho, ax, ay, kind, dt):
     hdt = 0.5 * dt
     for i in prange(u.shape[0]):
         rho[i] = rhoh[i] + hdt * drho[i]
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             u[i] = uh[i] + hdt * ax[i]
             v[i] = vh[i] + hdt * ay[i]

@@ -102,9 +102,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID
 from hemosph.physics import kernels, walls
 from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
-from hemosph.physics.pair_terms import corrected_gradient, pair_constants
+from hemosph.physics.pair_terms import (
+    accumulate,
+    continuity,
+    corrected_gradient,
+    kernel_factors,
+    one_side,
+    pair_constants,
+    separation,
+    shift_weight,
+)
+from hemosph.physics.rates_args import RatesArgs
+from hemosph.physics.walls import wall_or_ghost
 
 _CACHE: dict = {}
 
@@ -113,9 +125,6 @@ TENSILE = {"none": False, "sun2017": True}
 
 
 SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
-
-
-PERIOD_ARG = 20  # position of period_x in the rates arguments
 
 
 PAIRINGS = ("gather", "symmetric")
@@ -168,14 +177,14 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                                            tensile=tensile, pairing=pairing),
                                 make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True,
                                            tensile=tensile, pairing=pairing),
-                                PERIOD_ARG)
+                                RatesArgs._fields)
         return _CACHE[key]
     kern = kernels.get(kernel_name)
     dwq = kern.dwq_s
     wq = kern.wq_s
     norm = kern.norm
     q_max = kern.q_max
-    beta_fn = walls.treatment(wall_name)
+    wall_velocity = walls.treatment(wall_name)
     try:
         diff = DIFFUSION[diffusion]
     except KeyError:
@@ -195,8 +204,8 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     if pairing == "symmetric":
         from hemosph.physics.rates_symmetric import make_symmetric_rates
 
-        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad,
-                                           with_shift, tic, wrap, shift_r)
+        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, wall_velocity, clear, with_diff, hydrostatic,
+                                           with_grad, with_shift, tic, wrap, shift_r)
         return _CACHE[key]
 
     # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
@@ -212,138 +221,63 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         for i in prange(n):
             xi = x[i]
             yi = y[i]
-            if kind[i] == 0:
-                ui = u[i]
-                vi = v[i]
-                rhoi = rho[i]
-                iri = 1.0 / rhoi
-                if tic:  # Sun et al. (2017): p_b - p_a instead of p_b + p_a where p_a < 0
-                    pri = abs(p[i]) * iri * iri
-                else:
-                    pri = p[i] * iri * iri
-                dr = 0.0
-                dd = 0.0
-                fx = 0.0
-                fy = 0.0
-                m11 = 0.0
-                m12 = 0.0
-                m22 = 0.0
-                l11 = 0.0
-                l12 = 0.0
-                l21 = 0.0
-                l22 = 0.0
-                scx = 0.0
-                scy = 0.0
-                sgx = 0.0
-                sgy = 0.0
-                sdiv = 0.0
-                if with_shift:
-                    sdxi = last_shift[0, i]
-                    sdyi = last_shift[1, i]
+            ui = u[i]
+            vi = v[i]
+            dr = 0.0
+            if kind[i] == FLUID:
+                iri = 1.0 / rho[i]
+                # the sums: dd (diffusion), fx, fy, M11, M12, M22, L11, L12, L21, L22, grad C, grad rho, div d
+                acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
                 for k in range(offset[i], offset[i + 1]):
                     j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per array read
-                    ddx = xi - x[j]
-                    if wrap:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = yi - y[j]
-                    r2 = ddx * ddx + ddy * ddy
+                    ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
                     if r2 >= s2:
                         continue
                     r = np.sqrt(r2)
-                    e2 = r2 + eta2
-                    rec = 1.0 / (r * e2)  # one division for 1/r = rec e2 and 1/(r^2 + eta^2) = rec r
-                    dwr = cdw * dwq(r * ih) * (rec * e2)
+                    dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
                     gxk = dwr * ddx
                     gyk = dwr * ddy
-                    rhoj = rho[j]
-                    irj = 1.0 / rhoj  # one division per pair, shared by every term below
-                    mj = m[j]
+                    irj = 1.0 / rho[j]  # one division per pair, shared by every term
                     kj = kind[j]
                     dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
                     duy = vi - v[j]
-                    if kj == 1 or kj == 2:  # viscosity: the wall treatment's velocity and factor
-                        beta = beta_fn(xi, yi, x[j], y[j], nx[j], ny[j], dwall[j], beta_max, dmin)
-                        bx = beta * (ui - uw[j])
-                        by = beta * (vi - vw[j])
+                    if wall_or_ghost(kj):  # viscosity: the wall treatment's relative velocity
+                        bx, by = wall_velocity(xi, yi, ui, vi, x[j], y[j], nx[j], ny[j], dwall[j], uw[j], vw[j],
+                                               beta_max, dmin)
                     else:
                         bx = dux
                         by = duy
-                    dr += mj * (dux * gxk + duy * gyk)
-                    fr = dwr * r2 * (rec * r)  # r_ab . grad_a W_ab / (r_ab^2 + eta^2)  (dwr r^2 = r . grad W)
-                    if with_diff:
-                        if kj == 0:  # delta-SPH, fluid-fluid pairs only
-                            drh = rhoi - rhoj
-                            if hydrostatic:
-                                drh -= hcoef * (gx * ddx + gy * ddy)
-                            dd += drh * fr * (mj * irj)
-                    pf = mj * (pri + p[j] * irj * irj)
-                    if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
-                        vr = bx * ddx + by * ddy
-                        if vr < 0.0:
-                            pf -= mj * alpha * c * h * vr / (0.5 * (rhoi + rhoj) * (r2 + eta2))
-                    vf = mj * nu * (iri + irj) * fr  # m (mu_a + mu_b) / (rho_a rho_b) = m nu (1/rho_a + 1/rho_b)
-                    fx += -pf * gxk + vf * bx
-                    fy += -pf * gyk + vf * by
-                    if with_grad or with_shift:  # V_b grad_a W_ab, shared by the two sums below
-                        vol = mj * irj
-                        gvx = vol * gxk
-                        gvy = vol * gyk
-                    if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy); M symmetric
-                        m11 -= ddx * gvx
-                        m12 -= ddx * gvy
-                        m22 -= ddy * gvy
-                        l11 -= bx * gvx
-                        l12 -= bx * gvy
-                        l21 -= by * gvx
-                        l22 -= by * gvy
-                    if with_shift:  # V_b [1 + R (W/W(dx))^4] grad W
-                        wr = cw * wq(r * ih)
-                        wr *= wr
-                        sf = 1.0 + shift_r * wr * wr
-                        scx += sf * gvx
-                        scy += sf * gvy
-                        if kj == 0:  # density gradient (fluid neighbours) for the shift's Taylor correction
-                            dro = rhoj - rhoi
-                            sgx += dro * gvx
-                            sgy += dro * gvy
-                            sdiv += (last_shift[0, j] - sdxi) * gvx + (last_shift[1, j] - sdyi) * gvy
-                        else:
-                            sdiv -= sdxi * gvx + sdyi * gvy
+                    dr += m[j] * continuity(dux, duy, gxk, gyk)
+                    sf = shift_weight(cw * wq(r * ih), shift_r) if with_shift else 0.0
+                    acc = accumulate(acc, one_side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, kj == FLUID,
+                                                   rho, p, m, last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef,
+                                                   with_diff, hydrostatic, with_grad, with_shift, tic),
+                                     with_diff, with_grad, with_shift)
                 if with_diff:
-                    drho[i] = dr + dcoef * dd
+                    drho[i] = dr + dcoef * acc[0]
                 else:
                     drho[i] = dr
-                ax[i] = fx + gx
-                ay[i] = fy + gy
+                ax[i] = acc[1] + gx
+                ay[i] = acc[2] + gy
                 if with_shift:
-                    shift_sums[0, i] = scx
-                    shift_sums[1, i] = scy
-                    shift_sums[2, i] = sgx
-                    shift_sums[3, i] = sgy
-                    shift_sums[4, i] = sdiv
+                    for q in range(5):
+                        shift_sums[q, i] = acc[10 + q]
                 if with_grad:
-                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(m11, m12, m22, l11, l12, l21, l22)
+                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(*acc[3:10])
             else:
                 # walls, ghosts, inlet and outlet buffers: density from the continuity equation with
                 # kinematic velocities; their velocity is prescribed, so no momentum equation
-                wall_i = kind[i] == 1 or kind[i] == 2
-                ui = u[i]
-                vi = v[i]
-                dr = 0.0
+                wall_i = wall_or_ghost(kind[i])
                 for k in range(offset[i], offset[i + 1]):
                     j = np.uint32(index[k])
-                    if wall_i and (kind[j] == 1 or kind[j] == 2):
+                    if wall_i and wall_or_ghost(kind[j]):
                         continue  # both at rest: no contribution
-                    ddx = xi - x[j]
-                    if wrap:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = yi - y[j]
-                    r2 = ddx * ddx + ddy * ddy
+                    ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
                     if r2 >= s2:
                         continue
                     r = np.sqrt(r2)
-                    dwr = cdw * dwq(r * ih) / r
-                    dr += m[j] * ((ui - u[j]) * dwr * ddx + (vi - v[j]) * dwr * ddy)
+                    dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
+                    dr += m[j] * continuity(ui - u[j], vi - v[j], dwr * ddx, dwr * ddy)
                 drho[i] = dr
                 clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)
 

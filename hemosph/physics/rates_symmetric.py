@@ -17,7 +17,8 @@ square root and the divisions), because a particle's loop may write only its own
     a gets  m_b (v_a - v_b) . grad_a W_ab  and its momentum, diffusion, gradient and shifting terms,
     b gets  the same expressions from b's side, with grad_b W_ba = -grad_a W_ab and r_ba = -r_ab
 
-(each side's terms are written once, in ``side`` below, and called for a and for b).  The pair force is
+(each side's terms are written once, in :func:`hemosph.physics.pair_terms.one_side`, and called for a and
+for b; two fluid particles of one block take the pair-factored form of the same terms, see there).  The pair force is
 then antisymmetric by construction wherever the equations make it so (everything but the Sun et al.
 tensile control, whose bracket differs on the two sides and is evaluated on each side).
 
@@ -35,8 +36,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID
 from hemosph.physics._numba import PAIR_FASTMATH, jit, pjit, prange
-from hemosph.physics.pair_terms import corrected_gradient, pair_constants
+from hemosph.physics.pair_terms import (
+    accumulate,
+    artificial_viscosity,
+    continuity,
+    corrected_gradient,
+    density_diffusion,
+    gradient_sums,
+    kernel_factors,
+    one_side,
+    own_pressure,
+    pair_constants,
+    pressure_bracket,
+    separation,
+    shift_divergence,
+    shift_weight,
+    viscous_factor,
+)
+from hemosph.physics.walls import wall_or_ghost
 
 BLOCK_PARTICLES = 2048  # a block holds at least this many particles ...
 MAX_BLOCKS = 64  # ... and there are at most this many blocks (a power of two, from n alone)
@@ -53,68 +72,13 @@ def n_blocks(n):
     return b
 
 
-@jit(fastmath=PAIR_FASTMATH)
-def side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p, m, last_shift, eta2, h, nu,
-         alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad, with_shift, tic):
-    """The terms a fluid particle a gets from its neighbour b (all but continuity), with ddx = x_a - x_b,
-    (gxk, gyk) = grad_a W_ab, fr = r_ab . grad_a W_ab / (r_ab^2 + eta^2), (bx, by) = the viscous term's
-    relative velocity (v_a - v_b, or the wall treatment's beta (v_a - v_b^visc) for a wall or ghost b),
-    ira = 1/rho_a, irb = 1/rho_b, sf the shifting weight 1 + R (W/W(dx))^4: the equations of
-    hemosph.physics.rates (pressure with Monaghan's viscosity, Morris' viscous term, delta-SPH, the corrected
-    gradient's sums, the shifting sums).  The flags are the caller's compile-time constants; inlined, the
-    branches they guard fold away."""
-    mb = m[b]
-    dd = 0.0
-    if with_diff:
-        if fluid_b:  # delta-SPH, fluid-fluid pairs only
-            drh = rho[a] - rho[b]
-            if hydrostatic:
-                drh -= hcoef * (gx * ddx + gy * ddy)
-            dd = drh * fr * (mb * irb)
-    pa = p[a]
-    if tic:  # Sun et al. (2017): p_b - p_a instead of p_b + p_a where p_a < 0
-        pa = abs(pa)
-    pf = mb * (pa * ira * ira + p[b] * irb * irb)
-    if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
-        vr = bx * ddx + by * ddy
-        if vr < 0.0:
-            pf -= mb * alpha * c * h * vr / (0.5 * (rho[a] + rho[b]) * (r2 + eta2))
-    vf = mb * nu * (ira + irb) * fr
-    fx = -pf * gxk + vf * bx
-    fy = -pf * gyk + vf * by
-    m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
-    scx = scy = sgx = sgy = sdiv = 0.0
-    if with_grad or with_shift:
-        vol = mb * irb
-        gvx = vol * gxk
-        gvy = vol * gyk
-        if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy)
-            m11 = -ddx * gvx
-            m12 = -ddx * gvy
-            m22 = -ddy * gvy
-            l11 = -bx * gvx
-            l12 = -bx * gvy
-            l21 = -by * gvx
-            l22 = -by * gvy
-        if with_shift:
-            scx = sf * gvx
-            scy = sf * gvy
-            if fluid_b:
-                dro = rho[b] - rho[a]
-                sgx = dro * gvx
-                sgy = dro * gvy
-                sdiv = (last_shift[0, b] - last_shift[0, a]) * gvx + (last_shift[1, b] - last_shift[1, a]) * gvy
-            else:
-                sdiv = -(last_shift[0, a] * gvx + last_shift[1, a] * gvy)
-    return dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv
-
-
-def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad, with_shift, tic,
+def make_symmetric_rates(dwq, wq, norm, q_max, wall_velocity, clear, with_diff, hydrostatic, with_grad, with_shift, tic,
                          wrap, shift_r):
     """Compile the pair-once rates for one variant: the kernel's shape functions ``dwq, wq``, its ``norm`` and
-    ``q_max``, the wall treatment's ``beta_fn``, the variant's ``clear`` of a non-fluid particle's outputs
-    (:func:`hemosph.physics.rates.make_clear_outputs`) and the compile-time flags (called by
-    :func:`hemosph.physics.rates.make_rates`, which validates the names and caches the result)."""
+    ``q_max``, the wall treatment's ``wall_velocity`` (:func:`hemosph.physics.walls.treatment`), the variant's
+    ``clear`` of a non-fluid particle's outputs (:func:`hemosph.physics.rates.make_clear_outputs`) and the
+    compile-time flags (called by :func:`hemosph.physics.rates.make_rates`, which validates the names and caches
+    the result)."""
     g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
     width = g0 + (7 if with_grad else 0)
 
@@ -144,8 +108,8 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                     acc[i, q] = 0.0
             for i in range(lo, hi):
                 ki = kind[i]
-                fluid_i = ki == 0
-                wall_i = ki == 1 or ki == 2
+                fluid_i = ki == FLUID
+                wall_i = wall_or_ghost(ki)
                 xi = x[i]
                 yi = y[i]
                 ui = u[i]
@@ -153,8 +117,8 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                 rhoi = rho[i]
                 iri = 1.0 / rhoi
                 mi = m[i]
-                psi = p[i] * iri * iri  # P_a / rho_a^2 as b's bracket sees it
-                pri = abs(p[i]) * iri * iri if tic else psi  # ... and as a's own bracket does
+                psi = own_pressure(p[i], iri, False)  # P_a / rho_a^2 as b's bracket sees it
+                pri = own_pressure(p[i], iri, tic)  # ... and as a's own bracket does
                 if with_shift:
                     sdxi = last_shift[0, i]
                     sdyi = last_shift[1, i]
@@ -171,53 +135,41 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                         continue  # evaluated in jj's own loop, which added this pair to i
                     j = np.uint32(jj)  # unsigned: no negative-index wrap-around code per array read
                     kj = kind[j]
-                    if wall_i and (kj == 1 or kj == 2):
+                    wall_j = wall_or_ghost(kj)
+                    if wall_i and wall_j:
                         continue  # both at rest: no contribution
-                    ddx = xi - x[j]
-                    if wrap:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = yi - y[j]
-                    r2 = ddx * ddx + ddy * ddy
+                    ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
                     if r2 >= s2:
                         continue
                     r = np.sqrt(r2)
-                    e2 = r2 + eta2
-                    rec = 1.0 / (r * e2)
-                    dwr = cdw * dwq(r * ih) * (rec * e2)
+                    dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
                     gxk = dwr * ddx
                     gyk = dwr * ddy
                     dux = ui - u[j]
                     duy = vi - v[j]
-                    cont = dux * gxk + duy * gyk  # (v_a - v_b) . grad_a W_ab: the same from both sides
-                    fluid_j = kj == 0
-                    wall_j = kj == 1 or kj == 2
+                    cont = continuity(dux, duy, gxk, gyk)  # the same from both sides
+                    fluid_j = kj == FLUID
                     if inside and fluid_i and fluid_j:
-                        # the common case, two fluid particles of one block: each term's pair factor once,
-                        # times m_b (or V_b) for a and m_a (V_a) for b, with the sign of grad_b W = -grad_a W.
-                        # The equations of side() written out once for both sides: side() called twice here
-                        # made the whole pass about 1.25x slower (2026-12-17, cavity 1/80)
-                        fr = dwr * r2 * (rec * r)
+                        # the common case, two fluid particles of one block: the pair-factored form of
+                        # pair_terms.one_side, each term's pair factor once, times m_b (or V_b) for a and m_a (V_a)
+                        # for b, with the sign of grad_b W = -grad_a W: one_side() called twice here made the whole
+                        # pass about 1.25x slower (cavity, dx = 1/80)
                         mj = m[j]
                         irj = 1.0 / rho[j]
                         dr += mj * cont
                         acc[j, 0] += mi * cont
                         if with_diff:
-                            drh = rhoi - rho[j]
-                            if hydrostatic:
-                                drh -= hcoef * (gx * ddx + gy * ddy)
-                            dfa = drh * fr
+                            dfa = density_diffusion(rhoi, rho[j], fr, ddx, ddy, gx, gy, hcoef, hydrostatic)
                             dd += dfa * (mj * irj)
                             acc[j, 0] -= dcoef * dfa * (mi * iri)
-                        bri = pri + p[j] * irj * irj
-                        # Sun et al. (2017): each side's own |P| / rho^2
-                        brj = abs(p[j]) * irj * irj + psi if tic else bri
+                        bri = pressure_bracket(pri, p[j], irj)
+                        # Sun et al. (2017): each side's own |P| / rho^2 (b's: |P_b|/rho_b^2 + P_a/rho_a^2)
+                        brj = pressure_bracket(psi, abs(p[j]), irj) if tic else bri
                         if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
-                            vr = dux * ddx + duy * ddy
-                            if vr < 0.0:
-                                pia = -alpha * c * h * vr / (0.5 * (rhoi + rho[j]) * (r2 + eta2))
-                                bri += pia
-                                brj += pia
-                        kv = nu * (iri + irj) * fr
+                            pia = artificial_viscosity(dux, duy, ddx, ddy, rhoi, rho[j], r2, eta2, alpha, c, h)
+                            bri += pia
+                            brj += pia
+                        kv = viscous_factor(nu, iri, irj, fr)
                         fx += mj * (kv * dux - bri * gxk)
                         fy += mj * (kv * duy - bri * gyk)
                         acc[j, 1] += mi * (brj * gxk - kv * dux)
@@ -226,13 +178,11 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                             volj = mj * irj
                             voli = mi * iri
                             if with_shift:
-                                wr = cw * wq(r * ih)
-                                wr *= wr
-                                sf = 1.0 + shift_r * wr * wr
+                                sf = shift_weight(cw * wq(r * ih), shift_r)
                                 sx = sf * gxk
                                 sy = sf * gyk
                                 dro = rho[j] - rhoi
-                                sdv = (last_shift[0, j] - sdxi) * gxk + (last_shift[1, j] - sdyi) * gyk
+                                sdv = shift_divergence(last_shift[0, j] - sdxi, last_shift[1, j] - sdyi, gxk, gyk)
                                 scx += volj * sx
                                 scy += volj * sy
                                 sgx += volj * dro * gxk
@@ -243,80 +193,49 @@ def make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydros
                                 acc[j, 5] += voli * dro * gxk
                                 acc[j, 6] += voli * dro * gyk
                                 acc[j, 7] += voli * sdv
-                            if with_grad:  # M: (r_b - r_a) (x) grad_a W, L: (v_b - v_a) (x) grad_a W; the same for b
-                                q11 = -ddx * gxk
-                                q12 = -ddx * gyk
-                                q22 = -ddy * gyk
-                                w11 = -dux * gxk
-                                w12 = -dux * gyk
-                                w21 = -duy * gxk
-                                w22 = -duy * gyk
-                                m11 += volj * q11
-                                m12 += volj * q12
-                                m22 += volj * q22
-                                l11 += volj * w11
-                                l12 += volj * w12
-                                l21 += volj * w21
-                                l22 += volj * w22
-                                acc[j, g0] += voli * q11
-                                acc[j, g0 + 1] += voli * q12
-                                acc[j, g0 + 2] += voli * q22
-                                acc[j, g0 + 3] += voli * w11
-                                acc[j, g0 + 4] += voli * w12
-                                acc[j, g0 + 5] += voli * w21
-                                acc[j, g0 + 6] += voli * w22
+                            if with_grad:  # M and L summands: the same for b (both factors change sign)
+                                gq = gradient_sums(ddx, ddy, dux, duy, gxk, gyk)
+                                m11 += volj * gq[0]
+                                m12 += volj * gq[1]
+                                m22 += volj * gq[2]
+                                l11 += volj * gq[3]
+                                l12 += volj * gq[4]
+                                l21 += volj * gq[5]
+                                l22 += volj * gq[6]
+                                for e in range(7):
+                                    acc[j, g0 + e] += voli * gq[e]
                         continue
-                    fr = 0.0
                     irj = 0.0
                     sf = 0.0
                     if fluid_i or (inside and fluid_j):
-                        fr = dwr * r2 * (rec * r)
                         irj = 1.0 / rho[j]
                         if with_shift:
-                            wr = cw * wq(r * ih)
-                            wr *= wr
-                            sf = 1.0 + shift_r * wr * wr
+                            sf = shift_weight(cw * wq(r * ih), shift_r)
                     dr += m[j] * cont
                     if fluid_i:
-                        if wall_j:  # viscosity: the wall treatment's velocity and factor
-                            beta = beta_fn(xi, yi, x[j], y[j], nx[j], ny[j], dwall[j], beta_max, dmin)
-                            bx = beta * (ui - uw[j])
-                            by = beta * (vi - vw[j])
+                        if wall_j:  # viscosity: the wall treatment's relative velocity
+                            bx, by = wall_velocity(xi, yi, ui, vi, x[j], y[j], nx[j], ny[j], dwall[j], uw[j], vw[j],
+                                                   beta_max, dmin)
                         else:
                             bx = dux
                             by = duy
-                        t = side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, fluid_j, rho, p, m,
-                                 last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad,
-                                 with_shift, tic)
-                        dd += t[0]
-                        fx += t[1]
-                        fy += t[2]
-                        if with_shift:
-                            scx += t[10]
-                            scy += t[11]
-                            sgx += t[12]
-                            sgy += t[13]
-                            sdiv += t[14]
-                        if with_grad:
-                            m11 += t[3]
-                            m12 += t[4]
-                            m22 += t[5]
-                            l11 += t[6]
-                            l12 += t[7]
-                            l21 += t[8]
-                            l22 += t[9]
+                        t = one_side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, fluid_j, rho, p, m,
+                                     last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic,
+                                     with_grad, with_shift, tic)
+                        (dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv) = accumulate(
+                            (dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv), t, True,
+                            with_grad, with_shift)
                     if inside:  # the other side of the pair, written into j's row (same block)
                         if fluid_j:
                             if wall_i:
-                                beta = beta_fn(x[j], y[j], xi, yi, nx[i], ny[i], dwall[i], beta_max, dmin)
-                                bx = beta * (u[j] - uw[i])
-                                by = beta * (v[j] - vw[i])
+                                bx, by = wall_velocity(x[j], y[j], u[j], v[j], xi, yi, nx[i], ny[i], dwall[i], uw[i],
+                                                       vw[i], beta_max, dmin)
                             else:
                                 bx = -dux
                                 by = -duy
-                            t = side(j, i, -ddx, -ddy, r2, -gxk, -gyk, fr, sf, irj, iri, bx, by, fluid_i, rho, p, m,
-                                     last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic,
-                                     with_grad, with_shift, tic)
+                            t = one_side(j, i, -ddx, -ddy, r2, -gxk, -gyk, fr, sf, irj, iri, bx, by, fluid_i, rho, p,
+                                         m, last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic,
+                                         with_grad, with_shift, tic)
                             if with_diff:
                                 acc[j, 0] += mi * cont + dcoef * t[0]
                             else:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID
 from hemosph.physics._numba import jit
 
 
@@ -35,7 +36,7 @@ def shift(x, y, u, v, rho, kind, sums, last, h, dt, coefficient, cap):
     """d_a = -A h |v_a| dt grad C_a (|d_a| <= cap) and the density corrections above; returns max |d_a|."""
     big = 0.0
     for i in range(x.shape[0]):
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             last[0, i] = 0.0
             last[1, i] = 0.0
             continue

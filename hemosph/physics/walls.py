@@ -5,10 +5,10 @@ Contract
 --------
 Wall and ghost particles sit still at their lattice positions (a moving wall, like the cavity lid, only
 has a prescribed velocity ``uw, vw``).  Each treatment provides a compiled
-``visc_factor(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin)`` giving the factor beta that multiplies
-the relative velocity ``v_i - v_j^visc`` of a fluid particle i and a wall or ghost particle j in the
-viscous term, where ``v_j^visc`` is the velocity array the solver hands to the rates function for that
-treatment (:func:`visc_velocity_source`):
+``relative_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin)`` giving the relative
+velocity beta (v_i - v_j^visc) of a fluid particle i and a wall or ghost particle j in the viscous term, where
+``v_j^visc`` = (uwj, vwj) is from the velocity array the solver hands to the rates function for that
+treatment (:func:`visc_velocity_source`, from the treatment's record in :mod:`hemosph.config.formulations`):
 
 ``morris``: Morris, Fox & Zhu (1997), the paper's treatment.  ``v_j^visc`` = the prescribed wall velocity
 v_w.  The ghost velocity is extrapolated across the wall so that the velocity vanishes (relative to the
@@ -46,7 +46,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config import formulations
+from hemosph.config.kinds import GHOST, WALL
 from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
+from hemosph.physics.rates_args import ExtrapolationArgs
+
+
+@jit(inline="always")
+def wall_or_ghost(k):
+    """Whether the kind code k is a wall or ghost (dummy) particle: at rest in the lattice, no momentum equation."""
+    return k == WALL or k == GHOST
 
 
 @jit(inline="always")
@@ -62,19 +71,27 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
 
 
 @jit(inline="always")
-def adami_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
-    """beta = 1: the viscous term sees v_i - (2 v_w - v~_j) directly (Adami, Hu & Adams 2012, eq. 23)."""
-    return 1.0
+def morris_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin):
+    """v_i - v_j = beta (v_i - v_w) with Morris' extrapolated ghost velocity (Morris et al. 1997, eq. 30;
+    beta from :func:`morris_beta`, v_w the prescribed wall velocity)."""
+    beta = morris_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin)
+    return beta * (ui - uwj), beta * (vi - vwj)
 
 
-REGISTRY = {"morris": morris_beta, "adami": adami_beta}
+@jit(inline="always")
+def adami_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin):
+    """v_i - v_j^visc with the dummy velocity v_j^visc = 2 v_w - v~_j handed in as (uwj, vwj) (Adami, Hu &
+    Adams 2012, eq. 23): beta = 1, no normals or distances."""
+    return ui - uwj, vi - vwj
 
-# which velocity the rates function must see for a wall/ghost neighbour in the viscous term
-_VISC_VELOCITY = {"morris": "wall", "adami": "dummy"}
+
+# the compiled code of each numerics.wall record (hemosph.config.formulations): what the rest needs to know of a
+# treatment (which velocity the rates see, which wall pressure it needs) is in the record
+REGISTRY = {"morris": morris_velocity, "adami": adami_velocity}
 
 
 def treatment(name: str):
-    """The compiled visc_factor of the wall treatment ``name`` (ValueError listing the known ones)."""
+    """The compiled ``relative_velocity`` of the wall treatment ``name`` (ValueError listing the known ones)."""
     try:
         return REGISTRY[name]
     except KeyError:
@@ -82,9 +99,10 @@ def treatment(name: str):
 
 
 def visc_velocity_source(name: str) -> str:
-    """``"wall"``: pass the prescribed (uw, vw) to the rates; ``"dummy"``: pass 2 v_w - v~ (Adami 2012)."""
+    """``"wall"``: pass the prescribed (uw, vw) to the rates; ``"dummy"``: pass 2 v_w - v~ (Adami 2012); from the
+    treatment's record (``Formulation.visc_velocity``)."""
     treatment(name)
-    return _VISC_VELOCITY[name]
+    return formulations.get("numerics.wall", name).visc_velocity
 
 
 _EXTRAP_CACHE: dict = {}
@@ -114,9 +132,10 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     key = (kernel_name, bool(velocity), periodic)
     if key in _EXTRAP_CACHE:
         return _EXTRAP_CACHE[key]
-    if periodic is None:  # either variant, by period_x (argument 19), as hemosph.physics.rates.make_rates
+    if periodic is None:  # either variant, by period_x, as hemosph.physics.rates.make_rates
         _EXTRAP_CACHE[key] = by_period(make_wall_extrapolation(kernel_name, velocity, periodic=False),
-                                       make_wall_extrapolation(kernel_name, velocity, periodic=True), 19)
+                                       make_wall_extrapolation(kernel_name, velocity, periodic=True),
+                                       ExtrapolationArgs._fields)
         return _EXTRAP_CACHE[key]
     from hemosph.physics import kernels
 
@@ -137,7 +156,7 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
         c2 = c * c
         ih = 1.0 / h
         for i in prange(n):
-            if kind[i] != 1 and kind[i] != 2:
+            if not wall_or_ghost(kind[i]):
                 continue
             ex = gx - awx[i]
             ey = gy - awy[i]
@@ -147,7 +166,7 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
             sv = 0.0
             for k in range(offset[i], offset[i + 1]):
                 j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per read
-                if kind[j] == 1 or kind[j] == 2:  # fluid and open-boundary buffers contribute
+                if wall_or_ghost(kind[j]):  # fluid and open-boundary buffers contribute
                     continue
                 ddx = x[i] - x[j]
                 if wrap:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID
 from hemosph.physics._numba import jit, pjit, prange
 
 GIERSIEPEN_ALPHA = 2.416  # Giersiepen et al. (1990): HI = C tau^alpha t^beta, tau in Pa, t in s
@@ -54,7 +55,7 @@ def guard_scan(x, y, u, v, rho, m, kind, rho0, xlo, xhi, ylo, yhi, check_box):
     imax = -1
     ke = 0.0
     for i in range(x.shape[0]):
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             if not np.isfinite(rho[i]) and bad < 0:
                 bad = i
             continue
@@ -80,10 +81,10 @@ def _closest_neighbour(x, y, kind, offset, index, period_x, d2min, jmin):
     for i in prange(x.shape[0]):
         best = np.inf
         bj = -1
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             for k in range(offset[i], offset[i + 1]):
                 j = index[k]
-                if j <= i or kind[j] != 0:
+                if j <= i or kind[j] != FLUID:
                     continue
                 ddx = x[i] - x[j]
                 if period_x > 0.0:
@@ -118,7 +119,7 @@ def outside_region(x, y, kind, mask, x0, y0, cell):
     """First fluid particle whose raster cell is not in the allowed region (-1: none)."""
     ny, nx = mask.shape
     for i in range(x.shape[0]):
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             continue
         ix = int((x[i] - x0) / cell)
         iy = int((y[i] - y0) / cell)
@@ -146,7 +147,7 @@ def accumulate_shear(kind, dudx, dudy, dvdx, dvdy, mu, dt, exponent, thr1, thr2,
 def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, above1, above2):
     """tau, omega, sacc and the time above the thresholds of :func:`accumulate_shear`."""
     for i in prange(kind.shape[0]):
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             continue
         exy = 0.5 * (dudy[i] + dvdx[i])
         dd = dudx[i] * dudx[i] + dvdy[i] * dvdy[i] + 2.0 * exy * exy
@@ -164,5 +165,5 @@ def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, 
 def _add_dose(kind, tau_pow, dt, dose):
     """dose += tau^(alpha/beta) dt for the fluid particles (``tau_pow`` holds the power)."""
     for i in prange(kind.shape[0]):
-        if kind[i] == 0:
+        if kind[i] == FLUID:
             dose[i] += tau_pow[i] * dt

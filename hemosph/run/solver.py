@@ -33,6 +33,7 @@ from hemosph.physics._numba import set_threads
 from hemosph.physics.integrate import accumulate_age, correct, final_kick, kick_drift, predict, time_step, wrap_x
 from hemosph.physics.kernels import get as get_kernel
 from hemosph.physics.rates import make_rates
+from hemosph.physics.rates_args import RatesConstants, pack, pack_extrapolation
 from hemosph.physics.rates_symmetric import WORK_COLUMNS, n_blocks
 from hemosph.physics.shifting import shift
 from hemosph.physics.walls import make_wall_extrapolation, visc_velocity_source
@@ -152,9 +153,9 @@ class Simulation:
             self._aw = np.zeros(P.n)  # wall accelerations: every wall hemosph builds is at rest or steady
             self._ug = P.uw.copy()
             self._vg = P.vw.copy()
-        gx, gy = self.body_force(t)
-        self._wall_p(P.x, P.y, P.u, P.v, P.rho, P.p, P.kind, P.uw, P.vw, self._aw, self._aw, nl.offset, nl.index,
-                     self.h, gx, gy, self.rho0, self.c, self._p_ref, self.period_x, self._ug, self._vg)
+        k = RatesConstants(self.h, self.nu, self.c, self.rho0, self.period_x)
+        self._wall_p(*pack_extrapolation(P, nl, k, self.body_force(t), self._p_ref, self._aw, self._aw, self._ug,
+                                         self._vg))
         self._extrap_nl = nl
 
     def _neighbors(self, force=False):
@@ -425,13 +426,11 @@ class Simulation:
         else:
             uw, vw = P.uw, P.vw
         rates = self._rates_corr if corrector else self._rates
-        offset, index = nl.offset, nl.index
-        if self._symmetric:  # the half list, built with the list for this particle count (_neighbors)
-            offset, index = nl.half_offset, nl.half_index
-        args = (P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, uw, vw, P.nx, P.ny, P.dwall,
-                offset, index, self.h, self.nu, num.beta_max,
-                gx, gy, self.period_x, num.alpha, self.c, self.rho0, num.delta, self.drho, self.ax, self.ay,
-                *self._L, self._w_dx, self._last_shift, self._shift_sums)
+        k = RatesConstants(self.h, self.nu, self.c, self.rho0, self.period_x, num.beta_max, num.alpha, num.delta,
+                           self._w_dx)
+        # the pair-once loop reads the half list, built with the list for this particle count (_neighbors)
+        args = pack(P, nl, k, (gx, gy), self.drho, self.ax, self.ay, uw=uw, vw=vw, gradient=self._L,
+                    last_shift=self._last_shift, shift_sums=self._shift_sums, half=self._symmetric)
         if self._symmetric:  # its accumulators in a buffer kept across steps (grown, never shrunk)
             if self._pair_work.shape[0] < P.n:
                 self._pair_work = np.empty((max(P.n, int(1.25 * self._pair_work.shape[0])), WORK_COLUMNS))
