@@ -2,6 +2,9 @@
 independent of the thread count (bit for bit)."""
 
 import inspect
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -9,7 +12,7 @@ from naive import rates as naive_rates
 from states import disturbed_cavity
 
 import hemosph
-from hemosph.physics import kernels, neighbors
+from hemosph.physics import _numba, kernels, neighbors, variants
 from hemosph.physics._numba import by_period, get_threads, set_threads
 from hemosph.physics.rates import PAIRINGS, make_rates
 from hemosph.physics.rates_args import ExtrapolationArgs, RatesArgs, RatesConstants, pack
@@ -150,3 +153,46 @@ def test_period_dispatch_finds_the_period_by_name():
     args = ExtrapolationArgs(*(float(q) + 2.0 for q in range(len(ExtrapolationArgs._fields))))
     assert either(*args._replace(period_x=0.0)) == "flat"
     assert either(*args._replace(period_x=0.5)) == "periodic"
+
+
+def test_variant_source_replaces_only_the_variant_block():
+    text = variants.source("hemosph.run.outlet_acceleration", {"kernel_name": "wendland_c2"})
+    assert "\nkernel_name = 'wendland_c2'\n" in text and "\nkernel_name = \"quartic\"\n" not in text
+    with pytest.raises(ValueError, match="variant block names"):
+        variants.source("hemosph.run.outlet_acceleration", {"kernel_name": "quartic", "extra": 1})
+    with pytest.raises(ValueError, match="no '# <variant>'"):
+        variants.source("hemosph.physics.pair_terms", {})
+
+
+def test_variant_module_name_carries_the_compile_flags(monkeypatch, tmp_path):
+    """numba's cache key holds no compile flags: another PAIR_FASTMATH must give another generated module."""
+    monkeypatch.setattr(variants, "_DIR", [tmp_path])
+    monkeypatch.setattr(variants, "_LOADED", {})
+    monkeypatch.setattr(variants, "_DEPS", [])
+    a = variants.load("hemosph.run.outlet_acceleration", {"kernel_name": "quartic"}, "outlet-quartic")
+    monkeypatch.setattr(variants, "_LOADED", {})
+    monkeypatch.setattr(variants, "_DEPS", [])
+    monkeypatch.setattr(_numba, "PAIR_FASTMATH", {"contract", "reassoc"})
+    b = variants.load("hemosph.run.outlet_acceleration", {"kernel_name": "quartic"}, "outlet-quartic")
+    assert a.__file__ != b.__file__ and len(list(tmp_path.glob("outlet_acceleration_*.py"))) == 2
+
+
+_OUTLET_CALL = """
+import numpy as np
+from hemosph.run.openbc import make_outlet_acceleration
+x = np.array([0.0, 0.01, 0.02]); z = np.zeros(3); one = np.ones(3)
+ax, ay = np.zeros(3), np.zeros(3)
+make_outlet_acceleration("quartic")(np.array([1]), x, z, one, x, one, np.array([0, 2, 4, 6]),
+                                    np.array([1, 2, 0, 2, 0, 1]), 0.01, 0.0, 0.0, 0.0, ax, ay)
+print(repr(float(ax[1])))
+"""
+
+
+def test_compiled_variant_is_cached_across_processes(tmp_path):
+    """The second process loads the variant's machine code: no compile message, the same result."""
+    env = dict(os.environ, HEMOSPH_CACHE_DIR=str(tmp_path / "variants"), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    runs = [subprocess.run([sys.executable, "-c", _OUTLET_CALL], env=env, capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert "compiling the pair loops for outlet-quartic" in runs[0].stderr
+    assert "compiling" not in runs[1].stderr
+    assert runs[0].stdout == runs[1].stdout and float(runs[0].stdout) != 0.0

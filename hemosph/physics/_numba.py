@@ -11,8 +11,9 @@ from __future__ import annotations
 import numba
 
 # Floating point.  Everything compiled with jit/pjit keeps IEEE semantics (FASTMATH = False).  The pair loops
-# built by closures (hemosph.physics.rates.make_rates, hemosph.physics.walls.make_wall_extrapolation,
-# hemosph.run.openbc.make_outlet_acceleration) are compiled with PAIR_FASTMATH: a multiply followed by an add may
+# (the variant modules of hemosph.physics.variants: hemosph.physics.rates_gather, rates_symmetric,
+# walls_extrapolation, hemosph.run.outlet_acceleration) and their pair terms (hemosph.physics.pair_terms) are
+# compiled with PAIR_FASTMATH: a multiply followed by an add may
 # be fused into one FMA instruction (LLVM's "contract" flag alone; GCC's default too).  FMA rounds once where
 # mul + add rounds twice, so results move at round-off, and the pair loops, built of multiply-adds, run
 # 11-15 % faster (the corrector's rates pass at the cavity's dx = 1/80: 2.78 -> 2.45 ms, with the shear
@@ -24,7 +25,8 @@ import numba
 # (tests/test_openbc.py::test_lv_default_stays_on_the_safe_side_of_the_stability_map): that statistic is
 # a round-off-sensitive extreme with a thin margin over the map's 0.5 dx threshold.
 # Caution: numba's on-disk cache key holds no compile flags; after changing these, delete the
-# __pycache__ folders (or set NUMBA_CACHE_DIR) or cached functions keep the old arithmetic.
+# __pycache__ folders (or set NUMBA_CACHE_DIR) or cached functions keep the old arithmetic.  (The pair loops'
+# variant modules carry a digest of these flags and of the physics sources in their names: they recompile.)
 FASTMATH = False
 PAIR_FASTMATH = {"contract"}
 CACHE = True

@@ -160,12 +160,14 @@ def shift_divergence(dsx, dsy, gwx, gwy):
 
 
 @jit(fastmath=PAIR_FASTMATH)
-def one_side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p, m, last_shift, eta2, h, nu,
-             alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad, with_shift, tic):
+def one_side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rho, p, m, dxa, dya, dxb, dyb, eta2, h,
+             nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic, with_grad, with_shift, tic):
     """The terms a fluid particle a gets from its neighbour b (all but continuity), per side: with ddx = x_a - x_b,
     (gxk, gyk) = grad_a W_ab, fr = F_ab, ira = 1/rho_a, irb = 1/rho_b, (bx, by) = the viscous term's relative
     velocity (v_a - v_b, or the wall treatment's for a wall or ghost b, :mod:`hemosph.physics.walls`), sf =
-    :func:`shift_weight` and ``fluid_b`` whether b is a fluid particle,
+    :func:`shift_weight`, (dxa, dya), (dxb, dyb) the previous shifts d_a, d_b (read by the shifting variants only;
+    the caller loads them, so that the other variants type no shift array) and ``fluid_b`` whether b is a fluid
+    particle,
 
         dd   = (rho_a - rho_b - rho^H_ab) F_ab V_b                     (fluid b only; the caller adds 2 delta h c)
         f    = -m_b (B_ab + Pi_ab) grad_a W_ab + (m_b nu) (1/rho_a + 1/rho_b) F_ab v_ab
@@ -202,10 +204,9 @@ def one_side(a, b, ddx, ddy, r2, gxk, gyk, fr, sf, ira, irb, bx, by, fluid_b, rh
                 dro = rho[b] - rho[a]
                 sgx = dro * gvx
                 sgy = dro * gvy
-                sdiv = shift_divergence(last_shift[0, b] - last_shift[0, a], last_shift[1, b] - last_shift[1, a],
-                                        gvx, gvy)
+                sdiv = shift_divergence(dxb - dxa, dyb - dya, gvx, gvy)
             else:  # d_b = 0
-                sdiv = -shift_divergence(last_shift[0, a], last_shift[1, a], gvx, gvy)
+                sdiv = -shift_divergence(dxa, dya, gvx, gvy)
     return dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv
 
 
@@ -227,6 +228,22 @@ def accumulate(s, t, with_diff, with_grad, with_shift):
     else:
         scx, scy, sgx, sgy, sdiv = s[10], s[11], s[12], s[13], s[14]
     return dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv
+
+
+@jit(**INLINE)
+def clear_shift(i, shift_sums):
+    """Zero particle i's shifting sums (a non-fluid particle gets none)."""
+    for q in range(shift_sums.shape[0]):
+        shift_sums[q, i] = 0.0
+
+
+@jit(**INLINE)
+def clear_gradient(i, dudx, dudy, dvdx, dvdy):
+    """Zero particle i's velocity gradient (a non-fluid particle gets none)."""
+    dudx[i] = 0.0
+    dudy[i] = 0.0
+    dvdx[i] = 0.0
+    dvdy[i] = 0.0
 
 
 @jit

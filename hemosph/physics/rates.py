@@ -8,10 +8,14 @@ function
           h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
           dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums)
 
-that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no scatter), so
-the result is the same for any thread count. ``make_rates(..., pairing="symmetric")`` returns instead the
-pair-once loop of :mod:`hemosph.physics.rates_symmetric` (same signature, same outputs to round-off; the solver's
-default, ``numerics.pair_loop``), which this module's gather form serves as a reference for. The
+(its arguments named, in order, by :class:`hemosph.physics.rates_args.RatesArgs`; build them with
+:func:`hemosph.physics.rates_args.pack`) that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR
+neighbour list only (no scatter), so the result is the same for any thread count.  The loop is
+:mod:`hemosph.physics.rates_gather`, specialised per variant and cached on disk across processes by
+:mod:`hemosph.physics.variants`; its pair terms are :mod:`hemosph.physics.pair_terms`.
+``make_rates(..., pairing="symmetric")`` returns instead the pair-once loop of
+:mod:`hemosph.physics.rates_symmetric` (same signature, same outputs to round-off; the solver's default,
+``numerics.pair_loop``), which this module's gather form serves as a reference for.  The
 ``gradient=True`` variant also writes the corrected velocity gradient of every fluid particle into ``dudx ..
 dvdy`` in the same neighbour pass (see below); the ``gradient=False`` variant never touches those four arrays
 (pass any arrays). Likewise the ``shifting=True`` variant writes the sums of particle shifting into
@@ -100,23 +104,9 @@ the kernel is evaluated as norm / h^k * f(r * (1/h)) with one division per pair 
 
 from __future__ import annotations
 
-import numpy as np
-
-from hemosph.config.kinds import FLUID
-from hemosph.physics import kernels, walls
-from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
-from hemosph.physics.pair_terms import (
-    accumulate,
-    continuity,
-    corrected_gradient,
-    kernel_factors,
-    one_side,
-    pair_constants,
-    separation,
-    shift_weight,
-)
+from hemosph.physics import kernels, variants, walls
+from hemosph.physics._numba import by_period
 from hemosph.physics.rates_args import RatesArgs
-from hemosph.physics.walls import wall_or_ghost
 
 _CACHE: dict = {}
 
@@ -130,33 +120,12 @@ SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (
 PAIRINGS = ("gather", "symmetric")
 
 
-def make_clear_outputs(with_shift: bool, with_grad: bool):
-    """A compiled ``clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)`` zeroing what a non-fluid particle i
-    gets from the rates pass (acceleration, shifting sums, velocity gradient); the flags are compile-time
-    constants, so a variant without shifting or gradient never touches (or types) those arrays."""
-
-    @jit(cache=False)
-    def clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy):
-        ax[i] = 0.0
-        ay[i] = 0.0
-        if with_shift:
-            for q in range(5):
-                shift_sums[q, i] = 0.0
-        if with_grad:
-            dudx[i] = 0.0
-            dudy[i] = 0.0
-            dvdx[i] = 0.0
-            dvdy[i] = 0.0
-
-    return clear
-
-
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
                shifting: bool = False, periodic: bool | None = None, tensile: str = "none", pairing: str = "gather"):
-    """Compile (once per process and combination) the rates function for a kernel, wall treatment,
-    density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
-    velocity gradient (compiled only for scenes that track particles) and with or without the shifting
-    concentration gradient (compiled only for scenes that shift).
+    """Compile (once per machine and combination: the machine code is cached on disk) the rates function for
+    a kernel, wall treatment, density-diffusion variant (``none`` compiles no diffusion code at all), with or
+    without the fused velocity gradient (compiled only for scenes that track particles) and with or without the
+    shifting concentration gradient (compiled only for scenes that shift).
 
     ``periodic``: True compiles the minimum image in x (``period_x`` > 0), False a variant without it that
     refuses ``period_x`` > 0 (ValueError); the test "periodic?" inside the pair loop alone cost a quarter
@@ -179,107 +148,26 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                                            tensile=tensile, pairing=pairing),
                                 RatesArgs._fields)
         return _CACHE[key]
-    kern = kernels.get(kernel_name)
-    dwq = kern.dwq_s
-    wq = kern.wq_s
-    norm = kern.norm
-    q_max = kern.q_max
-    wall_velocity = walls.treatment(wall_name)
+    kernels.get(kernel_name)  # ValueError for an unknown kernel
+    walls.treatment(wall_name)  # ... or wall treatment
     try:
         diff = DIFFUSION[diffusion]
     except KeyError:
         raise ValueError(f"unknown density diffusion {diffusion!r}; known: {', '.join(DIFFUSION)}") from None
-    # compile-time constants of the closure: numba folds the branches below and drops the dead code
-    with_diff = diff > 0
-    hydrostatic = diff == 2
-    with_grad = bool(gradient)
-    with_shift = bool(shifting)
     try:
         tic = TENSILE[tensile]
     except KeyError:
         raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
+    # the compile-time constants of the variant: numba folds the branches they guard and drops the dead code
+    with_diff = diff > 0
+    hydrostatic = diff == 2
+    with_grad = bool(gradient)
+    with_shift = bool(shifting)
     wrap = bool(periodic)
-    shift_r = SHIFT_R
-    clear = make_clear_outputs(with_shift, with_grad)
-    if pairing == "symmetric":
-        from hemosph.physics.rates_symmetric import make_symmetric_rates
-
-        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, wall_velocity, clear, with_diff, hydrostatic,
-                                           with_grad, with_shift, tic, wrap, shift_r)
-        return _CACHE[key]
-
-    # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
-    # would add a cache entry each time; it compiles in a few seconds instead (once per process).
-    @pjit(cache=False, fastmath=PAIR_FASTMATH)
-    def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
-        if not wrap and period_x > 0.0:
-            raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
-        n = x.shape[0]
-        s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
-        for i in prange(n):
-            xi = x[i]
-            yi = y[i]
-            ui = u[i]
-            vi = v[i]
-            dr = 0.0
-            if kind[i] == FLUID:
-                iri = 1.0 / rho[i]
-                # the sums: dd (diffusion), fx, fy, M11, M12, M22, L11, L12, L21, L22, grad C, grad rho, div d
-                acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-                for k in range(offset[i], offset[i + 1]):
-                    j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per array read
-                    ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
-                    if r2 >= s2:
-                        continue
-                    r = np.sqrt(r2)
-                    dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
-                    gxk = dwr * ddx
-                    gyk = dwr * ddy
-                    irj = 1.0 / rho[j]  # one division per pair, shared by every term
-                    kj = kind[j]
-                    dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
-                    duy = vi - v[j]
-                    if wall_or_ghost(kj):  # viscosity: the wall treatment's relative velocity
-                        bx, by = wall_velocity(xi, yi, ui, vi, x[j], y[j], nx[j], ny[j], dwall[j], uw[j], vw[j],
-                                               beta_max, dmin)
-                    else:
-                        bx = dux
-                        by = duy
-                    dr += m[j] * continuity(dux, duy, gxk, gyk)
-                    sf = shift_weight(cw * wq(r * ih), shift_r) if with_shift else 0.0
-                    acc = accumulate(acc, one_side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, kj == FLUID,
-                                                   rho, p, m, last_shift, eta2, h, nu, alpha, c, gx, gy, hcoef,
-                                                   with_diff, hydrostatic, with_grad, with_shift, tic),
-                                     with_diff, with_grad, with_shift)
-                if with_diff:
-                    drho[i] = dr + dcoef * acc[0]
-                else:
-                    drho[i] = dr
-                ax[i] = acc[1] + gx
-                ay[i] = acc[2] + gy
-                if with_shift:
-                    for q in range(5):
-                        shift_sums[q, i] = acc[10 + q]
-                if with_grad:
-                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(*acc[3:10])
-            else:
-                # walls, ghosts, inlet and outlet buffers: density from the continuity equation with
-                # kinematic velocities; their velocity is prescribed, so no momentum equation
-                wall_i = wall_or_ghost(kind[i])
-                for k in range(offset[i], offset[i + 1]):
-                    j = np.uint32(index[k])
-                    if wall_i and wall_or_ghost(kind[j]):
-                        continue  # both at rest: no contribution
-                    ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
-                    if r2 >= s2:
-                        continue
-                    r = np.sqrt(r2)
-                    dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
-                    dr += m[j] * continuity(ui - u[j], vi - v[j], dwr * ddx, dwr * ddy)
-                drho[i] = dr
-                clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)
-
-    _CACHE[key] = rates
-    return rates
+    label = "-".join([pairing, kernel_name, wall_name, diffusion] + [n for n, on in (
+        ("gradient", with_grad), ("shifting", with_shift), ("periodic", wrap), ("sun2017", tic)) if on])
+    constants = dict(kernel_name=kernel_name, wall_name=wall_name, with_diff=with_diff, hydrostatic=hydrostatic,
+                     with_grad=with_grad, with_shift=with_shift, tic=tic, wrap=wrap, shift_r=SHIFT_R)
+    template = "hemosph.physics.rates_symmetric" if pairing == "symmetric" else "hemosph.physics.rates_gather"
+    _CACHE[key] = variants.load(template, constants, label).rates
+    return _CACHE[key]

@@ -72,7 +72,7 @@ class RatesArgs(NamedTuple):
     dvdx: Any
     dvdy: Any
     w_dx: float
-    last_shift: Any  # (2, n) previous shift, read by the shifting variants (a 2-D float array in every variant)
+    last_shift: Any  # (2, n) previous shift, read by the shifting variants only (any float array in the others)
     shift_sums: Any  # (5, n) output of the shifting variants
 
 

@@ -55,8 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hemosph.physics import kernels
-from hemosph.physics._numba import PAIR_FASTMATH, pjit, prange
+from hemosph.physics import kernels, variants
 from hemosph.setup.openings import Opening
 
 
@@ -123,33 +122,9 @@ def make_outlet_acceleration(kernel_name: str):
     cut off (the back of the buffer), which is why the outlet uses it instead of the symmetric form."""
     if kernel_name in _OUTLET_CACHE:
         return _OUTLET_CACHE[kernel_name]
-    kern = kernels.get(kernel_name)
-    dw = kern.dw_s
-    q_max = kern.q_max
-
-    @pjit(cache=False, fastmath=PAIR_FASTMATH)
-    def outlet_acceleration(sel, x, y, rho, p, m, offset, index, h, period_x, gx, gy, ax, ay):
-        s2 = (q_max * h) ** 2
-        for a in prange(sel.shape[0]):
-            i = sel[a]
-            fx = 0.0
-            fy = 0.0
-            for k in range(offset[i], offset[i + 1]):
-                j = index[k]
-                ddx = x[i] - x[j]
-                if period_x > 0.0:
-                    ddx -= period_x * np.rint(ddx / period_x)
-                ddy = y[i] - y[j]
-                r2 = ddx * ddx + ddy * ddy
-                if r2 >= s2 or r2 == 0.0:
-                    continue
-                r = np.sqrt(r2)
-                f = m[j] * (p[j] - p[i]) / (rho[i] * rho[j]) * dw(r, h) / r
-                fx -= f * ddx
-                fy -= f * ddy
-            ax[i] = fx + gx
-            ay[i] = fy + gy
-
+    kernels.get(kernel_name)  # ValueError for an unknown kernel
+    outlet_acceleration = variants.load("hemosph.run.outlet_acceleration", dict(kernel_name=kernel_name),
+                                        f"outlet-{kernel_name}").outlet_acceleration
     _OUTLET_CACHE[kernel_name] = outlet_acceleration
     return outlet_acceleration
 
