@@ -1,15 +1,22 @@
 """Tier 2 and 1: the compiled rates against the slow reference, momentum conservation, and results
 independent of the thread count (bit for bit)."""
 
+import inspect
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from naive import rates as naive_rates
 from states import disturbed_cavity
 
 import hemosph
-from hemosph.physics import kernels, neighbors
-from hemosph.physics._numba import get_threads, set_threads
-from hemosph.physics.rates import make_rates
+from hemosph.physics import _numba, kernels, neighbors, variants
+from hemosph.physics._numba import by_period, get_threads, set_threads
+from hemosph.physics.rates import PAIRINGS, make_rates
+from hemosph.physics.rates_args import ExtrapolationArgs, RatesArgs, RatesConstants, pack
+from hemosph.physics.walls import make_wall_extrapolation
 from hemosph.setup import builders
 from hemosph.setup.particles import Kind, Particles
 
@@ -21,9 +28,8 @@ def _disturbed_cavity(kernel, seed=0):
 def _compiled_rates(P, nl, h, kernel, g, tensile="none"):
     """drho, ax, ay of the compiled rates (Morris walls, nu = 0.01; no gradient, no shift) on state P."""
     drho, ax, ay = np.zeros(P.n), np.zeros(P.n), np.zeros(P.n)
-    make_rates(kernel, "morris", tensile=tensile)(
-        P.x, P.y, P.u, P.v, P.rho, P.p, P.m, P.kind, P.uw, P.vw, P.nx, P.ny, P.dwall, nl.offset, nl.index,
-        h, 0.01, 1.5, g[0], g[1], 0.0, 0.0, 1.0, 1.0, 0.1, drho, ax, ay, drho, drho, drho, drho, 1.0, drho, drho)
+    k = RatesConstants(h, nu=0.01, c=1.0, rho0=1.0)
+    make_rates(kernel, "morris", tensile=tensile)(*pack(P, nl, k, g, drho, ax, ay))
     return drho, ax, ay
 
 
@@ -125,3 +131,68 @@ def test_result_bit_identical_for_any_thread_count(compiled, overrides):
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert np.any(a["u"] != 0)
+
+
+@pytest.mark.parametrize("pairing", PAIRINGS)
+def test_rates_args_name_the_compiled_arguments_in_order(pairing):
+    """pack() builds the tuple every caller passes: its fields are the compiled loops' parameters, in order."""
+    fn = make_rates("quartic", "morris", periodic=False, pairing=pairing)
+    names = list(inspect.signature(fn.py_func).parameters)
+    assert names[:len(RatesArgs._fields)] == list(RatesArgs._fields)
+    assert names[len(RatesArgs._fields):] == ([] if pairing == "gather" else ["work"])
+    ex = make_wall_extrapolation("quartic", periodic=False)
+    assert list(inspect.signature(ex.py_func).parameters) == list(ExtrapolationArgs._fields)
+
+
+def test_period_dispatch_finds_the_period_by_name():
+    either = by_period(lambda *a: "flat", lambda *a: "periodic", RatesArgs._fields)
+    args = RatesArgs(*(float(q) + 2.0 for q in range(len(RatesArgs._fields))))
+    assert either(*args._replace(period_x=0.0)) == "flat"
+    assert either(*args._replace(period_x=0.5)) == "periodic"
+    either = by_period(lambda *a: "flat", lambda *a: "periodic", ExtrapolationArgs._fields)
+    args = ExtrapolationArgs(*(float(q) + 2.0 for q in range(len(ExtrapolationArgs._fields))))
+    assert either(*args._replace(period_x=0.0)) == "flat"
+    assert either(*args._replace(period_x=0.5)) == "periodic"
+
+
+def test_variant_source_replaces_only_the_variant_block():
+    text = variants.source("hemosph.run.outlet_acceleration", {"kernel_name": "wendland_c2"})
+    assert "\nkernel_name = 'wendland_c2'\n" in text and "\nkernel_name = \"quartic\"\n" not in text
+    with pytest.raises(ValueError, match="variant block names"):
+        variants.source("hemosph.run.outlet_acceleration", {"kernel_name": "quartic", "extra": 1})
+    with pytest.raises(ValueError, match="no '# <variant>'"):
+        variants.source("hemosph.physics.pair_terms", {})
+
+
+def test_variant_module_name_carries_the_compile_flags(monkeypatch, tmp_path):
+    """numba's cache key holds no compile flags: another PAIR_FASTMATH must give another generated module."""
+    monkeypatch.setattr(variants, "_DIR", [tmp_path])
+    monkeypatch.setattr(variants, "_LOADED", {})
+    monkeypatch.setattr(variants, "_DEPS", [])
+    a = variants.load("hemosph.run.outlet_acceleration", {"kernel_name": "quartic"}, "outlet-quartic")
+    monkeypatch.setattr(variants, "_LOADED", {})
+    monkeypatch.setattr(variants, "_DEPS", [])
+    monkeypatch.setattr(_numba, "PAIR_FASTMATH", {"contract", "reassoc"})
+    b = variants.load("hemosph.run.outlet_acceleration", {"kernel_name": "quartic"}, "outlet-quartic")
+    assert a.__file__ != b.__file__ and len(list(tmp_path.glob("outlet_acceleration_*.py"))) == 2
+
+
+_OUTLET_CALL = """
+import numpy as np
+from hemosph.run.openbc import make_outlet_acceleration
+x = np.array([0.0, 0.01, 0.02]); z = np.zeros(3); one = np.ones(3)
+ax, ay = np.zeros(3), np.zeros(3)
+make_outlet_acceleration("quartic")(np.array([1]), x, z, one, x, one, np.array([0, 2, 4, 6]),
+                                    np.array([1, 2, 0, 2, 0, 1]), 0.01, 0.0, 0.0, 0.0, ax, ay)
+print(repr(float(ax[1])))
+"""
+
+
+def test_compiled_variant_is_cached_across_processes(tmp_path):
+    """The second process loads the variant's machine code: no compile message, the same result."""
+    env = dict(os.environ, HEMOSPH_CACHE_DIR=str(tmp_path / "variants"), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    runs = [subprocess.run([sys.executable, "-c", _OUTLET_CALL], env=env, capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert "compiling the pair loops for outlet-quartic" in runs[0].stderr
+    assert "compiling" not in runs[1].stderr
+    assert runs[0].stdout == runs[1].stdout and float(runs[0].stdout) != 0.0

@@ -8,10 +8,14 @@ function
           h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
           dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums)
 
-that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR neighbour list only (no scatter), so
-the result is the same for any thread count. ``make_rates(..., pairing="symmetric")`` returns instead the
-pair-once loop of :mod:`hemosph.physics.rates_symmetric` (same signature, same outputs to round-off; the solver's
-default, ``numerics.pair_loop``), which this module's gather form serves as a reference for. The
+(its arguments named, in order, by :class:`hemosph.physics.rates_args.RatesArgs`; build them with
+:func:`hemosph.physics.rates_args.pack`) that writes ``drho[i], ax[i], ay[i]`` for every particle i from its CSR
+neighbour list only (no scatter), so the result is the same for any thread count.  The loop is
+:mod:`hemosph.physics.rates_gather`, specialised per variant and cached on disk across processes by
+:mod:`hemosph.physics.variants`; its pair terms are :mod:`hemosph.physics.pair_terms`.
+``make_rates(..., pairing="symmetric")`` returns instead the pair-once loop of
+:mod:`hemosph.physics.rates_symmetric` (same signature, same outputs to round-off; the solver's default,
+``numerics.pair_loop``), which this module's gather form serves as a reference for.  The
 ``gradient=True`` variant also writes the corrected velocity gradient of every fluid particle into ``dudx ..
 dvdy`` in the same neighbour pass (see below); the ``gradient=False`` variant never touches those four arrays
 (pass any arrays). Likewise the ``shifting=True`` variant writes the sums of particle shifting into
@@ -100,11 +104,9 @@ the kernel is evaluated as norm / h^k * f(r * (1/h)) with one division per pair 
 
 from __future__ import annotations
 
-import numpy as np
-
-from hemosph.physics import kernels, walls
-from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
-from hemosph.physics.pair_terms import corrected_gradient, pair_constants
+from hemosph.physics import kernels, variants, walls
+from hemosph.physics._numba import by_period
+from hemosph.physics.rates_args import RatesArgs
 
 _CACHE: dict = {}
 
@@ -115,39 +117,15 @@ TENSILE = {"none": False, "sun2017": True}
 SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
 
 
-PERIOD_ARG = 20  # position of period_x in the rates arguments
-
-
 PAIRINGS = ("gather", "symmetric")
-
-
-def make_clear_outputs(with_shift: bool, with_grad: bool):
-    """A compiled ``clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)`` zeroing what a non-fluid particle i
-    gets from the rates pass (acceleration, shifting sums, velocity gradient); the flags are compile-time
-    constants, so a variant without shifting or gradient never touches (or types) those arrays."""
-
-    @jit(cache=False)
-    def clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy):
-        ax[i] = 0.0
-        ay[i] = 0.0
-        if with_shift:
-            for q in range(5):
-                shift_sums[q, i] = 0.0
-        if with_grad:
-            dudx[i] = 0.0
-            dudy[i] = 0.0
-            dvdx[i] = 0.0
-            dvdy[i] = 0.0
-
-    return clear
 
 
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
                shifting: bool = False, periodic: bool | None = None, tensile: str = "none", pairing: str = "gather"):
-    """Compile (once per process and combination) the rates function for a kernel, wall treatment,
-    density-diffusion variant (``none`` compiles no diffusion code at all), with or without the fused
-    velocity gradient (compiled only for scenes that track particles) and with or without the shifting
-    concentration gradient (compiled only for scenes that shift).
+    """Compile (once per machine and combination: the machine code is cached on disk) the rates function for
+    a kernel, wall treatment, density-diffusion variant (``none`` compiles no diffusion code at all), with or
+    without the fused velocity gradient (compiled only for scenes that track particles) and with or without the
+    shifting concentration gradient (compiled only for scenes that shift).
 
     ``periodic``: True compiles the minimum image in x (``period_x`` > 0), False a variant without it that
     refuses ``period_x`` > 0 (ValueError); the test "periodic?" inside the pair loop alone cost a quarter
@@ -168,184 +146,28 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
                                            tensile=tensile, pairing=pairing),
                                 make_rates(kernel_name, wall_name, diffusion, gradient, shifting, periodic=True,
                                            tensile=tensile, pairing=pairing),
-                                PERIOD_ARG)
+                                RatesArgs._fields)
         return _CACHE[key]
-    kern = kernels.get(kernel_name)
-    dwq = kern.dwq_s
-    wq = kern.wq_s
-    norm = kern.norm
-    q_max = kern.q_max
-    beta_fn = walls.treatment(wall_name)
+    kernels.get(kernel_name)  # ValueError for an unknown kernel
+    walls.treatment(wall_name)  # ... or wall treatment
     try:
         diff = DIFFUSION[diffusion]
     except KeyError:
         raise ValueError(f"unknown density diffusion {diffusion!r}; known: {', '.join(DIFFUSION)}") from None
-    # compile-time constants of the closure: numba folds the branches below and drops the dead code
-    with_diff = diff > 0
-    hydrostatic = diff == 2
-    with_grad = bool(gradient)
-    with_shift = bool(shifting)
     try:
         tic = TENSILE[tensile]
     except KeyError:
         raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
+    # the compile-time constants of the variant: numba folds the branches they guard and drops the dead code
+    with_diff = diff > 0
+    hydrostatic = diff == 2
+    with_grad = bool(gradient)
+    with_shift = bool(shifting)
     wrap = bool(periodic)
-    shift_r = SHIFT_R
-    clear = make_clear_outputs(with_shift, with_grad)
-    if pairing == "symmetric":
-        from hemosph.physics.rates_symmetric import make_symmetric_rates
-
-        _CACHE[key] = make_symmetric_rates(dwq, wq, norm, q_max, beta_fn, clear, with_diff, hydrostatic, with_grad,
-                                           with_shift, tic, wrap, shift_r)
-        return _CACHE[key]
-
-    # cache=False: a closure over the kernel misses numba's on-disk cache in every new process and
-    # would add a cache entry each time; it compiles in a few seconds instead (once per process).
-    @pjit(cache=False, fastmath=PAIR_FASTMATH)
-    def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
-              h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-              dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums):
-        if not wrap and period_x > 0.0:
-            raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
-        n = x.shape[0]
-        s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
-        for i in prange(n):
-            xi = x[i]
-            yi = y[i]
-            if kind[i] == 0:
-                ui = u[i]
-                vi = v[i]
-                rhoi = rho[i]
-                iri = 1.0 / rhoi
-                if tic:  # Sun et al. (2017): p_b - p_a instead of p_b + p_a where p_a < 0
-                    pri = abs(p[i]) * iri * iri
-                else:
-                    pri = p[i] * iri * iri
-                dr = 0.0
-                dd = 0.0
-                fx = 0.0
-                fy = 0.0
-                m11 = 0.0
-                m12 = 0.0
-                m22 = 0.0
-                l11 = 0.0
-                l12 = 0.0
-                l21 = 0.0
-                l22 = 0.0
-                scx = 0.0
-                scy = 0.0
-                sgx = 0.0
-                sgy = 0.0
-                sdiv = 0.0
-                if with_shift:
-                    sdxi = last_shift[0, i]
-                    sdyi = last_shift[1, i]
-                for k in range(offset[i], offset[i + 1]):
-                    j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per array read
-                    ddx = xi - x[j]
-                    if wrap:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = yi - y[j]
-                    r2 = ddx * ddx + ddy * ddy
-                    if r2 >= s2:
-                        continue
-                    r = np.sqrt(r2)
-                    e2 = r2 + eta2
-                    rec = 1.0 / (r * e2)  # one division for 1/r = rec e2 and 1/(r^2 + eta^2) = rec r
-                    dwr = cdw * dwq(r * ih) * (rec * e2)
-                    gxk = dwr * ddx
-                    gyk = dwr * ddy
-                    rhoj = rho[j]
-                    irj = 1.0 / rhoj  # one division per pair, shared by every term below
-                    mj = m[j]
-                    kj = kind[j]
-                    dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
-                    duy = vi - v[j]
-                    if kj == 1 or kj == 2:  # viscosity: the wall treatment's velocity and factor
-                        beta = beta_fn(xi, yi, x[j], y[j], nx[j], ny[j], dwall[j], beta_max, dmin)
-                        bx = beta * (ui - uw[j])
-                        by = beta * (vi - vw[j])
-                    else:
-                        bx = dux
-                        by = duy
-                    dr += mj * (dux * gxk + duy * gyk)
-                    fr = dwr * r2 * (rec * r)  # r_ab . grad_a W_ab / (r_ab^2 + eta^2)  (dwr r^2 = r . grad W)
-                    if with_diff:
-                        if kj == 0:  # delta-SPH, fluid-fluid pairs only
-                            drh = rhoi - rhoj
-                            if hydrostatic:
-                                drh -= hcoef * (gx * ddx + gy * ddy)
-                            dd += drh * fr * (mj * irj)
-                    pf = mj * (pri + p[j] * irj * irj)
-                    if alpha > 0.0:  # Monaghan artificial viscosity, approaching pairs only
-                        vr = bx * ddx + by * ddy
-                        if vr < 0.0:
-                            pf -= mj * alpha * c * h * vr / (0.5 * (rhoi + rhoj) * (r2 + eta2))
-                    vf = mj * nu * (iri + irj) * fr  # m (mu_a + mu_b) / (rho_a rho_b) = m nu (1/rho_a + 1/rho_b)
-                    fx += -pf * gxk + vf * bx
-                    fy += -pf * gyk + vf * by
-                    if with_grad or with_shift:  # V_b grad_a W_ab, shared by the two sums below
-                        vol = mj * irj
-                        gvx = vol * gxk
-                        gvy = vol * gyk
-                    if with_grad:  # v_b - v_a = -(bx, by); r_b - r_a = -(ddx, ddy); M symmetric
-                        m11 -= ddx * gvx
-                        m12 -= ddx * gvy
-                        m22 -= ddy * gvy
-                        l11 -= bx * gvx
-                        l12 -= bx * gvy
-                        l21 -= by * gvx
-                        l22 -= by * gvy
-                    if with_shift:  # V_b [1 + R (W/W(dx))^4] grad W
-                        wr = cw * wq(r * ih)
-                        wr *= wr
-                        sf = 1.0 + shift_r * wr * wr
-                        scx += sf * gvx
-                        scy += sf * gvy
-                        if kj == 0:  # density gradient (fluid neighbours) for the shift's Taylor correction
-                            dro = rhoj - rhoi
-                            sgx += dro * gvx
-                            sgy += dro * gvy
-                            sdiv += (last_shift[0, j] - sdxi) * gvx + (last_shift[1, j] - sdyi) * gvy
-                        else:
-                            sdiv -= sdxi * gvx + sdyi * gvy
-                if with_diff:
-                    drho[i] = dr + dcoef * dd
-                else:
-                    drho[i] = dr
-                ax[i] = fx + gx
-                ay[i] = fy + gy
-                if with_shift:
-                    shift_sums[0, i] = scx
-                    shift_sums[1, i] = scy
-                    shift_sums[2, i] = sgx
-                    shift_sums[3, i] = sgy
-                    shift_sums[4, i] = sdiv
-                if with_grad:
-                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(m11, m12, m22, l11, l12, l21, l22)
-            else:
-                # walls, ghosts, inlet and outlet buffers: density from the continuity equation with
-                # kinematic velocities; their velocity is prescribed, so no momentum equation
-                wall_i = kind[i] == 1 or kind[i] == 2
-                ui = u[i]
-                vi = v[i]
-                dr = 0.0
-                for k in range(offset[i], offset[i + 1]):
-                    j = np.uint32(index[k])
-                    if wall_i and (kind[j] == 1 or kind[j] == 2):
-                        continue  # both at rest: no contribution
-                    ddx = xi - x[j]
-                    if wrap:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = yi - y[j]
-                    r2 = ddx * ddx + ddy * ddy
-                    if r2 >= s2:
-                        continue
-                    r = np.sqrt(r2)
-                    dwr = cdw * dwq(r * ih) / r
-                    dr += m[j] * ((ui - u[j]) * dwr * ddx + (vi - v[j]) * dwr * ddy)
-                drho[i] = dr
-                clear(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy)
-
-    _CACHE[key] = rates
-    return rates
+    label = "-".join([pairing, kernel_name, wall_name, diffusion] + [n for n, on in (
+        ("gradient", with_grad), ("shifting", with_shift), ("periodic", wrap), ("sun2017", tic)) if on])
+    constants = dict(kernel_name=kernel_name, wall_name=wall_name, with_diff=with_diff, hydrostatic=hydrostatic,
+                     with_grad=with_grad, with_shift=with_shift, tic=tic, wrap=wrap, shift_r=SHIFT_R)
+    template = "hemosph.physics.rates_symmetric" if pairing == "symmetric" else "hemosph.physics.rates_gather"
+    _CACHE[key] = variants.load(template, constants, label).rates
+    return _CACHE[key]

@@ -5,10 +5,10 @@ Contract
 --------
 Wall and ghost particles sit still at their lattice positions (a moving wall, like the cavity lid, only
 has a prescribed velocity ``uw, vw``).  Each treatment provides a compiled
-``visc_factor(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin)`` giving the factor beta that multiplies
-the relative velocity ``v_i - v_j^visc`` of a fluid particle i and a wall or ghost particle j in the
-viscous term, where ``v_j^visc`` is the velocity array the solver hands to the rates function for that
-treatment (:func:`visc_velocity_source`):
+``relative_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin)`` giving the relative
+velocity beta (v_i - v_j^visc) of a fluid particle i and a wall or ghost particle j in the viscous term, where
+``v_j^visc`` = (uwj, vwj) is from the velocity array the solver hands to the rates function for that
+treatment (:func:`visc_velocity_source`, from the treatment's record in :mod:`hemosph.config.formulations`):
 
 ``morris``: Morris, Fox & Zhu (1997), the paper's treatment.  ``v_j^visc`` = the prescribed wall velocity
 v_w.  The ghost velocity is extrapolated across the wall so that the velocity vanishes (relative to the
@@ -44,9 +44,16 @@ slot w, so the result is the same for any thread count.
 
 from __future__ import annotations
 
-import numpy as np
+from hemosph.config import formulations
+from hemosph.config.kinds import GHOST, WALL
+from hemosph.physics._numba import by_period, jit
+from hemosph.physics.rates_args import ExtrapolationArgs
 
-from hemosph.physics._numba import PAIR_FASTMATH, by_period, jit, pjit, prange
+
+@jit(inline="always")
+def wall_or_ghost(k):
+    """Whether the kind code k is a wall or ghost (dummy) particle: at rest in the lattice, no momentum equation."""
+    return k == WALL or k == GHOST
 
 
 @jit(inline="always")
@@ -62,19 +69,27 @@ def morris_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
 
 
 @jit(inline="always")
-def adami_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin):
-    """beta = 1: the viscous term sees v_i - (2 v_w - v~_j) directly (Adami, Hu & Adams 2012, eq. 23)."""
-    return 1.0
+def morris_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin):
+    """v_i - v_j = beta (v_i - v_w) with Morris' extrapolated ghost velocity (Morris et al. 1997, eq. 30;
+    beta from :func:`morris_beta`, v_w the prescribed wall velocity)."""
+    beta = morris_beta(xi, yi, xj, yj, nxj, nyj, dwallj, beta_max, dmin)
+    return beta * (ui - uwj), beta * (vi - vwj)
 
 
-REGISTRY = {"morris": morris_beta, "adami": adami_beta}
+@jit(inline="always")
+def adami_velocity(xi, yi, ui, vi, xj, yj, nxj, nyj, dwallj, uwj, vwj, beta_max, dmin):
+    """v_i - v_j^visc with the dummy velocity v_j^visc = 2 v_w - v~_j handed in as (uwj, vwj) (Adami, Hu &
+    Adams 2012, eq. 23): beta = 1, no normals or distances."""
+    return ui - uwj, vi - vwj
 
-# which velocity the rates function must see for a wall/ghost neighbour in the viscous term
-_VISC_VELOCITY = {"morris": "wall", "adami": "dummy"}
+
+# the compiled code of each numerics.wall record (hemosph.config.formulations): what the rest needs to know of a
+# treatment (which velocity the rates see, which wall pressure it needs) is in the record
+REGISTRY = {"morris": morris_velocity, "adami": adami_velocity}
 
 
 def treatment(name: str):
-    """The compiled visc_factor of the wall treatment ``name`` (ValueError listing the known ones)."""
+    """The compiled ``relative_velocity`` of the wall treatment ``name`` (ValueError listing the known ones)."""
     try:
         return REGISTRY[name]
     except KeyError:
@@ -82,9 +97,10 @@ def treatment(name: str):
 
 
 def visc_velocity_source(name: str) -> str:
-    """``"wall"``: pass the prescribed (uw, vw) to the rates; ``"dummy"``: pass 2 v_w - v~ (Adami 2012)."""
+    """``"wall"``: pass the prescribed (uw, vw) to the rates; ``"dummy"``: pass 2 v_w - v~ (Adami 2012); from the
+    treatment's record (``Formulation.visc_velocity``)."""
     treatment(name)
-    return _VISC_VELOCITY[name]
+    return formulations.get("numerics.wall", name).visc_velocity
 
 
 _EXTRAP_CACHE: dict = {}
@@ -114,67 +130,16 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
     key = (kernel_name, bool(velocity), periodic)
     if key in _EXTRAP_CACHE:
         return _EXTRAP_CACHE[key]
-    if periodic is None:  # either variant, by period_x (argument 19), as hemosph.physics.rates.make_rates
+    if periodic is None:  # either variant, by period_x, as hemosph.physics.rates.make_rates
         _EXTRAP_CACHE[key] = by_period(make_wall_extrapolation(kernel_name, velocity, periodic=False),
-                                       make_wall_extrapolation(kernel_name, velocity, periodic=True), 19)
+                                       make_wall_extrapolation(kernel_name, velocity, periodic=True),
+                                       ExtrapolationArgs._fields)
         return _EXTRAP_CACHE[key]
-    from hemosph.physics import kernels
+    from hemosph.physics import kernels, variants
 
-    kern = kernels.get(kernel_name)
-    wq = kern.wq_s  # W = norm / h^2 wq(r / h); the norm cancels in the Shepard ratios below
-    q_max = kern.q_max
-    with_velocity = bool(velocity)
-    wrap = bool(periodic)
-
-    # cache=False: a closure over the kernel is recompiled once per process (see hemosph.physics.rates)
-    @pjit(cache=False, fastmath=PAIR_FASTMATH)
-    def extrapolate(x, y, u, v, rho, p, kind, uw, vw, awx, awy, offset, index, h, gx, gy, rho0, c, p_ref,
-                    period_x, ug, vg):
-        if not wrap and period_x > 0.0:
-            raise ValueError("period_x > 0 given to the non-periodic wall extrapolation (periodic=True)")
-        n = x.shape[0]
-        s2 = (q_max * h) ** 2
-        c2 = c * c
-        ih = 1.0 / h
-        for i in prange(n):
-            if kind[i] != 1 and kind[i] != 2:
-                continue
-            ex = gx - awx[i]
-            ey = gy - awy[i]
-            sw = 0.0
-            sp = 0.0
-            su = 0.0
-            sv = 0.0
-            for k in range(offset[i], offset[i + 1]):
-                j = np.uint32(index[k])  # unsigned: no negative-index wrap-around code per read
-                if kind[j] == 1 or kind[j] == 2:  # fluid and open-boundary buffers contribute
-                    continue
-                ddx = x[i] - x[j]
-                if wrap:
-                    ddx -= period_x * np.rint(ddx / period_x)
-                ddy = y[i] - y[j]
-                r2 = ddx * ddx + ddy * ddy
-                if r2 >= s2:
-                    continue
-                wij = wq(np.sqrt(r2) * ih)
-                sw += wij
-                sp += (p[j] + rho[j] * (ex * ddx + ey * ddy)) * wij
-                if with_velocity:
-                    su += u[j] * wij
-                    sv += v[j] * wij
-            if sw > 0.0:
-                pw = sp / sw
-            else:
-                pw = p_ref
-            p[i] = pw
-            rho[i] = rho0 + (pw - p_ref) / c2
-            if with_velocity:
-                if sw > 0.0:
-                    ug[i] = 2.0 * uw[i] - su / sw
-                    vg[i] = 2.0 * vw[i] - sv / sw
-                else:
-                    ug[i] = uw[i]
-                    vg[i] = vw[i]
-
+    kernels.get(kernel_name)  # ValueError for an unknown kernel
+    label = "-".join(["walls", kernel_name] + [n for n, on in (("velocity", velocity), ("periodic", periodic)) if on])
+    extrapolate = variants.load("hemosph.physics.walls_extrapolation", dict(
+        kernel_name=kernel_name, with_velocity=bool(velocity), wrap=bool(periodic)), label).extrapolate
     _EXTRAP_CACHE[key] = extrapolate
     return extrapolate

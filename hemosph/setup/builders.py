@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hemosph.config import formulations
 from hemosph.config.scene import Scene
 from hemosph.setup.particles import Kind, Particles, box_walls, fill_box
 
@@ -39,7 +40,7 @@ def _dummy_offset(s: Scene) -> float:
     fluid fills the domain from dx/2 inside; with the wall particles on the surface the no-slip plane
     would sit dx/2 inside the fluid).  Dummy normals and distances are then relative to the dummy
     layer, not the surface (Adami needs neither)."""
-    return 0.5 * s.numerics.dx if s.numerics.wall == "adami" else 0.0
+    return formulations.get("numerics.wall", s.numerics.wall).dummy_offset * s.numerics.dx
 
 
 def _cavity(s: Scene) -> Layout:
