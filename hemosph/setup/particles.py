@@ -22,7 +22,7 @@ Contract
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, make_dataclass
 
 import numpy as np
 
@@ -31,15 +31,20 @@ from hemosph.config.kinds import KIND_NAMES, Kind
 
 __all__ = ["KIND_NAMES", "Kind", "Particles", "box_walls", "fill_box"]
 
-# the float64 arrays: the engine's own, then those the stored per-particle fields read
-# (hemosph.config.fields.PARTICLE_ARRAYS; a field naming an array not declared below fails in Particles.empty)
-_FLOAT_FIELDS = tuple(dict.fromkeys(("x", "y", "u", "v", "rho", "p", "m", "uw", "vw", "nx", "ny", "dwall", "age",
-                                     "tau", "omega", "sacc", "dose", "above1", "above2", *PARTICLE_ARRAYS)))
+# the float64 arrays: the engine's own (declared on the class below), then one per array that a stored
+# per-particle field reads and the engine does not declare (hemosph.config.fields.PARTICLE_ARRAYS: the shear
+# history tau, omega, sacc, dose, above1, above2), added to the class from the schema, so a new per-particle
+# output needs no slot here
+_ENGINE_ARRAYS = ("x", "y", "u", "v", "rho", "p", "m", "uw", "vw", "nx", "ny", "dwall", "age")
+_OUTPUT_ARRAYS = tuple(a for a in dict.fromkeys(PARTICLE_ARRAYS) if a not in _ENGINE_ARRAYS)
+_FLOAT_FIELDS = _ENGINE_ARRAYS + _OUTPUT_ARRAYS
 
 
 @dataclass
-class Particles:
-    """Struct of arrays.  Build with :meth:`concat` of pieces; all arrays have the same length."""
+class _EngineParticles:
+    """Struct of arrays.  Build with :meth:`concat` of pieces; all arrays have the same length.  The arrays of
+    the stored outputs (``tau``, ``omega``, ``sacc``, ``dose``, ``above1``, ``above2``, ...) are added from the
+    field schema by :class:`Particles`."""
 
     id: np.ndarray
     kind: np.ndarray
@@ -57,24 +62,18 @@ class Particles:
     ny: np.ndarray
     dwall: np.ndarray
     age: np.ndarray
-    tau: np.ndarray
-    omega: np.ndarray
-    sacc: np.ndarray
-    dose: np.ndarray
-    above1: np.ndarray
-    above2: np.ndarray
 
     @property
     def n(self) -> int:
         return int(self.x.shape[0])
 
     @classmethod
-    def empty(cls, n: int = 0) -> Particles:
+    def empty(cls, n: int = 0):
         arrays = {name: np.zeros(n) for name in _FLOAT_FIELDS}
         return cls(id=np.zeros(n, np.int64), kind=np.zeros(n, np.int8), tag=np.full(n, -1, np.int16), **arrays)
 
     @classmethod
-    def make(cls, x, y, kind, rho0, m, **kw) -> Particles:
+    def make(cls, x, y, kind, rho0, m, **kw):
         """Particles at (x, y) of one kind, at rest, density rho0 and mass m (ids assigned later)."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         n = x.shape[0]
@@ -89,7 +88,7 @@ class Particles:
         return p
 
     @classmethod
-    def concat(cls, parts: list[Particles], renumber: bool = True) -> Particles:
+    def concat(cls, parts: list, renumber: bool = True):
         """Join pieces; ``renumber`` gives ids 0..n-1 (scene set-up), else ids are kept."""
         out = {}
         for f in fields(cls):
@@ -99,12 +98,16 @@ class Particles:
             res.id[:] = np.arange(res.n, dtype=np.int64)
         return res
 
-    def take(self, idx: np.ndarray) -> Particles:
+    def take(self, idx: np.ndarray):
         out = {f.name: getattr(self, f.name)[idx].copy() for f in fields(self)}
-        return Particles(**out)
+        return type(self)(**out)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+Particles = make_dataclass("Particles", [(name, np.ndarray) for name in _OUTPUT_ARRAYS], bases=(_EngineParticles,),
+                           namespace={"__doc__": _EngineParticles.__doc__, "__module__": __name__})
 
 
 def fill_box(x0: float, y0: float, x1: float, y1: float, dx: float, *, nodes_x=True, nodes_y=True
