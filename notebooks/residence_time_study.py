@@ -89,28 +89,7 @@ n_cycles = int(np.floor(t_end / T * (1 + 1e-9) + 1e-9))
 assert n_cycles >= 1, f"the store ends at t = {t_end:g} s, before one cycle of {T:g} s"
 
 
-def inflow_waves(inlet, T):
-    """(label, start, end) phases [s into the cycle] of the inflow: the runs of u > 0 of a waveform table
-    (E and A waves when there are two), else the two halves of the cycle."""
-    tt, uu = np.asarray(inlet.get("t_table", []), float), np.asarray(inlet.get("u_table", []), float)
-    if inlet.get("waveform") != "table" or tt.size < 2:
-        return [("first half", 0.0, T / 2), ("second half", T / 2, T)]
-    pos = uu > 0
-    runs, k = [], 0
-    while k < tt.size:
-        if pos[k]:
-            j = k
-            while j + 1 < tt.size and pos[j + 1]:
-                j += 1
-            runs.append((tt[max(k - 1, 0)], tt[min(j + 1, tt.size - 1)]))
-            k = j + 1
-        else:
-            k += 1
-    labels = ["E wave", "A wave"] if len(runs) == 2 else [f"wave {i + 1}" for i in range(len(runs))]
-    return [(lab, float(a), float(b)) for lab, (a, b) in zip(labels, runs)]
-
-
-WAVES = inflow_waves(inlet, T)
+WAVES = residence.inflow_waves(inlet, T)
 END_DIASTOLE = WAVES[-1][2] if inlet.get("waveform") == "table" else None  # end of the last inflow wave
 print(f"cycle T = {T:.4g} s ({T_source}), {n_cycles} complete cycle(s) in the store")
 print("entry-time windows:", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))

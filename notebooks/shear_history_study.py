@@ -85,28 +85,7 @@ else:
     T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
 
 
-def inflow_waves(inlet, T):
-    """(label, start, end) phases [s into the cycle] of the inflow: the runs of u > 0 of a waveform table
-    (E and A waves when there are two), else the two halves of the cycle."""
-    tt, uu = np.asarray(inlet.get("t_table", []), float), np.asarray(inlet.get("u_table", []), float)
-    if inlet.get("waveform") != "table" or tt.size < 2:
-        return [("first half", 0.0, T / 2), ("second half", T / 2, T)]
-    pos = uu > 0
-    runs, k = [], 0
-    while k < tt.size:
-        if pos[k]:
-            j = k
-            while j + 1 < tt.size and pos[j + 1]:
-                j += 1
-            runs.append((tt[max(k - 1, 0)], tt[min(j + 1, tt.size - 1)]))
-            k = j + 1
-        else:
-            k += 1
-    labels = ["E wave", "A wave"] if len(runs) == 2 else [f"wave {i + 1}" for i in range(len(runs))]
-    return [(lab, float(a), float(b)) for lab, (a, b) in zip(labels, runs)]
-
-
-WAVES = inflow_waves(inlet, T)
+WAVES = residence.inflow_waves(inlet, T)
 print(f"cycle T = {T:.4g} s ({T_source}); entry windows:", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
 
 # %% [markdown]

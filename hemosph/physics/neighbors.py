@@ -93,6 +93,16 @@ def _counting_sort(cell, ncell):
     return start, order
 
 
+
+@jit(inline="always")
+def _within(x, y, i, j, period_x, r2max):
+    """|r_i - r_j|^2 < r2max, with the minimum image in x where period_x > 0."""
+    ddx = x[i] - x[j]
+    if period_x > 0.0:
+        ddx -= period_x * np.rint(ddx / period_x)
+    ddy = y[i] - y[j]
+    return ddx * ddx + ddy * ddy < r2max
+
 @pjit
 def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offset, index, counts):
     """Count (when index is empty) or fill the CSR lists: gather over the 3 x 3 cell block."""
@@ -119,11 +129,7 @@ def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offs
                     j = np.uint32(order[s])  # unsigned: no negative-index wrap-around code per read
                     if j == i:
                         continue
-                    ddx = x[i] - x[j]
-                    if period_x > 0.0:
-                        ddx -= period_x * np.rint(ddx / period_x)
-                    ddy = y[i] - y[j]
-                    if ddx * ddx + ddy * ddy < r2max:
+                    if _within(x, y, i, j, period_x, r2max):
                         if fill:
                             index[k] = j
                             k += 1
@@ -202,11 +208,7 @@ def _all_pass(x, y, r2max, period_x, offset, index, counts):
         for j in range(n):
             if j == i:
                 continue
-            ddx = x[i] - x[j]
-            if period_x > 0.0:
-                ddx -= period_x * np.rint(ddx / period_x)
-            ddy = y[i] - y[j]
-            if ddx * ddx + ddy * ddy < r2max:
+            if _within(x, y, i, j, period_x, r2max):
                 if fill:
                     index[k] = j
                     k += 1

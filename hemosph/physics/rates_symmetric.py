@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from hemosph.config.kinds import FLUID
-from hemosph.physics import kernels, walls
+from hemosph.physics import walls
 from hemosph.physics._numba import PAIR_FASTMATH, jit, pjit, prange
 from hemosph.physics.pair_terms import (
     accumulate,
@@ -77,23 +77,11 @@ def n_blocks(n):
 
 
 # <variant>
-kernel_name = "quartic"
-wall_name = "morris"
-with_diff = False
-hydrostatic = False
-with_grad = False
-with_shift = False
-tic = False
-wrap = False
-shift_r = 0.2
+kernel_name, wall_name, shift_r = "quartic", "morris", 0.2
+with_diff, hydrostatic, with_grad, with_shift, tic, wrap = False, False, False, False, False, False
 # </variant>
 
-_kern = kernels.get(kernel_name)
-dwq = _kern.dwq_s
-wq = _kern.wq_s
-norm = _kern.norm
-q_max = _kern.q_max
-wall_velocity = walls.treatment(wall_name)
+dwq, wq, norm, q_max, wall_velocity = walls.loop_functions(kernel_name, wall_name)
 
 g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
 width = g0 + (7 if with_grad else 0)

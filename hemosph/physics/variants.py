@@ -97,7 +97,8 @@ def source(template: str, constants: dict) -> str:
     except ValueError:
         raise ValueError(f"{template}: no '{BEGIN}' ... '{END}' block") from None
     block = text[a:b].splitlines()[1:]
-    names = [ln.split("=", 1)[0].strip() for ln in block if "=" in ln and not ln.lstrip().startswith("#")]
+    names = [name.strip() for ln in block if "=" in ln and not ln.lstrip().startswith("#")
+             for name in ln.split("=", 1)[0].split(",")]  # "a = 1" lines or one "a, b = 1, 2"
     if sorted(names) != sorted(constants):
         raise ValueError(f"{template}: the variant block names {sorted(names)}, given {sorted(constants)}")
     lines = [f"{k} = {v!r}" for k, v in constants.items()]

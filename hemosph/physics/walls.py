@@ -143,3 +143,12 @@ def make_wall_extrapolation(kernel_name: str, velocity: bool = False, periodic: 
         kernel_name=kernel_name, with_velocity=bool(velocity), wrap=bool(periodic)), label).extrapolate
     _EXTRAP_CACHE[key] = extrapolate
     return extrapolate
+
+
+def loop_functions(kernel_name: str, wall_name: str):
+    """What a pair loop variant inlines: the kernel's shape derivative dwq and shape wq (W = norm / h^2 wq(r/h)),
+    its normalisation and support q_max (units of h), and the wall treatment's viscous velocity function."""
+    from hemosph.physics import kernels
+
+    k = kernels.get(kernel_name)
+    return k.dwq_s, k.wq_s, k.norm, k.q_max, treatment(wall_name)
