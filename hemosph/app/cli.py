@@ -126,11 +126,12 @@ def cmd_run(a) -> int:
         return _fail(why)
     _print_budget(scene, a.t_end)
     from hemosph.app.simulate import simulate
+    from hemosph.io.store import StoreError
     from hemosph.run.diagnostics import Unstable
 
     try:
         res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume)
-    except (FileExistsError, SceneError) as e:
+    except (FileExistsError, SceneError, StoreError) as e:
         return _fail(str(e))
     except Unstable as e:
         print(f"hemosph: {e}\nThe store at {out} holds everything recorded before the stop.", file=sys.stderr)

@@ -136,6 +136,42 @@ def _hemosph_version() -> str:
         return "unknown"
 
 
+_PART_NAME_RE = re.compile(r"^part-(?:\d+-\d+(?:-\d+)?|seq\d+)\.parquet$")
+
+
+class StoreError(ValueError):
+    """A run directory that fails its checks (the message names the file)."""
+
+
+def load_manifest(path: Path) -> dict:
+    """The manifest at ``path``, checked before anything is read, written or deleted by its names: valid JSON
+    of the expected shape, table names plain, every part a plain ``part-*.parquet`` file name of this store's
+    own pattern (no separators, no ``..``, not absolute) and the last checkpoint a ``ckpt-*.npz`` name.
+    StoreError (a ValueError) naming the file and the offending entry otherwise (a run directory is untrusted input)."""
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise StoreError(f"{path}: not a readable hemosph manifest ({e})") from None
+    if not isinstance(m, dict):
+        raise StoreError(f"{path}: not a hemosph manifest (a JSON object expected)")
+    for key, kind in (("parts", dict), ("frames", list)):
+        if not isinstance(m.get(key), kind):
+            raise StoreError(f"{path}: not a hemosph manifest ({key!r} missing or not a {kind.__name__})")
+    for table, names in m["parts"].items():
+        if not (isinstance(table, str) and _TABLE_RE.match(table)) or not isinstance(names, list):
+            raise StoreError(f"{path}: bad table entry {table!r} in 'parts'")
+        for name in names:
+            if not (isinstance(name, str) and _PART_NAME_RE.match(name)):
+                raise StoreError(f"{path}: part name {name!r} of table {table!r} is not a plain part file name of "
+                                 "this store (part-*.parquet); refusing to read, write or delete by it")
+    ck = m.get("last_checkpoint")
+    if ck is not None and not (isinstance(ck, str) and _CKPT_RE.match(ck)):
+        raise StoreError(f"{path}: last_checkpoint {ck!r} is not a plain checkpoint file name (ckpt-*.npz)")
+    if not all(isinstance(f, list) and len(f) == 2 for f in m["frames"]):
+        raise StoreError(f"{path}: bad 'frames' entries (expected [step, t] pairs)")
+    return m
+
+
 def _part_range(name: str) -> tuple[int, int] | None:
     m = _PART_RE.match(name)
     return (int(m.group(1)), int(m.group(2))) if m else None
@@ -280,7 +316,7 @@ class Recorder:
             (self.path / table).mkdir(exist_ok=True)
 
         if resume:
-            self.manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+            self.manifest = load_manifest(manifest_path)
             if self.manifest.get("schema_version", 0) > SCHEMA_VERSION:
                 raise ValueError(
                     f"store {self.path} has schema_version {self.manifest['schema_version']}, "
@@ -643,7 +679,7 @@ class Store:
         manifest_path = self.path / _MANIFEST
         if not manifest_path.is_file():
             raise FileNotFoundError(f"no hemosph store at {self.path}: {manifest_path} not found")
-        self.manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        self.manifest = load_manifest(manifest_path)
         version = self.manifest.get("schema_version")
         if not isinstance(version, int) or version > SCHEMA_VERSION:
             raise ValueError(f"store {self.path} has unsupported schema_version {version!r}")
