@@ -129,8 +129,17 @@ def cmd_run(a) -> int:
     from hemosph.io.store import StoreError
     from hemosph.run.diagnostics import Unstable
 
+    def terminated(signum, frame):  # SIGTERM: close the store as interrupted, exit 143 (128 + 15)
+        raise SystemExit("terminated by SIGTERM")
+
+    import signal
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume)
+    except SystemExit as e:
+        print(f"hemosph: {e}; the store at {out} holds what was committed (status interrupted).", file=sys.stderr)
+        return 143
     except (FileExistsError, SceneError, StoreError) as e:
         return _fail(str(e))
     except Unstable as e:
@@ -140,8 +149,10 @@ def cmd_run(a) -> int:
         print(f"hemosph: interrupted; the store at {out} holds what was committed.", file=sys.stderr)
         return 130
     except OSError as e:
-        print(f"hemosph: error: the store at {out} could not be written: {e}", file=sys.stderr)
+        print(f"hemosph: error: the store at {out} could not be written: {e} (status failed)", file=sys.stderr)
         return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if a.resume:
         print("resumed from " + (f"the checkpoint at step {res.resumed_from}" if res.resumed_from is not None
                                  else "the start (no checkpoint)"))

@@ -195,11 +195,21 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted at step {sim.step_count}, t = {sim.t:.6g} s"
         raise
+    except SystemExit as e:  # a signal turned into an exit (the CLI's SIGTERM handler)
+        status, message = "interrupted", f"{e} at step {sim.step_count}, t = {sim.t:.6g} s"
+        raise
+    except BaseException as e:  # anything else (a full disk, out of memory, a bug): never "finished"
+        status, message = "failed", f"{type(e).__name__}: {e} (at step {sim.step_count}, t = {sim.t:.6g} s)"
+        raise
     finally:
         wall = time.perf_counter() - t_wall0
         if bar is not None:
             bar.close()
         if rec is not None:
-            rec.close(status=status, message=message)
+            try:
+                rec.close(status=status, message=message)
+            except OSError:
+                if status == "finished":  # the run is done but its store could not be closed: say so
+                    raise
     return RunResult(Path(out) if out is not None else None, sim.step_count, sim.t, wall, sim.P.n, n_fluid,
                      status, message, ckpt[0] if ckpt is not None else None)
