@@ -17,7 +17,7 @@ import pytest
 
 import hemosph
 from hemosph.app import cli
-from hemosph.io.store import read_checkpoint
+from hemosph.io.store import StoreError, read_checkpoint
 from hemosph.physics._numba import get_threads, set_threads
 
 # the duct of the hemosph_store fixture, all fluid tracked, a checkpoint every 32 steps (dt = 6.25e-5 s)
@@ -166,10 +166,12 @@ def test_checkpoint_state_restores_the_simulation_bit_for_bit():
     assert a.ledger == b.ledger
 
 
-def test_resume_without_a_store_or_checkpoint_starts_afresh(tmp_path):
+def test_resume_without_a_store_is_refused_unless_asked_to_start(tmp_path):
     scene = hemosph.load_scene("duct", {**SET, "output.checkpoint_interval": 0.0})
     out = tmp_path / "run"
-    r = hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True)  # no store yet
+    with pytest.raises(StoreError, match="nothing to resume"):  # used to start a fresh run silently
+        hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True)
+    r = hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True, start_if_missing=True)
     assert r.resumed_from is None and r.status == "finished"
     rows = len(hemosph.open_store(out).samples())
     r = hemosph.simulate(scene, out=out, t_end=0.002, progress=False, resume=True)  # no checkpoint: from 0
@@ -178,6 +180,17 @@ def test_resume_without_a_store_or_checkpoint_starts_afresh(tmp_path):
     assert len(st.samples()) == rows and not st.samples().duplicated(["id", "step"]).any()
     assert st.particles().id.is_unique
     assert isinstance(Path(out), Path)
+
+
+def test_resume_refuses_a_store_whose_manifest_is_gone_but_checkpoints_remain(killed, tmp_path):
+    _, snap, _ = killed  # the store as the kill left it (two checkpoints or more)
+    run = tmp_path / "copy"
+    shutil.copytree(snap, run)
+    (run / "manifest.json").unlink()
+    assert list((run / "checkpoints").glob("ckpt-*.npz"))
+    r = subprocess.run([sys.executable, "-m", "hemosph", "run", *ARGS, "--out", str(run), "--resume",
+                        "--start-if-missing"], capture_output=True, text=True)
+    assert r.returncode == 2 and "manifest.json is missing" in r.stderr
 
 
 def test_checkpoint_restores_a_shifting_run_bit_for_bit(compiled):

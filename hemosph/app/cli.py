@@ -136,7 +136,8 @@ def cmd_run(a) -> int:
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume)
+        res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume,
+                       start_if_missing=a.start_if_missing)
     except SystemExit as e:
         print(f"hemosph: {e}; the store at {out} holds what was committed (status interrupted).", file=sys.stderr)
         return 143
@@ -209,6 +210,8 @@ def _main(argv: list[str] | None) -> int:
     r.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its newest checkpoint (same scene and --set); what it "
                         "recorded after the checkpoint is recorded again")
+    r.add_argument("--start-if-missing", action="store_true",
+                   help="with --resume: start a fresh run where --out holds no store (else that is refused)")
     sub.add_parser("keys", help="list every scene key")
     sub.add_parser("scenes", help="list the built-in scenes")
     sh = sub.add_parser("show", help="print the resolved scene")

@@ -65,11 +65,14 @@ def _stored_scene_text(scene: Scene, out: Path) -> str:
 
 
 def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = None, *,
-             progress: bool | None = None, meta: dict | None = None, resume: bool = False) -> RunResult:
+             progress: bool | None = None, meta: dict | None = None, resume: bool = False,
+             start_if_missing: bool = False) -> RunResult:
     """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given.
 
     ``resume=True`` continues the store at ``out`` from its newest checkpoint (from the start when it has
-    none; a fresh run when ``out`` holds no store): what was recorded after that checkpoint is dropped
+    none).  Where ``out`` holds no manifest.json it refuses (:class:`hemosph.io.store.StoreError`): always if
+    checkpoints are there (a damaged store), else unless ``start_if_missing`` (then a fresh run).  What was
+    recorded after that checkpoint is dropped
     (:meth:`hemosph.io.store.Recorder.rewind`, the particles table too) and recorded again, so the store ends
     holding the rows of an uninterrupted run, bit for bit.  The scene must equal the store's scene.toml up
     to numerics.threads, output.progress and run.t_end (else :class:`SceneError`).  Every checkpoint hands
@@ -92,7 +95,17 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         info = {"threads": get_threads(), "n_particles": sim.P.n,
                 "n_fluid": int(np.count_nonzero(sim.P.kind == 0)), "c": sim.c, "h": sim.h}
         info.update(meta or {})
-        resume = resume and (Path(out) / "manifest.json").exists()
+        if resume and not (Path(out) / "manifest.json").exists():
+            from hemosph.io.store import StoreError, list_checkpoints
+
+            if list_checkpoints(out):  # a damaged store: starting afresh would throw its checkpoints away
+                raise StoreError(f"cannot resume {out}: its manifest.json is missing but it holds checkpoints "
+                                 f"({', '.join(p.name for p in list_checkpoints(out))}); restore the manifest or "
+                                 "choose another --out")
+            if not start_if_missing:
+                raise StoreError(f"nothing to resume in {out}: no manifest.json there; run without --resume to "
+                                 "start, or pass --start-if-missing with --resume")
+            resume = False
         text = _stored_scene_text(scene, Path(out)) if resume else dump_scene(scene)
         rec = Recorder(Path(out), text, meta=info, resume=resume)
         rec.write_geometry(geometry_record(scene, sim.layout, sim.openings))  # the store is self-contained

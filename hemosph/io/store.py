@@ -143,6 +143,11 @@ class StoreError(ValueError):
     """A run directory that fails its checks (the message names the file)."""
 
 
+def list_checkpoints(run_dir) -> list[Path]:
+    """The checkpoint files (ckpt-*.npz) in ``run_dir``'s checkpoints folder, oldest first."""
+    return [p for _, p in _checkpoints(Path(run_dir))]
+
+
 def load_manifest(path: Path) -> dict:
     """The manifest at ``path``, checked before anything is read, written or deleted by its names: valid JSON
     of the expected shape, table names plain, every part a plain ``part-*.parquet`` file name of this store's
