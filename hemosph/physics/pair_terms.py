@@ -69,6 +69,13 @@ def kernel_factors(r, r2, eta2, dw):
 
 
 @jit(**INLINE)
+def gradient_factors(ddx, ddy, r, r2, eta2, dw):
+    """(dW/dr / r, F_ab, grad_a W_ab) of a pair: :func:`kernel_factors` and grad_a W_ab = (dW/dr / r) r_ab."""
+    dwr, fr = kernel_factors(r, r2, eta2, dw)
+    return dwr, fr, dwr * ddx, dwr * ddy
+
+
+@jit(**INLINE)
 def continuity(dux, duy, gxk, gyk):
     """(v_a - v_b) . grad_a W_ab, the summand of drho_a/dt = sum_b m_b (v_a - v_b) . grad_a W_ab (Monaghan
     1992; Shahriari et al. 2010, eq. 5); the same from b's side (both factors change sign)."""
@@ -244,6 +251,18 @@ def clear_gradient(i, dudx, dudy, dvdx, dvdy):
     dudy[i] = 0.0
     dvdx[i] = 0.0
     dvdy[i] = 0.0
+
+
+@jit(**INLINE)
+def clear_outputs(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy, with_shift, with_grad):
+    """Zero what a non-fluid particle i gets from a rates pass: its acceleration, and (where the variant computes
+    them) its shifting sums and velocity gradient."""
+    ax[i] = 0.0
+    ay[i] = 0.0
+    if with_shift:
+        clear_shift(i, shift_sums)
+    if with_grad:
+        clear_gradient(i, dudx, dudy, dvdx, dvdy)
 
 
 @jit

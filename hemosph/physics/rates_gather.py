@@ -16,10 +16,10 @@ from hemosph.physics import walls
 from hemosph.physics._numba import PAIR_FASTMATH, pjit, prange
 from hemosph.physics.pair_terms import (
     accumulate,
-    clear_gradient,
-    clear_shift,
+    clear_outputs,
     continuity,
     corrected_gradient,
+    gradient_factors,
     kernel_factors,
     one_side,
     pair_constants,
@@ -64,9 +64,7 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                 if r2 >= s2:
                     continue
                 r = np.sqrt(r2)
-                dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
-                gxk = dwr * ddx
-                gyk = dwr * ddy
+                dwr, fr, gxk, gyk = gradient_factors(ddx, ddy, r, r2, eta2, cdw * dwq(r * ih))
                 irj = 1.0 / rho[j]  # one division per pair, shared by every term
                 kj = kind[j]
                 dux = ui - u[j]  # continuity: kinematic velocities (walls and ghosts are at rest)
@@ -113,9 +111,4 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                 dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
                 dr += m[j] * continuity(ui - u[j], vi - v[j], dwr * ddx, dwr * ddy)
             drho[i] = dr
-            ax[i] = 0.0
-            ay[i] = 0.0
-            if with_shift:
-                clear_shift(i, shift_sums)
-            if with_grad:
-                clear_gradient(i, dudx, dudy, dvdx, dvdy)
+            clear_outputs(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy, with_shift, with_grad)

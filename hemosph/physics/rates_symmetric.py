@@ -43,13 +43,12 @@ from hemosph.physics._numba import PAIR_FASTMATH, jit, pjit, prange
 from hemosph.physics.pair_terms import (
     accumulate,
     artificial_viscosity,
-    clear_gradient,
-    clear_shift,
+    clear_outputs,
     continuity,
     corrected_gradient,
     density_diffusion,
+    gradient_factors,
     gradient_sums,
-    kernel_factors,
     one_side,
     own_pressure,
     pair_constants,
@@ -149,9 +148,7 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                 if r2 >= s2:
                     continue
                 r = np.sqrt(r2)
-                dwr, fr = kernel_factors(r, r2, eta2, cdw * dwq(r * ih))
-                gxk = dwr * ddx
-                gyk = dwr * ddy
+                dwr, fr, gxk, gyk = gradient_factors(ddx, ddy, r, r2, eta2, cdw * dwq(r * ih))
                 dux = ui - u[j]
                 duy = vi - v[j]
                 cont = continuity(dux, duy, gxk, gyk)  # the same from both sides
@@ -278,10 +275,5 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                         acc[i, g0] + m11, acc[i, g0 + 1] + m12, acc[i, g0 + 2] + m22, acc[i, g0 + 3] + l11,
                         acc[i, g0 + 4] + l12, acc[i, g0 + 5] + l21, acc[i, g0 + 6] + l22)
             else:
-                ax[i] = 0.0
-                ay[i] = 0.0
-                if with_shift:
-                    clear_shift(i, shift_sums)
-                if with_grad:
-                    clear_gradient(i, dudx, dudy, dvdx, dvdy)
+                clear_outputs(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy, with_shift, with_grad)
 
