@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import hemosph
+from hemosph.config.inflow import inlet_speed, inlet_volume
 from hemosph.run.diagnostics import closest_fluid_pair
-from hemosph.run.openbc import inlet_speed, inlet_volume
 from hemosph.setup.particles import Kind
 
 

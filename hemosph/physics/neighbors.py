@@ -103,6 +103,19 @@ def _within(x, y, i, j, period_x, r2max):
     ddy = y[i] - y[j]
     return ddx * ddx + ddy * ddy < r2max
 
+
+@jit(inline="always")
+def _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt):
+    """Count j (not i itself) as a neighbour of i when :func:`_within`, storing it at slot k when filling the
+    lists; returns the next slot and the count."""
+    if j != i and _within(x, y, i, j, period_x, r2max):
+        if fill:
+            index[k] = j
+            k += 1
+        cnt += 1
+    return k, cnt
+
+
 @pjit
 def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offset, index, counts):
     """Count (when index is empty) or fill the CSR lists: gather over the 3 x 3 cell block."""
@@ -127,13 +140,7 @@ def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offs
                 c = yy * ncx + xx
                 for s in range(start[c], start[c + 1]):
                     j = np.uint32(order[s])  # unsigned: no negative-index wrap-around code per read
-                    if j == i:
-                        continue
-                    if _within(x, y, i, j, period_x, r2max):
-                        if fill:
-                            index[k] = j
-                            k += 1
-                        cnt += 1
+                    k, cnt = _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt)
         counts[i] = cnt
 
 
@@ -206,13 +213,7 @@ def _all_pass(x, y, r2max, period_x, offset, index, counts):
         k = offset[i] if fill else 0
         cnt = 0
         for j in range(n):
-            if j == i:
-                continue
-            if _within(x, y, i, j, period_x, r2max):
-                if fill:
-                    index[k] = j
-                    k += 1
-                cnt += 1
+            k, cnt = _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt)
         counts[i] = cnt
 
 

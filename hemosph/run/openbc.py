@@ -58,7 +58,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hemosph.config.inflow import inlet_speed, inlet_volume  # noqa: F401 -- the inflow law, re-exported
 from hemosph.physics import kernels, variants
 from hemosph.setup.openings import Opening
 from hemosph.setup.particles import Kind

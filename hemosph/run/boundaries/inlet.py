@@ -2,7 +2,7 @@
 
 Contract (the physics: :mod:`hemosph.run.openbc`)
 --------
-* ``before_rates(t)``: every buffer particle moves with U(t) f(s) n (:func:`hemosph.run.openbc.inlet_speed`,
+* ``before_rates(t)``: every buffer particle moves with U(t) f(s) n (:func:`hemosph.config.inflow.inlet_speed`,
   the opening's profile weights f).
 * ``after_step``: a buffer particle that crossed into the fluid (d > 0) becomes fluid (its age starts at 0)
   and a new buffer particle, same mass and velocity, is created one buffer depth D behind it; fluid pushed
