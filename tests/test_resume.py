@@ -68,31 +68,39 @@ def _last_checkpoint(run):
 
 @pytest.fixture(scope="module")
 def killed(tmp_path_factory):
-    """A CLI run killed with SIGKILL at a random moment after two checkpoints: (run dir, a copy of it as
-    the kill left it, the delay).  The wall time between two checkpoints sets the range of the delay, so
-    the kill lands inside the run on a fast or a slow machine."""
+    """A CLI run killed with SIGKILL at a random moment: after a checkpoint drawn at random from the run's
+    first three quarters, plus a random fraction of one checkpoint interval (measured on this machine), so
+    the kill lands inside the run on a fast or a slow machine with at least three checkpoints to spare.
+    Returns (run dir, a copy of it as the kill left it, the delay after the first checkpoint)."""
     base = tmp_path_factory.mktemp("killed")
     run = base / "run"
+    every = round(SET["output.checkpoint_interval"] / 6.25e-5)  # steps per checkpoint
+    n_ckpt = round(T_END / 6.25e-5) // every
+    target = random.randint(2, n_ckpt - 4) * every  # a checkpoint step with >= 4 to go
     proc = subprocess.Popen([sys.executable, "-m", "hemosph.app.cli", "run", *ARGS, "--out", str(run)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     hemosph.Simulation(hemosph.load_scene("duct", SET)).step()  # compile here meanwhile, for the reference
     seen = []
     deadline = time.time() + 600
+    delay = 0.0
     try:
-        while time.time() < deadline and proc.poll() is None and len(seen) < 2:
+        while time.time() < deadline and proc.poll() is None:
             c = _last_checkpoint(run)
             if c and (not seen or c != seen[-1][0]):
                 seen.append((c, time.time()))
-            time.sleep(0.005)
-        steps = [int(c[5:15]) for c, _ in seen]  # ckpt-{step:010d}.npz
-        per_step = (seen[1][1] - seen[0][1]) / (steps[1] - steps[0]) if len(seen) == 2 else 0.0
-        delay = random.uniform(0.0, 0.7 * per_step * (round(T_END / 6.25e-5) - steps[-1])) if per_step else 0.0
-        time.sleep(delay)
+                if int(c[5:15]) >= target and len(seen) >= 2:  # ckpt-{step:010d}.npz
+                    (c0, t0), (c1, t1) = seen[-2], seen[-1]
+                    interval = (t1 - t0) / max(1, (int(c1[5:15]) - int(c0[5:15])) // every)
+                    time.sleep(random.uniform(0.0, interval))
+                    delay = time.time() - seen[0][1]
+                    break
+            time.sleep(0.002)
         proc.send_signal(signal.SIGKILL)
     finally:
         out = proc.communicate()[0].decode()
     if proc.returncode != -signal.SIGKILL or len(seen) < 2:
-        pytest.fail(f"the run was not killed mid-run (rc {proc.returncode}, checkpoints {seen}):\n{out}")
+        pytest.fail(f"the run was not killed mid-run (rc {proc.returncode}, target step {target}, "
+                    f"checkpoints {seen}):\n{out}")
     snapshot = base / "as-killed"
     shutil.copytree(run, snapshot)
     return run, snapshot, delay

@@ -79,3 +79,11 @@ def test_cli_bad_input_exits_nonzero_with_message(args, needle, tmp_path):
 def test_public_api_names():
     for name in ("load_scene", "simulate", "open_store", "Scene", "SceneError", "Unstable"):
         assert hasattr(hemosph, name)
+
+
+def test_dotted_override_with_double_underscore_in_its_key_is_not_rewritten():
+    """Regression: ``{"fluid.a__": 1}`` was read as ``fluid.a.`` (the keyword spelling's ``__`` applied to
+    a dotted key), so the error named a key the user never wrote."""
+    with pytest.raises(SceneError, match=r"unknown key fluid\.a__;"):
+        load_scene("cavity", {"fluid.a__": 1})
+    assert load_scene("cavity").replace(numerics__cfl=0.1).numerics.cfl == 0.1

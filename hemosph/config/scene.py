@@ -309,8 +309,9 @@ class Scene:
         return self.geometry.height if self.geometry.height > 0 else self.geometry.length
 
     def replace(self, **dotted) -> Scene:
-        """A copy with dotted overrides applied and validated: ``scene.replace(**{"numerics.dx": 0.02})``."""
-        return from_dict(apply_overrides(to_dict(self), dotted))
+        """A copy with dotted overrides applied and validated: ``scene.replace(**{"numerics.dx": 0.02})`` or
+        ``scene.replace(numerics__dx=0.02)`` (a keyword's ``__`` stands for the dot)."""
+        return from_dict(apply_overrides(to_dict(self), {k if "." in k else k.replace("__", "."): v for k, v in dotted.items()}))
 
 
 _TABLES = {f.name: f.type for f in fields(Scene)}
@@ -685,7 +686,6 @@ def apply_overrides(data: dict, overrides: dict) -> dict:
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     errors = []
     for dotted, val in overrides.items():
-        dotted = dotted.replace("__", ".")
         if "." not in dotted:
             errors.append(f"override {dotted!r} must be a dotted key like numerics.dx")
             continue
