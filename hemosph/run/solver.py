@@ -65,8 +65,9 @@ _STATE = ("x", "y", "u", "v", "rho")
 class Simulation:
     """One run's state and stepping (see the module docstring)."""
 
-    def __init__(self, scene: Scene, layout: builders.Layout | None = None, *, walls: str = "static"):
-        """``walls``: the kind of the wall set (a key of :data:`hemosph.run.boundaries.REGISTRY`)."""
+    def __init__(self, scene: Scene, layout: builders.Layout | None = None, *, walls: str | None = None):
+        """``walls``: the kind of the wall set (a key of :data:`hemosph.run.boundaries.REGISTRY`); default
+        ``"moving"`` when the layout has prescribed wall motions (``layout.motions``), else ``"static"``."""
         self.scene = scene
         if scene.numerics.threads:
             set_threads(scene.numerics.threads)
@@ -125,6 +126,8 @@ class Simulation:
         self.next_id = int(self.P.id.max()) + 1 if self.P.n else 0
         self.lives = Lives(self.P)  # the events and one record per particle ever seen (hemosph.run.lives)
         # the wall set, then one boundary per opening (hemosph.run.boundaries): the step loop's hooks
+        if walls is None:
+            walls = "moving" if getattr(lay, "motions", None) else "static"
         self.boundaries = boundaries.build(self, walls)
         self.walls = self.boundaries[0]
         self.open_boundaries = self.boundaries[1:]

@@ -16,7 +16,7 @@ the x period (0 when not periodic).  Registry by ``scene.type``; a new scene typ
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,9 @@ class Layout:
     box: tuple  # (xlo, xhi, ylo, yhi) of the fluid region
     period_x: float
     x0: float  # start of the periodic interval
+    # prescribed wall motions: (ids of wall/ghost particles, motion of hemosph.physics.motion) pairs, moved by
+    # the moving wall set (hemosph.run.boundaries.moving)
+    motions: list = field(default_factory=list)
 
 
 def _dummy_offset(s: Scene) -> float:

@@ -7,7 +7,8 @@ Contract
   ``after_rates``, ``after_step``), a ledger contribution and checkpoint arrays.  The wall set also gives
   the wall accelerations (``acceleration``).
 * :data:`REGISTRY` maps a boundary kind's name to its class; one entry per kind.  :func:`build` makes a
-  run's boundaries: the wall set of the chosen kind (``static``: :class:`.walls.WallSet`), then one
+  run's boundaries: the wall set of the chosen kind (``static``: :class:`.walls.WallSet`; ``moving``:
+  :class:`.moving.MovingWalls`, which the Simulation chooses when the layout has ``motions``), then one
   boundary per opening of the layout, of the kind named like the opening's particle kind (``inlet``,
   ``outlet``).  A new kind is one new module and one line here (or :func:`register` on its class).
 """
@@ -17,13 +18,15 @@ from __future__ import annotations
 from hemosph.config.kinds import KIND_NAMES
 from hemosph.run.boundaries.base import Boundary, Changes, OpeningBoundary
 from hemosph.run.boundaries.inlet import Inlet
+from hemosph.run.boundaries.moving import MovingWalls
 from hemosph.run.boundaries.outlet import Outlet
 from hemosph.run.boundaries.walls import WallSet
 
-__all__ = ["REGISTRY", "Boundary", "Changes", "OpeningBoundary", "WallSet", "build", "register"]
+__all__ = ["REGISTRY", "Boundary", "Changes", "MovingWalls", "OpeningBoundary", "WallSet", "build", "register"]
 
 REGISTRY: dict[str, type[Boundary]] = {
     "static": WallSet,
+    "moving": MovingWalls,
     "inlet": Inlet,
     "outlet": Outlet,
 }
