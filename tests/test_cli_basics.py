@@ -70,7 +70,7 @@ def test_builtin_scene_loads_despite_a_geometries_folder_in_the_working_director
     assert r.returncode == 0, r.stderr
     lines = r.stdout.split()
     assert lines[0] == "cavity" and float(lines[1]) == 0.0125
-    assert lines[2] == "cavity,channel,duct,lv_realistic,lv_simplified"
+    assert lines[2] == "cavity,channel,duct,lv_beating,lv_realistic,lv_simplified"
     assert lines[3] == "True" and lines[4] == "lv_realistic"
 
 
@@ -131,7 +131,7 @@ def test_a_bare_name_that_is_a_file_is_read(tmp_path, monkeypatch):
 def test_python_dash_m_hemosph_runs_the_cli():
     r = _hemosph("scenes")
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["cavity", "channel", "duct", "lv_realistic", "lv_simplified"]
+    assert r.stdout.split() == ["cavity", "channel", "duct", "lv_beating", "lv_realistic", "lv_simplified"]
 
 
 def test_version_flag_prints_the_version(capsys):

@@ -122,6 +122,34 @@ class Outlet:
 
 
 @dataclass(frozen=True)
+class Motion:
+    """A beating chamber (vessel scenes): the walls below the base follow a prescribed contraction over a
+    cardiac cycle and the openings are valves (:mod:`hemosph.config.cardiac`,
+    :class:`hemosph.physics.motion.LVContraction`)."""
+
+    law: str = _f("none", choices=("none", "lv"),
+                  doc="none: rigid walls, openings always open; lv: the left-ventricle contraction about the "
+                      "apex with the base fixed, the inlet a mitral valve open in diastole (its speed the "
+                      "chamber's area rate over its width), the outlet an aortic valve open in ejection")
+    period: float = _f(0.8, gt=0, doc="cardiac cycle T, s (the six phase durations must add up to it)")
+    settle: float = _f(0.1, ge=0, doc="rest before the first cycle (walls still, valves shut), in which the "
+                                      "fluid relaxes from its initial lattice, s")
+    ivc: float = _f(0.04, gt=0, doc="isovolumic contraction, s (the cycle starts here, at end diastole)")
+    ejection: float = _f(0.26, gt=0, doc="ejection (aortic valve open), s")
+    ivr: float = _f(0.08, gt=0, doc="isovolumic relaxation, s")
+    e_wave: float = _f(0.18, gt=0, doc="early (E) filling, s")
+    diastasis: float = _f(0.14, gt=0, doc="diastasis (mitral open, no flow), s")
+    a_wave: float = _f(0.10, gt=0, doc="atrial (A) filling, s")
+    e_fraction: float = _f(0.7, gt=0, lt=1, doc="fraction of the filling area that enters in the E wave")
+    ejection_fraction: float = _f(0.39, gt=0, lt=0.8,
+                                  doc="area fraction ejected per beat, (A_ED - A_ES) / A_ED (2-D)")
+    long_axis: float = _f(0.15, ge=0, lt=0.5, doc="long-axis shortening at end systole (apex towards the base)")
+    taper: float = _f(0.02, gt=0, doc="depth below the base over which the short-axis shortening grows from "
+                                      "0 (the annulus keeps its width) to its full value, m")
+    axis_x: float = _f(0.0, doc="x of the long axis, about which the short axis shortens, m")
+
+
+@dataclass(frozen=True)
 class Numerics:
     dx: float = _f(0.0125, gt=0, doc="initial particle spacing, m")
     kernel: str = _f("quartic", choices=F.choices("numerics.kernel"), doc="smoothing kernel")
@@ -267,6 +295,7 @@ class Scene:
     walls: Walls = field(default_factory=Walls)
     inlet: Inlet = field(default_factory=Inlet)
     outlet: Outlet = field(default_factory=Outlet)
+    motion: Motion = field(default_factory=Motion)
     fluid: Fluid = field(default_factory=Fluid)
     numerics: Numerics = field(default_factory=Numerics)
     run: Run = field(default_factory=Run)
@@ -321,7 +350,7 @@ _TABLES = {f.name: f.type for f in fields(Scene)}
 def _table_classes() -> dict[str, type]:
     return {
         "scene": SceneInfo, "geometry": Geometry, "lid": Lid, "walls": Walls, "inlet": Inlet, "outlet": Outlet,
-        "fluid": Fluid,
+        "motion": Motion, "fluid": Fluid,
         "numerics": Numerics, "run": Run, "output": Output, "guards": Guards, "tracking": Tracking,
     }
 
@@ -641,6 +670,26 @@ def _check_vessel(s: Scene, support: float, errors: list[str]) -> None:
             errors.append(f"inlet.period must be > 0 for the {inl.waveform} waveform, got {inl.period:g}")
     if s.u_max <= 0:
         errors.append("numerics.u_max must be > 0 (or give the inlet a speed)")
+    _check_motion(s, errors)
+
+
+def _check_motion(s: Scene, errors: list[str]) -> None:
+    """A beating chamber's cycle: the phases add up to the period, the walls beat with Adami's treatment."""
+    m = s.motion
+    if m.law == "none":
+        return
+    from hemosph.config.cardiac import PHASES
+
+    total = sum(getattr(m, n) for n in PHASES)
+    if abs(total - m.period) > 1e-9 * m.period:
+        errors.append(f"motion: the phases ({' + '.join(f'{getattr(m, n):g}' for n in PHASES)} = {total:g} s: "
+                      f"{', '.join('motion.' + n for n in PHASES)}) must add up to motion.period = {m.period:g} s")
+    if s.numerics.wall != "adami":
+        errors.append(f"motion.law = {m.law} moves the walls, which needs numerics.wall = \"adami\" (got "
+                      f"{s.numerics.wall!r}): Morris' ghost velocity uses wall normals a moving wall would carry")
+    if s.inlet.waveform != "constant" or s.inlet.u_peak or s.inlet.u_table:
+        errors.append("motion.law = lv sets the mitral inflow from the chamber's area rate: leave inlet.waveform, "
+                      "inlet.u_peak and inlet.u_table at their defaults")
 
 
 def _is_edge(seg, outline, tol: float) -> bool:

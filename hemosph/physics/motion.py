@@ -15,7 +15,9 @@ no impulsive start):
 
 * :class:`Oscillation`: x = X + a sin(omega t) (Stokes' second problem: a wall oscillating in its plane);
 * :class:`Translation`: x = X + V S(t) e, S(t) = int_0^t s, the ramp s of :func:`smooth_ramp` (a piston);
-* :class:`Rotation`: x = c + R(theta(t)) (X - c), theta(t) = Omega S(t) (a rotating cylinder).
+* :class:`Rotation`: x = c + R(theta(t)) (X - c), theta(t) = Omega S(t) (a rotating cylinder);
+* :class:`LVContraction`: the beating left ventricle, a tapered affine contraction below a fixed base
+  driven by the cardiac cycle's contraction c(t) (:mod:`hemosph.config.cardiac`).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from hemosph.config.cardiac import contraction
 
 
 def smooth_ramp(t: float, t_ramp: float) -> tuple[float, float, float]:
@@ -93,3 +97,116 @@ class Rotation:
         qx, qy = ct * rx - st * ry, st * rx + ct * ry
         return (self.cx + qx, self.cy + qy, -w * qy, w * qx, -w * w * qx - dw * qy, -w * w * qy + dw * qx,
                 np.ones_like(X))
+
+
+def taper_weight(Y, base_y: float, depth: float):
+    """w(Y) = sin^2((pi/2) min(1, (y_b - Y) / depth)) below the base y_b, 0 on and above it: C^1 in Y, 0 at
+    the base (the annulus keeps its width), 1 from ``depth`` below it."""
+    q = np.clip((base_y - np.asarray(Y, float)) / depth, 0.0, 1.0)
+    return np.sin(0.5 * np.pi * q) ** 2
+
+
+@dataclass(frozen=True)
+class LVContraction:
+    """The beating left ventricle in the frame of its base (the line y = y_b, fixed; the apex moves towards
+    it).  Below the base, with e(t) in [0, 1] the contraction's extent (0 at end diastole, 1 at end systole),
+
+        x = x_c + (X - x_c) (1 - k_s e w(Y)),     y = y_b + (Y - y_b) (1 - k_l e),
+
+    k_l = ``long_axis`` (long-axis shortening at end systole, about 15 % in healthy adults: Carlhall et
+    al. 2004, Am J Physiol Heart Circ Physiol 287:H1475), k_s the short-axis shortening (25-45 % fractional
+    shortening: ASE/EACVI chamber quantification, Lang et al. 2015), tapered by :func:`taper_weight` w(Y)
+    so that the annulus keeps its width (the valves stay open at their widths); on and above the base x =
+    X.  J = (1 - k_l e)(1 - k_s e w(Y)) (dy/dX = 0), so the chamber's area is A_ED g(e), g(e) = (1 - k_l e)
+    (1 - k_s W e) with W = the mean of w over the end-diastolic chamber.  The scene gives the area fraction
+    EF ejected per beat; k_s = (1 - (1 - EF)/(1 - k_l)) / W makes g(1) = 1 - EF, and e(t) solves
+    g(e) = 1 - EF c(t) for the cycle's contraction c (:func:`hemosph.config.cardiac.contraction`):
+    A(t) = A_ED (1 - EF c(t)), dA/dt = -A_ED EF dc/dt.  de/dt = -EF c' / g'(e) and d^2e/dt^2 =
+    (-EF c'' - g''(e) (de/dt)^2) / g'(e).  In the base's frame the base's real descent (~1-1.5 cm per beat)
+    becomes the apex's rise; the frame's acceleration (a few m/s^2 at most) is not applied as a body force.
+    """
+
+    cycle: object  # the scene's [motion] table (hemosph.config.scene.Motion)
+    x_c: float
+    base_y: float
+    area_ed: float  # A_ED, m^2
+    w_mean: float  # W
+
+    @property
+    def k_l(self) -> float:
+        return self.cycle.long_axis
+
+    @property
+    def k_s(self) -> float:
+        ef = self.cycle.ejection_fraction
+        return (1.0 - (1.0 - ef) / (1.0 - self.k_l)) / self.w_mean
+
+    def extent(self, t: float) -> tuple[float, float, float]:
+        """(e, de/dt, d^2e/dt^2) at t."""
+        ef = self.cycle.ejection_fraction
+        c, dc, ddc = contraction(self.cycle, t)
+        kl, k = self.k_l, self.k_s * self.w_mean
+        b = kl + k
+        e = 2.0 * ef * c / (b + math.sqrt(max(b * b - 4.0 * kl * k * ef * c, 0.0)))
+        g1 = -b + 2.0 * kl * k * e
+        de = -ef * dc / g1
+        dde = (-ef * ddc - 2.0 * kl * k * de * de) / g1
+        return e, de, dde
+
+    def area(self, t: float) -> float:
+        """A(t) = A_ED (1 - EF c(t)), m^2."""
+        return self.area_ed * (1.0 - self.cycle.ejection_fraction * contraction(self.cycle, t)[0])
+
+    def area_rate(self, t: float) -> float:
+        """dA/dt = -A_ED EF dc/dt, m^2/s."""
+        return -self.area_ed * self.cycle.ejection_fraction * contraction(self.cycle, t)[1]
+
+    def state(self, X, Y, t):
+        e, de, dde = self.extent(t)
+        below = Y < self.base_y
+        w = taper_weight(Y, self.base_y, self.cycle.taper)
+        rx = X - self.x_c
+        ry = np.where(below, Y - self.base_y, 0.0)
+        ks, kl = self.k_s * w, self.k_l * below
+        x = self.x_c + rx * (1.0 - ks * e)
+        y = self.base_y + ry * (1.0 - kl * e) + np.where(below, 0.0, Y - self.base_y)
+        return (x, y, -rx * ks * de, -ry * kl * de, -rx * ks * dde, -ry * kl * dde,
+                (1.0 - kl * e) * (1.0 - ks * e))
+
+
+@dataclass(frozen=True)
+class Chamber:
+    """The area a beating chamber's fluid fills: the wall surface's area less the band between the wall
+    particles and the no-slip surface.
+
+    The vessel layout puts wall particles on the outline and the fluid from one spacing inside it, so with
+    Adami's dummies the no-slip surface lies dx/2 inside the outline (:mod:`hemosph.physics.walls`).  For a
+    simple closed curve of area A and perimeter P, the parallel curve at distance s inside encloses
+    A - P s + pi s^2 (Steiner's formula; for a polygon with convex and concave corners the corners' terms
+    differ at O(s^2)), so the chamber is
+
+        A_c(t) = A(t) - P(t) dx/2 + pi dx^2/4,
+
+    with A(t), P(t) the area and perimeter of the outline mapped by the motion at t (``outline`` in the
+    reference configuration, the openings' edges included: a shut valve is a wall of the base, an open one
+    the plane its buffer starts from).  ``rate(t)`` = dA_c/dt by a central difference over +-1e-5 s (the
+    motion is smooth; its area's own rate is analytic, the perimeter's is not)."""
+
+    motion: object
+    outline: np.ndarray  # (N, 2), reference configuration
+    dx: float
+
+    def _ap(self, t: float) -> tuple[float, float]:
+        x, y = self.motion.state(self.outline[:, 0], self.outline[:, 1], t)[:2]
+        xn, yn = np.roll(x, -1), np.roll(y, -1)
+        return 0.5 * abs(float(np.sum(x * yn - xn * y))), float(np.sum(np.hypot(xn - x, yn - y)))
+
+    def area(self, t: float) -> float:
+        """A_c(t), m^2."""
+        a, p = self._ap(t)
+        return a - 0.5 * p * self.dx + 0.25 * math.pi * self.dx * self.dx
+
+    def rate(self, t: float) -> float:
+        """dA_c/dt, m^2/s."""
+        e = 1e-5
+        return (self.area(t + e) - self.area(t - e)) / (2 * e)

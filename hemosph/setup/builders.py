@@ -187,7 +187,13 @@ def _vessel(s: Scene) -> Layout:
             if (np.allclose(a, p) and np.allclose(b, q)) or (np.allclose(a, q) and np.allclose(b, p)):
                 region += [a - ext * op.n, b - ext * op.n]
     region = np.array(region)
-    fx, fy = polygons.fill_polygon(outline, dx, wall_segments=[c[0] for c in chains])
+    # a beating chamber's fluid starts dx/2 from its walls (hemosph.setup.beating.FLUID_WALL_DISTANCE)
+    tmin = None
+    if s.motion.law != "none":
+        from hemosph.setup.beating import FLUID_WALL_DISTANCE
+
+        tmin = FLUID_WALL_DISTANCE * dx
+    fx, fy = polygons.fill_polygon(outline, dx, wall_segments=[c[0] for c in chains], min_wall_distance=tmin)
     fluid = Particles.make(fx, fy, Kind.fluid, rho0, m)
     bufs = [openings.buffer_particles(op, rho0, m) for op in ops]
     wl = polygons.wall_layers(walls, dx, layers, fluid_poly=region)
@@ -199,6 +205,10 @@ def _vessel(s: Scene) -> Layout:
     lay.openings = ops
     lay.outline = outline
     lay.region = region_mask(region, dx)
+    if s.motion.law != "none":  # a beating chamber: moving walls below the base, the openings valves
+        from hemosph.setup import beating
+
+        beating.attach(lay, s, base_y=float(max(inl[:, 1].max(), outl[:, 1].max())))
     return lay
 
 

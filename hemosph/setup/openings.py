@@ -34,6 +34,9 @@ class Opening:
     inflow: str = "static"  # outlet: "static" or "total" pressure where fluid comes back in
     columns: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s of the lattice columns
     acc: np.ndarray = field(default_factory=lambda: np.zeros(0))  # outlet: inward advance per column
+    boundary: str = ""  # its boundary kind in hemosph.run.boundaries.REGISTRY ("": named like its particle kind)
+    valve: str = ""  # a valve's name ("mitral", "aortic") when the opening is one (hemosph.setup.beating)
+    valve_open: np.ndarray = field(default_factory=lambda: np.zeros(0))  # a valve's state, [1.0] open, [0.0] shut
 
     @property
     def depth(self) -> float:

@@ -9,8 +9,9 @@ Contract
 * :data:`REGISTRY` maps a boundary kind's name to its class; one entry per kind.  :func:`build` makes a
   run's boundaries: the wall set of the chosen kind (``static``: :class:`.walls.WallSet`; ``moving``:
   :class:`.moving.MovingWalls`, which the Simulation chooses when the layout has ``motions``), then one
-  boundary per opening of the layout, of the kind named like the opening's particle kind (``inlet``,
-  ``outlet``).  A new kind is one new module and one line here (or :func:`register` on its class).
+  boundary per opening of the layout, of the kind its ``boundary`` names, else the kind named like the
+  opening's particle kind (``inlet``, ``outlet``).  A new kind is one new module and one line here (or
+  :func:`register` on its class).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from hemosph.run.boundaries.base import Boundary, Changes, OpeningBoundary
 from hemosph.run.boundaries.inlet import Inlet
 from hemosph.run.boundaries.moving import MovingWalls
 from hemosph.run.boundaries.outlet import Outlet
+from hemosph.run.boundaries.valves import ValvedInlet, ValvedOutlet
 from hemosph.run.boundaries.walls import WallSet
 
 __all__ = ["REGISTRY", "Boundary", "Changes", "MovingWalls", "OpeningBoundary", "WallSet", "build", "register"]
@@ -29,6 +31,8 @@ REGISTRY: dict[str, type[Boundary]] = {
     "moving": MovingWalls,
     "inlet": Inlet,
     "outlet": Outlet,
+    "valved_inlet": ValvedInlet,
+    "valved_outlet": ValvedOutlet,
 }
 for _name, _cls in REGISTRY.items():
     _cls.name = _name
@@ -51,4 +55,4 @@ def build(sim, walls: str = "static") -> list[Boundary]:
     """The boundaries of ``sim``: the wall set of kind ``walls``, then one per opening in ``sim.openings``."""
     if walls not in REGISTRY:
         raise ValueError(f"unknown wall set kind {walls!r}; registered: {', '.join(sorted(REGISTRY))}")
-    return [REGISTRY[walls](sim), *(REGISTRY[KIND_NAMES[op.kind]](sim, op) for op in sim.openings)]
+    return [REGISTRY[walls](sim), *(REGISTRY[op.boundary or KIND_NAMES[op.kind]](sim, op) for op in sim.openings)]

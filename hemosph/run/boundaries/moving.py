@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hemosph.config.kinds import GHOST, WALL
+from hemosph.config.kinds import FLUID, GHOST, WALL
 from hemosph.run.boundaries.walls import WallSet
 
 
@@ -100,6 +100,17 @@ class MovingWalls(WallSet):
                 u, v = g.motion.state(g.XS, g.YS, t)[2:4]
             P.uw[s], P.vw[s] = u, v
             P.m[s] = g.m0 * J
+
+    def ledger(self, sim) -> dict:
+        """With a chamber (``sim.layout.chamber``, :class:`hemosph.physics.motion.Chamber`): the fluid's volume
+        sum m / rho over the fluid particles and the chamber's area A_c(t) inside its no-slip surface, m^2 (per
+        unit depth)."""
+        chamber = getattr(sim.layout, "chamber", None)
+        if chamber is None:
+            return {}
+        P = sim.P
+        f = P.kind == FLUID
+        return {"volume_fluid": float(np.sum(P.m[f] / P.rho[f])), "volume_chamber": chamber.area(sim.t)}
 
     def acceleration(self, sim, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(a_x, a_y) per slot: each group's a_w(t), zero elsewhere."""
