@@ -311,7 +311,8 @@ class Scene:
     def replace(self, **dotted) -> Scene:
         """A copy with dotted overrides applied and validated: ``scene.replace(**{"numerics.dx": 0.02})`` or
         ``scene.replace(numerics__dx=0.02)`` (a keyword's ``__`` stands for the dot)."""
-        return from_dict(apply_overrides(to_dict(self), {k if "." in k else k.replace("__", "."): v for k, v in dotted.items()}))
+        dotted = {k if "." in k else k.replace("__", "."): v for k, v in dotted.items()}
+        return from_dict(apply_overrides(to_dict(self), dotted))
 
 
 _TABLES = {f.name: f.type for f in fields(Scene)}
