@@ -20,8 +20,19 @@ A run directory ``RUN`` holds::
   ([[step, t], ...] of committed frames, increasing step), ``last_committed_step`` (highest step held
   by any committed part, or null), ``last_checkpoint`` (file name or null), ``status`` ("running",
   "finished", "failed" or "interrupted"; a killed run stays "running"), ``message`` (str or null),
-  ``meta`` (the caller's free dict) and, once :meth:`Recorder.write_geometry` has written it, ``geometry``
-  (the file name of the geometry record, ``geometry.json``).
+  ``meta`` (the caller's free dict), ``digests`` ({"<table>/<part>" or "checkpoints/<ckpt>": {size, sha256}}
+  of every committed part and checkpoint; absent in stores written before digests, whose files read as
+  "unverified") and, once :meth:`Recorder.write_geometry` has written it, ``geometry`` (the file name of the
+  geometry record, ``geometry.json``).
+* Integrity: a part's or checkpoint's digest is taken from the fsync'd file and enters the manifest with
+  it.  Every reader checks a part before reading it (:meth:`Store.check_part`: missing, truncated, digest
+  mismatch raise :class:`StoreError` naming the file; a file verified before in this process and unchanged in
+  size, mtime, inode and ctime is not hashed again); :func:`read_checkpoint` checks the checkpoint it loads;
+  :func:`verify_store` (``hemosph store verify``) hashes everything; a resuming :class:`Recorder` continues
+  from the newest good checkpoint whose rewind keeps only good parts, or refuses before touching the store.
+* One writer: a Recorder (and :func:`compact` into its output) holds ``RUN/writer.lock`` (:class:`WriterLock`:
+  O_CREAT | O_EXCL, holding pid, host and start time) until it closes, failed closes included; a second writer
+  is refused (:class:`StoreLocked`), a lock left by a dead process on this host is taken over with a warning.
 * The store is self-contained: its readers (:class:`Store`, the exports, the analysis) take the domain and
   the openings from the geometry record (:meth:`Store.geometry`), never from the geometry builder or the
   solver.  A store without a record (written before it existed) is read from its scene.toml
@@ -53,12 +64,17 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import json
+import math
 import os
 import re
 import shutil
+import socket
+import stat as stat_mod
 import sys
 import warnings
+import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -92,6 +108,9 @@ _MANIFEST = "manifest.json"
 _SCENE = "scene.toml"
 _CKPT_DIR = "checkpoints"
 _CKPT_META = "__meta__"
+_LOCK = "writer.lock"  # the one writer's lock file in the run directory (pid, host, start time)
+DIGEST = "sha256"  # the digest of every part and checkpoint recorded in the manifest's ``digests``
+_HEX_RE = re.compile(r"^[0-9a-f]{64}$")
 _PART_RE = re.compile(r"^part-(\d+)-(\d+)(?:-\d+)?\.parquet$")
 _CKPT_RE = re.compile(r"^ckpt-(\d+)\.npz$")
 _TABLE_RE = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -143,6 +162,201 @@ class StoreError(ValueError):
     """A run directory that fails its checks (the message names the file)."""
 
 
+# ------------------------------------------------------------------------------------------ integrity
+# A digest per committed file in the manifest's ``digests``: {"<table>/<part>" or "checkpoints/<ckpt>":
+# {"size": bytes, "sha256": hex}}, recorded after the file is fsync'd and renamed and before the manifest lists it.
+# Stores written before digests existed have none: their files are "unverified" (read, never refused for that).
+_CHUNK = 1 << 20
+_VERIFIED: dict[str, tuple] = {}  # absolute path -> (size, mtime_ns, ino, ctime_ns, digest) of a verified file
+_VERIFIED_MAX = 200_000
+
+
+def _stat_key(st: os.stat_result) -> tuple:
+    return st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns
+
+
+def _file_digest(path: Path) -> dict:
+    """{"size", "sha256"} of a file, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as f:
+        while chunk := f.read(_CHUNK):
+            h.update(chunk)
+            size += len(chunk)
+    return {"size": size, DIGEST: h.hexdigest()}
+
+
+def _remember_verified(path: Path, digest: dict) -> None:
+    """Note ``path`` as holding ``digest`` (as it is now on disk), so readers in this process need not hash it."""
+    if len(_VERIFIED) > _VERIFIED_MAX:
+        _VERIFIED.clear()
+    try:
+        _VERIFIED[os.path.abspath(path)] = (*_stat_key(path.stat()), digest[DIGEST])
+    except OSError:
+        pass
+
+
+def file_problem(path: Path, expect: dict | None, *, cached: bool = True, content: bool = True) -> str | None:
+    """What is wrong with the committed file ``path`` against its recorded digest ``expect`` (None: nothing):
+    ``missing``, ``truncated (...)``, ``size changed (...)``, ``digest mismatch (...)`` or ``unreadable (...)``.
+    A file without a recorded digest (``expect`` None) is only checked to exist.  ``cached``: a file verified
+    before in this process whose size, mtime, inode and ctime are unchanged is not hashed again; ``content=False``
+    checks the size only."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return "missing"
+    except OSError as e:
+        return f"unreadable ({e.strerror or e})"
+    if not stat_mod.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if expect is None:
+        return None
+    size = expect["size"]
+    if st.st_size != size:
+        if st.st_size < size:
+            return f"truncated ({st.st_size} of {size} bytes)"
+        return f"size changed ({st.st_size} bytes, {size} recorded)"
+    if not content:
+        return None
+    key = os.path.abspath(path)
+    if cached and _VERIFIED.get(key) == (*_stat_key(st), expect[DIGEST]):
+        return None
+    try:
+        got = _file_digest(path)
+    except OSError as e:
+        return f"unreadable ({e.strerror or e})"
+    if got[DIGEST] != expect[DIGEST] or got["size"] != size:
+        return f"digest mismatch ({DIGEST} {got[DIGEST][:16]}..., {expect[DIGEST][:16]}... recorded)"
+    _remember_verified(path, got)
+    return None
+
+
+def _digest_key(folder: str, name: str) -> str:
+    return f"{folder}/{name}"
+
+
+# ----------------------------------------------------------------------------------------------- lock
+class StoreLocked(StoreError):
+    """Another writer holds the run directory's lock (the message names it)."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    except (OverflowError, ValueError):
+        return False
+    return True
+
+
+def _read_lock(path: Path) -> dict | None:
+    """The holder recorded in a lock file ({pid, host, started, ...}); {} when unreadable; None when absent."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError):
+        return {}
+    try:
+        holder = json.loads(text)
+    except json.JSONDecodeError:
+        return {}
+    return holder if isinstance(holder, dict) else {}
+
+
+def _describe_holder(holder: dict) -> str:
+    if not holder:
+        return "an unknown writer (the lock file is empty or unreadable)"
+    return (f"pid {holder.get('pid')} on host {holder.get('host')!r} since {holder.get('started')}"
+            + (f" ({holder['what']})" if holder.get("what") else ""))
+
+
+class WriterLock:
+    """The one-writer lock of a run directory: ``RUN/writer.lock``, created with O_CREAT | O_EXCL and holding
+    the writer's pid, host and start time.  A second writer is refused (:class:`StoreLocked` naming the
+    holder); a lock left by a process that is gone (same host, pid not alive) is taken over with a warning.
+    Readers do not take it."""
+
+    def __init__(self, run_dir, what: str = "writer"):
+        self.path = Path(run_dir) / _LOCK
+        self.what = what
+        self.held = False
+
+    def acquire(self) -> WriterLock:
+        mine = {"pid": os.getpid(), "host": socket.gethostname(),
+                "started": datetime.now(UTC).isoformat(timespec="seconds"), "what": self.what}
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                holder = _read_lock(self.path)
+                if holder is None:  # released meanwhile: try again
+                    continue
+                if not self._stale(holder):
+                    raise StoreLocked(f"{self.path.parent} is being written by {_describe_holder(holder)}: one "
+                                      f"writer at a time (lock {self.path}; remove it only if that writer is "
+                                      "gone)") from None
+                self._take_over(holder)
+                continue
+            try:
+                os.write(fd, (json.dumps(mine) + "\n").encode())
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            self.held = True
+            return self
+        raise StoreLocked(f"{self.path.parent}: could not take the writer lock {self.path} (another writer keeps "
+                          "taking it)")
+
+    @staticmethod
+    def _stale(holder: dict) -> bool:
+        """A lock left by a process that is gone: same host, pid not alive.  A lock of another host (or an
+        unreadable one) is never taken as stale."""
+        pid = holder.get("pid")
+        return (isinstance(pid, int) and holder.get("host") == socket.gethostname() and pid != os.getpid()
+                and not _pid_alive(pid))
+
+    def _take_over(self, holder: dict) -> None:
+        """Remove a stale lock, guarded so that of two writers taking it over at once only one removes it
+        (the other then finds the new holder's lock and is refused)."""
+        guard = self.path.with_name(f".{self.path.name}.takeover")
+        try:
+            fd = os.open(guard, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            try:  # a guard left by a process killed inside the takeover: clear it after a minute
+                if datetime.now().timestamp() - guard.stat().st_mtime > 60:
+                    guard.unlink(missing_ok=True)
+            except OSError:
+                pass
+            return
+        try:
+            os.close(fd)
+            if _read_lock(self.path) == holder:  # still the stale holder's lock
+                warnings.warn(f"{self.path}: taking over a stale writer lock of {_describe_holder(holder)} "
+                              "(that process is gone)", stacklevel=4)
+                self.path.unlink(missing_ok=True)
+        finally:
+            guard.unlink(missing_ok=True)
+
+    def release(self) -> None:
+        """Remove the lock if this process holds it (a second call does nothing)."""
+        if not self.held:
+            return
+        self.held = False
+        holder = _read_lock(self.path)
+        if holder is not None and holder.get("pid") == os.getpid():
+            self.path.unlink(missing_ok=True)
+
+
+def lock_holder(run_dir) -> dict | None:
+    """The holder of ``run_dir``'s writer lock ({pid, host, started, what}), or None when it is not locked."""
+    return _read_lock(Path(run_dir) / _LOCK)
+
+
 def list_checkpoints(run_dir) -> list[Path]:
     """The checkpoint files (ckpt-*.npz) in ``run_dir``'s checkpoints folder, oldest first."""
     return [p for _, p in _checkpoints(Path(run_dir))]
@@ -174,6 +388,20 @@ def load_manifest(path: Path) -> dict:
         raise StoreError(f"{path}: last_checkpoint {ck!r} is not a plain checkpoint file name (ckpt-*.npz)")
     if not all(isinstance(f, list) and len(f) == 2 for f in m["frames"]):
         raise StoreError(f"{path}: bad 'frames' entries (expected [step, t] pairs)")
+    digests = m.get("digests")
+    if digests is not None:
+        if not isinstance(digests, dict):
+            raise StoreError(f"{path}: 'digests' is not a JSON object")
+        for key, d in digests.items():
+            folder, _, name = key.partition("/") if isinstance(key, str) else ("", "", "")
+            plain = (_CKPT_RE.match(name) if folder == _CKPT_DIR else
+                     _TABLE_RE.match(folder) and _PART_NAME_RE.match(name))
+            if not plain:
+                raise StoreError(f"{path}: digest entry {key!r} is not a plain <table>/part-*.parquet or "
+                                 "checkpoints/ckpt-*.npz name")
+            if not (isinstance(d, dict) and isinstance(d.get("size"), int) and d["size"] >= 0
+                    and isinstance(d.get(DIGEST), str) and _HEX_RE.match(d[DIGEST])):
+                raise StoreError(f"{path}: digest entry {key!r} is not {{size, {DIGEST}}}")
     return m
 
 
@@ -208,8 +436,9 @@ def _dictionary_columns(tbl: pa.Table) -> list[str]:
             or pa.types.is_dictionary(f.type)]
 
 
-def _write_parquet_atomic(path: Path, tbl: pa.Table, row_group: int | None) -> None:
-    """zstd Parquet to a hidden temp file, fsync'd, renamed to ``path`` (its folder fsync'd)."""
+def _write_parquet_atomic(path: Path, tbl: pa.Table, row_group: int | None) -> dict:
+    """zstd Parquet to a hidden temp file, fsync'd, renamed to ``path`` (its folder fsync'd); returns the
+    file's digest ({size, sha256}, read back from the fsync'd file)."""
     path.parent.mkdir(exist_ok=True)
     tmp = _tmp_name(path)
     with open(tmp, "wb") as f:
@@ -217,7 +446,10 @@ def _write_parquet_atomic(path: Path, tbl: pa.Table, row_group: int | None) -> N
                        use_dictionary=_dictionary_columns(tbl) or False)
         f.flush()
         os.fsync(f.fileno())
+    digest = _file_digest(tmp)
     _commit_tmp(tmp, path)
+    _remember_verified(path, digest)
+    return digest
 
 
 def _checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
@@ -283,6 +515,15 @@ class Recorder:
     buffer as one part per table, then the manifest.  Buffers flush on their own once more than
     ``flush_rows`` rows (all tables together) are buffered.  Parts of tables other than ``frames`` are
     written in row groups of at most ``row_group_rows`` rows.
+
+    The Recorder holds the run directory's writer lock (:class:`WriterLock`) from its start to :meth:`close`
+    (a second writer is refused with :class:`StoreLocked`).  Every part and checkpoint it commits gets its
+    digest in the manifest.  ``resume=True`` first finds where the store can continue (before it marks the
+    store "running"): :attr:`checkpoint` is the newest good checkpoint ((step, t, arrays, state), digest
+    checked and loaded; None when the store has none) such that every part a rewind to it keeps is good;
+    :attr:`skipped` lists what was passed over and why ((path, problem)); tables in ``resume_drop`` are
+    dropped by the rewind, so their parts need not be good.  When checkpoints exist but none qualifies it
+    raises :class:`StoreError` and leaves the store as it was.
     """
 
     def __init__(
@@ -296,6 +537,7 @@ class Recorder:
         resume: bool = False,
         keep_checkpoints: int = 2,
         row_group_rows: int = ROW_GROUP_ROWS,
+        resume_drop=(),
     ):
         self.path = Path(run_dir)
         self.flush_rows = int(flush_rows)
@@ -307,6 +549,8 @@ class Recorder:
         self._globals: list[dict] = []
         self._rows: dict[str, list[pa.Table]] = {}
         self._buffered = 0
+        self.checkpoint: tuple[int, float, dict[str, np.ndarray], dict] | None = None
+        self.skipped: list[tuple[Path, str]] = []
 
         manifest_path = self.path / _MANIFEST
         if manifest_path.exists() and not resume:
@@ -317,9 +561,16 @@ class Recorder:
             raise FileNotFoundError(f"cannot resume: {manifest_path} not found")
 
         self.path.mkdir(parents=True, exist_ok=True)
-        for table in (*TABLES, _CKPT_DIR):
-            (self.path / table).mkdir(exist_ok=True)
+        self._lock = WriterLock(self.path, "hemosph resume" if resume else "hemosph run").acquire()
+        try:
+            self._open(manifest_path, scene_text, meta, units, resume, tuple(resume_drop))
+        except BaseException:
+            self._lock.release()
+            raise
 
+    def _open(self, manifest_path: Path, scene_text: str, meta, units, resume: bool, drop: tuple) -> None:
+        if manifest_path.exists() and not resume:  # another writer made it between the check and the lock
+            raise FileExistsError(f"run directory {self.path} already holds a store; pass a new --out or --resume")
         if resume:
             self.manifest = load_manifest(manifest_path)
             if self.manifest.get("schema_version", 0) > SCHEMA_VERSION:
@@ -327,6 +578,10 @@ class Recorder:
                     f"store {self.path} has schema_version {self.manifest['schema_version']}, "
                     f"newer than this hemosph ({SCHEMA_VERSION})"
                 )
+            self.checkpoint, self.skipped = _resume_point(self.path, self.manifest, drop)
+        for table in (*TABLES, _CKPT_DIR):
+            (self.path / table).mkdir(exist_ok=True)
+        if resume:
             scene_path = self.path / _SCENE
             if not scene_path.exists():
                 _write_text_atomic(scene_path, scene_text)
@@ -334,8 +589,9 @@ class Recorder:
                 warnings.warn(
                     f"resuming {self.path} with a scene text that differs from its scene.toml; "
                     "keeping the original",
-                    stacklevel=2,
+                    stacklevel=3,
                 )
+            self.manifest.setdefault("digests", {})
             self.manifest["status"] = "running"
             self.manifest["message"] = None
             self.manifest["meta"].update(meta or {})
@@ -354,6 +610,7 @@ class Recorder:
                 "status": "running",
                 "message": None,
                 "meta": dict(meta or {}),
+                "digests": {},
             }
         frames = self.manifest["frames"]
         self._last_frame_step = frames[-1][0] if frames else None
@@ -468,7 +725,9 @@ class Recorder:
         if row_group is None and table != "frames":
             row_group = self.row_group_rows
         name, rng = _part_name(tbl, self.manifest["parts"].get(table, []) if taken is None else taken)
-        _write_parquet_atomic(self.path / table / name, tbl, row_group)
+        digest = _write_parquet_atomic(self.path / table / name, tbl, row_group)
+        # in the manifest before the part is listed (a digest of an unlisted part is never looked at)
+        self.manifest.setdefault("digests", {})[_digest_key(table, name)] = digest
         return name, rng
 
     def _write_manifest(self) -> None:
@@ -493,7 +752,8 @@ class Recorder:
 
     # ------------------------------------------------------------------------------- checkpoints
     def write_checkpoint(self, step: int, t: float, arrays: dict[str, np.ndarray], state: dict) -> Path:
-        """Flush, then save ``checkpoints/ckpt-{step:010d}.npz`` atomically; keep the newest few."""
+        """Flush, then save ``checkpoints/ckpt-{step:010d}.npz`` atomically (its digest in the manifest);
+        keep the newest few (their digests leave the manifest before the files are deleted)."""
         self._check_open()
         if _CKPT_META in arrays:
             raise ValueError(f"array name {_CKPT_META!r} is reserved")
@@ -505,12 +765,18 @@ class Recorder:
             np.savez(f, **{_CKPT_META: np.array(meta)}, **arrays)
             f.flush()
             os.fsync(f.fileno())
+        digest = _file_digest(tmp)
         _commit_tmp(tmp, path)
+        _remember_verified(path, digest)
+        digests = self.manifest.setdefault("digests", {})
+        digests[_digest_key(_CKPT_DIR, path.name)] = digest
+        old = [p for _, p in _checkpoints(self.path)[: -self.keep_checkpoints] if p != path]
+        for p in old:
+            digests.pop(_digest_key(_CKPT_DIR, p.name), None)
         self.manifest["last_checkpoint"] = path.name
         self._write_manifest()
-        for _, old in _checkpoints(self.path)[: -self.keep_checkpoints]:
-            if old != path:
-                old.unlink(missing_ok=True)
+        for p in old:
+            p.unlink(missing_ok=True)
         return path
 
     def rewind(self, step: int, drop=()) -> None:
@@ -524,6 +790,12 @@ class Recorder:
         """
         self.flush()
         step = int(step)
+        digests = self.manifest.setdefault("digests", {})
+        for table, names in self.manifest["parts"].items():  # what the rewind keeps must be good
+            for name in names:
+                rng = _part_range(name)
+                if not (table in drop or (rng is not None and rng[0] > step)):
+                    _check_part(self.path, table, name, digests.get(_digest_key(table, name)))
         dropped: list[Path] = []
         last = None
         for table, names in self.manifest["parts"].items():
@@ -532,9 +804,11 @@ class Recorder:
                 rng = _part_range(name)
                 if table in drop or (rng is not None and rng[0] > step):
                     dropped.append(self.path / table / name)
+                    digests.pop(_digest_key(table, name), None)
                     continue
                 if rng is not None and rng[1] > step:
                     tbl = pq.read_table(self.path / table / name, filters=[("step", "<=", step)])
+                    digests.pop(_digest_key(table, name), None)
                     dropped.append(self.path / table / name)
                     name, rng = self._write_part(table, tbl, taken={*names, *kept})
                 if rng is not None:
@@ -547,6 +821,8 @@ class Recorder:
         self._last_frame_step = frames[-1][0] if frames else None
         later = [p for s, p in _checkpoints(self.path) if s > step]
         earlier = [p for s, p in _checkpoints(self.path) if s <= step]
+        for p in later:
+            digests.pop(_digest_key(_CKPT_DIR, p.name), None)
         # the newest checkpoint kept (also when a kill came between its rename and the manifest)
         self.manifest["last_checkpoint"] = earlier[-1].name if earlier else None
         self._write_manifest()
@@ -561,16 +837,19 @@ class Recorder:
         if status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
         try:
-            self.flush()
-        except BaseException as exc:
-            if status != "failed":
-                status, message = "failed", f"final flush failed: {exc}"
-            raise
+            try:
+                self.flush()
+            except BaseException as exc:
+                if status != "failed":
+                    status, message = "failed", f"final flush failed: {exc}"
+                raise
+            finally:
+                self._closed = True
+                self.manifest["status"] = status
+                self.manifest["message"] = message
+                self._write_manifest()
         finally:
-            self._closed = True
-            self.manifest["status"] = status
-            self.manifest["message"] = message
-            self._write_manifest()
+            self._lock.release()  # also when the flush or the manifest write failed
 
     def _check_open(self) -> None:
         if self._closed:
@@ -590,15 +869,146 @@ class Recorder:
         return False
 
 
-def read_checkpoint(run_dir) -> tuple[int, float, dict[str, np.ndarray], dict] | None:
-    """(step, t, arrays, state) of the newest checkpoint in ``run_dir``, or None if there is none."""
-    found = _checkpoints(Path(run_dir))
-    if not found:
+def _part_problem(run_dir: Path, table: str, name: str, expect: dict | None) -> str | None:
+    """What is wrong with a listed part (None: nothing); a part without a recorded digest must exist and have a
+    readable Parquet footer."""
+    path = run_dir / table / name
+    why = file_problem(path, expect)
+    if why is None and expect is None:
+        try:
+            pq.read_metadata(path)
+        except (OSError, pa.ArrowException) as e:
+            why = f"unreadable ({e})"
+    return why
+
+
+def _bad_part_error(run_dir: Path, table: str, name: str, why: str) -> StoreError:
+    return StoreError(f"{run_dir / table / name}: {why} (a part listed in {run_dir / _MANIFEST}); "
+                      f"'hemosph store verify {run_dir}' lists every bad file")
+
+
+def _check_part(run_dir: Path, table: str, name: str, expect: dict | None) -> None:
+    why = _part_problem(run_dir, table, name, expect)
+    if why is not None:
+        raise _bad_part_error(run_dir, table, name, why)
+
+
+def _load_checkpoint(path: Path, expect: dict | None):
+    """(problem, None) or (None, (step, t, arrays, state)): the digest checked, then every array read (the
+    zip's CRCs checked too)."""
+    why = file_problem(path, expect)
+    if why is not None:
+        return why, None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z[_CKPT_META]))
+            arrays = {k: z[k] for k in z.files if k != _CKPT_META}
+        step, t, state = int(meta["step"]), float(meta["t"]), meta["state"]
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as e:
+        return f"unreadable ({type(e).__name__}: {e})", None
+    m = _CKPT_RE.match(path.name)
+    if m is None or int(m.group(1)) != step:
+        return f"unreadable (it holds step {step}, its name another)", None
+    return None, (step, t, arrays, state)
+
+
+def _manifest_or_none(run_dir: Path) -> dict | None:
+    try:
+        return load_manifest(run_dir / _MANIFEST)
+    except (OSError, StoreError):
         return None
-    with np.load(found[-1][1], allow_pickle=False) as z:
-        meta = json.loads(str(z[_CKPT_META]))
-        arrays = {k: z[k] for k in z.files if k != _CKPT_META}
-    return int(meta["step"]), float(meta["t"]), arrays, meta["state"]
+
+
+def _checkpoint_candidates(run_dir: Path, manifest: dict | None) -> list[tuple[int, Path, dict | None]]:
+    """(step, path, recorded digest) of every checkpoint on disk or named by the manifest, newest first."""
+    digests = (manifest or {}).get("digests") or {}
+    names = {p.name for _, p in _checkpoints(run_dir)}
+    names |= {k.partition("/")[2] for k in digests if k.startswith(_CKPT_DIR + "/")}
+    if manifest and manifest.get("last_checkpoint"):
+        names.add(manifest["last_checkpoint"])
+    out = [(int(_CKPT_RE.match(n).group(1)), run_dir / _CKPT_DIR / n, digests.get(_digest_key(_CKPT_DIR, n)))
+           for n in names]
+    return sorted(out, key=lambda c: c[0], reverse=True)
+
+
+def read_checkpoint(run_dir, *, fallback: bool = False) -> tuple[int, float, dict[str, np.ndarray], dict] | None:
+    """(step, t, arrays, state) of the newest checkpoint in ``run_dir``, or None if there is none.
+
+    The checkpoint is checked against its digest in the manifest (when recorded) and read whole; a bad one
+    (missing while the manifest names it, truncated, digest mismatch, unreadable) raises :class:`StoreError`
+    naming its path, or with ``fallback=True`` is skipped with a warning naming it for the next older one
+    (StoreError when none is good)."""
+    run_dir = Path(run_dir)
+    cands = _checkpoint_candidates(run_dir, _manifest_or_none(run_dir))
+    bad = []
+    for _, path, expect in cands:
+        why, ck = _load_checkpoint(path, expect)
+        if why is None:
+            return ck
+        if not fallback:
+            raise StoreError(f"{path}: bad checkpoint: {why}")
+        warnings.warn(f"{path}: bad checkpoint ({why}); trying an older one", stacklevel=2)
+        bad.append(f"{path}: {why}")
+    if bad:
+        raise StoreError(f"{run_dir}: no good checkpoint ({'; '.join(bad)})")
+    return None
+
+
+def _resume_point(run_dir: Path, manifest: dict, drop=()):
+    """Where a resumed run can continue: (checkpoint, skipped).  ``checkpoint`` is the newest checkpoint that
+    is good (digest, read whole) and whose rewind keeps only good parts (every part of a table not in
+    ``drop`` whose first step is at or before it; parts without steps always), or None when the store has no
+    checkpoint at all (a rewind to -1 then keeps only the parts without steps).  ``skipped``: (path, problem)
+    of each newer checkpoint passed over.  StoreError naming every problem when no checkpoint qualifies."""
+    digests = manifest.get("digests") or {}
+    stepped, plain = [], []
+    for table, names in manifest["parts"].items():
+        if table in drop:
+            continue
+        for name in names:
+            rng = _part_range(name)
+            (plain if rng is None else stepped).append((rng[0] if rng else -1, table, name))
+    stepped.sort()
+    problems: dict[tuple[str, str], str | None] = {}
+
+    def problem(table, name):
+        if (table, name) not in problems:
+            problems[table, name] = _part_problem(run_dir, table, name, digests.get(_digest_key(table, name)))
+        return problems[table, name]
+
+    for _, table, name in plain:  # kept by every rewind: nothing to fall back to
+        if (why := problem(table, name)) is not None:
+            raise StoreError(f"cannot resume {run_dir}: {run_dir / table / name}: {why}, and a rewind keeps that "
+                             "part (it has no steps); nothing was changed")
+    cands = _checkpoint_candidates(run_dir, manifest)
+    if not cands:
+        return None, []
+    skipped: list[tuple[Path, str]] = []
+    limit, limit_path = math.inf, None  # the first step of the earliest bad part found
+    for step, path, expect in cands:
+        if step >= limit:
+            skipped.append((path, f"lies after the bad part {limit_path}"))
+            continue
+        bad = None
+        for lo, table, name in stepped:
+            if lo > step:
+                break
+            if (why := problem(table, name)) is not None:
+                bad = (lo, run_dir / table / name, why)
+                break
+        if bad is not None:
+            limit, limit_path = bad[0], bad[1]
+            skipped.append((path, f"a rewind to it would keep the bad part {bad[1]} ({bad[2]})"))
+            continue
+        why, ck = _load_checkpoint(path, expect)
+        if why is not None:
+            skipped.append((path, why))
+            continue
+        return ck, skipped
+    raise StoreError(f"cannot resume {run_dir}: no good checkpoint to continue from ("
+                     + "; ".join(f"{p.name}: {why}" for p, why in skipped)
+                     + f"); nothing was changed. 'hemosph store verify {run_dir}' lists every bad file; start "
+                     "a fresh run with another --out")
 
 
 # --------------------------------------------------------------------------------------------- Store
@@ -706,18 +1116,46 @@ class Store:
         return [self.path / table / name for name in self.manifest["parts"].get(table, [])]
 
     def part_paths(self, table: str) -> list[Path]:
-        """Paths of the committed parts of ``table``, in commit order (for DuckDB, Dask, Polars, ...)."""
-        return self._parts(table)
+        """Paths of the committed parts of ``table``, in commit order (for DuckDB, Dask, Polars, ...), each
+        checked against its digest first (:meth:`check_part`)."""
+        paths = self._parts(table)
+        for path in paths:
+            self.check_part(path)
+        return paths
 
-    def _part_meta(self, path: Path) -> tuple[pq.FileMetaData, pa.Schema]:
-        """Footer and Arrow schema of a part, cached (parts are immutable; keyed on size and mtime)."""
+    def check_part(self, path: Path) -> None:
+        """Check a listed part before it is read: :class:`StoreError` naming it when it is missing, truncated
+        or fails its digest (a part without a recorded digest, from a store written before digests, is only
+        checked to exist).  A part verified before in this process, with the same size, mtime, inode and
+        ctime, is not hashed again."""
+        path = Path(path)
+        expect = self.manifest.get("digests", {}).get(_digest_key(path.parent.name, path.name))
+        why = file_problem(path, expect)
+        if why is not None:
+            raise _bad_part_error(self.path, path.parent.name, path.name, why)
+
+    def _part_meta(self, path: Path, verify: bool = True) -> tuple[pq.FileMetaData, pa.Schema]:
+        """Footer and Arrow schema of a part (checked first, :meth:`check_part`), cached (parts are immutable;
+        keyed on size and mtime)."""
+        if verify:
+            self.check_part(path)
         st = path.stat()
         key = (st.st_size, st.st_mtime_ns)
         hit = self._meta_cache.get(path)
         if hit is None or hit[0] != key:
-            hit = (key, pq.read_metadata(path), pq.read_schema(path))
+            try:
+                hit = (key, pq.read_metadata(path), pq.read_schema(path))
+            except (OSError, pa.ArrowException) as e:
+                raise _bad_part_error(self.path, path.parent.name, path.name, f"unreadable ({e})") from None
             self._meta_cache[path] = hit
         return hit[1], hit[2]
+
+    def _read_part(self, path: Path, **kw) -> pa.Table:
+        self.check_part(path)
+        try:
+            return pq.read_table(path, **kw)
+        except (OSError, pa.ArrowException) as e:
+            raise _bad_part_error(self.path, path.parent.name, path.name, f"unreadable ({e})") from None
 
     def schema(self, table: str) -> pa.Schema:
         """The union of the parts' schemas (columns missing from a part read as nulls)."""
@@ -740,7 +1178,7 @@ class Store:
     def _read(self, paths: list[Path], filters=None) -> pd.DataFrame:
         if not paths:
             return pd.DataFrame()
-        tables = [pq.read_table(p, filters=filters) for p in paths]
+        tables = [self._read_part(p, filters=filters) for p in paths]
         return _concat(tables).to_pandas()
 
     def frames(self) -> pd.DataFrame:
@@ -759,7 +1197,7 @@ class Store:
         tables = []
         for p in holding or paths:
             cols = None if columns is None else [c for c in columns if c in self._part_meta(p)[1].names]
-            tables.append(pq.read_table(p, columns=cols, filters=[("step", "==", step)]))
+            tables.append(self._read_part(p, columns=cols, filters=[("step", "==", step)]))
         return _concat(tables).to_pandas().sort_values("id", ignore_index=True)
 
     def snapshot(self, t: float) -> pd.DataFrame:
@@ -854,8 +1292,12 @@ class Store:
         out = {}
         for table, names in self.manifest["parts"].items():
             rec = {"parts": len(names), "row_groups": 0, "rows": 0, "bytes": 0}
-            for path in self._parts(table):
-                md, _ = self._part_meta(path)
+            for path in self._parts(table):  # sizes checked, not digests (hemosph store verify hashes)
+                why = file_problem(path, self.manifest.get("digests", {}).get(_digest_key(table, path.name)),
+                                   content=False)
+                if why is not None:
+                    raise _bad_part_error(self.path, table, path.name, why)
+                md, _ = self._part_meta(path, verify=False)
                 rec["row_groups"] += md.num_row_groups
                 rec["rows"] += md.num_rows
                 rec["bytes"] += path.stat().st_size
@@ -871,6 +1313,16 @@ def open_store(path) -> Store:
 
 
 # ------------------------------------------------------------------------------------------- compact
+def _copy_checked(src: Path, dst: Path, expect: dict | None) -> dict:
+    """Copy a committed file and return the copy's digest; StoreError naming ``src`` when the copy does not
+    match the digest recorded for it."""
+    shutil.copy2(src, dst)
+    digest = _file_digest(dst)
+    if expect is not None and (digest[DIGEST] != expect[DIGEST] or digest["size"] != expect["size"]):
+        raise StoreError(f"{src}: digest mismatch while copying it to {dst}")
+    return digest
+
+
 def compact(run_dir, out_dir=None, *, part_rows: int = COMPACT_PART_ROWS,
             row_group_rows: int = ROW_GROUP_ROWS) -> Path:
     """Copy a store to ``out_dir`` (default ``RUN-compact``) with its samples sorted by (id, step).
@@ -879,17 +1331,32 @@ def compact(run_dir, out_dir=None, *, part_rows: int = COMPACT_PART_ROWS,
     with more samples than that), each holding whole particles, so one particle's rows are contiguous in
     one part and one or two row groups.  The other tables, the scene, the checkpoints and the manifest are
     copied (the manifest lists the new samples parts and gains ``compacted``: {from, at}).  Memory stays
-    bounded by one output part (plus the id column of the samples).  Returns the new run directory.
+    bounded by one output part (plus the id column of the samples).  Every source part and checkpoint is
+    checked against its digest (StoreError naming it) and the copy records the digests of what it wrote.
+    The output directory's writer lock is held while it is written.  Returns the new run directory.
     """
     src = Store(run_dir)
     out = Path(out_dir) if out_dir is not None else src.path.with_name(src.path.name + "-compact")
     if out.resolve() == src.path.resolve():
         raise ValueError("compact needs an output directory other than the store itself")
-    if (out / _MANIFEST).exists() or (out.is_dir() and any(out.iterdir())):
-        raise FileExistsError(f"{out} already exists and is not empty; pass another --out")
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} exists and is not a directory; pass another --out")
     part_rows, row_group_rows = max(1, int(part_rows)), max(1, int(row_group_rows))
-    manifest = copy.deepcopy(src.manifest)
     out.mkdir(parents=True, exist_ok=True)
+    lock = WriterLock(out, f"hemosph store compact {src.path}").acquire()  # a writer there: StoreLocked
+    try:
+        if (out / _MANIFEST).exists() or any(p.name != _LOCK for p in out.iterdir()):
+            raise FileExistsError(f"{out} already exists and is not empty; pass another --out")
+        _compact_into(src, out, part_rows, row_group_rows)
+    finally:
+        lock.release()
+    return out
+
+
+def _compact_into(src: Store, out: Path, part_rows: int, row_group_rows: int) -> None:
+    manifest = copy.deepcopy(src.manifest)
+    src_digests = src.manifest.get("digests", {})
+    digests = manifest["digests"] = {}
     for table in (*TABLES, _CKPT_DIR):
         (out / table).mkdir(exist_ok=True)
     if (src.path / _SCENE).exists():
@@ -901,14 +1368,20 @@ def compact(run_dir, out_dir=None, *, part_rows: int = COMPACT_PART_ROWS,
             continue
         (out / table).mkdir(exist_ok=True)
         for name in names:
-            shutil.copy2(src.path / table / name, out / table / name)
+            key = _digest_key(table, name)
+            src.check_part(src.path / table / name)
+            digests[key] = _copy_checked(src.path / table / name, out / table / name, src_digests.get(key))
     for _, path in _checkpoints(src.path):
-        shutil.copy2(path, out / _CKPT_DIR / path.name)
+        key = _digest_key(_CKPT_DIR, path.name)
+        why, _ = _load_checkpoint(path, src_digests.get(key))
+        if why is not None:
+            raise StoreError(f"{path}: bad checkpoint: {why}")
+        digests[key] = _copy_checked(path, out / _CKPT_DIR / path.name, src_digests.get(key))
 
     written: list[str] = []
-    paths = src._parts("samples")
+    paths = src.part_paths("samples")  # each checked against its digest
     if paths:
-        id_cols = [pq.read_table(p, columns=["id"])["id"].to_numpy() for p in paths]
+        id_cols = [src._read_part(p, columns=["id"])["id"].to_numpy() for p in paths]
         uid, counts = np.unique(np.concatenate(id_cols), return_counts=True)
         del id_cols
         cum = np.cumsum(counts)
@@ -922,14 +1395,59 @@ def compact(run_dir, out_dir=None, *, part_rows: int = COMPACT_PART_ROWS,
             keys = [(k, "ascending") for k in ("id", "step") if k in tbl.column_names]
             tbl = tbl.sort_by(keys)
             name, _ = _part_name(tbl, written)
-            _write_parquet_atomic(out / "samples" / name, tbl, row_group_rows)
+            digests[_digest_key("samples", name)] = _write_parquet_atomic(out / "samples" / name, tbl,
+                                                                          row_group_rows)
             written.append(name)
             start = end
         manifest["parts"]["samples"] = written
     manifest["compacted"] = {"from": str(src.path), "at": datetime.now(UTC).isoformat(timespec="seconds"),
                              "part_rows": part_rows, "row_group_rows": row_group_rows}
     _write_text_atomic(out / _MANIFEST, json.dumps(manifest, indent=1) + "\n")
-    return out
+
+
+# ---------------------------------------------------------------------------------------------- verify
+def verify_store(run_dir) -> dict:
+    """Check every listed part and every checkpoint of a store, hashing each (no cache).
+
+    Returns {"bad": [(path, problem)], "good": n, "unverified": [path], "checked": n}: a part or checkpoint
+    is bad when it is missing, truncated, fails its digest or cannot be read; unverified when the manifest
+    records no digest for it (a store written before digests) but it reads.  A checkpoint file on disk that
+    the manifest does not name (a run killed between its rename and the manifest) is checked by reading it.
+    StoreError when ``run_dir`` holds no readable manifest."""
+    run_dir = Path(run_dir)
+    manifest_path = run_dir / _MANIFEST
+    if not manifest_path.is_file():
+        raise FileNotFoundError(f"no hemosph store at {run_dir}: {manifest_path} not found")
+    manifest = load_manifest(manifest_path)
+    digests = manifest.get("digests") or {}
+    report = {"bad": [], "good": 0, "unverified": [], "checked": 0}
+
+    def note(path, why, expect):
+        report["checked"] += 1
+        if why is not None:
+            report["bad"].append((path, why))
+        elif expect is None:
+            report["unverified"].append(path)
+        else:
+            report["good"] += 1
+
+    for table, names in manifest["parts"].items():
+        for name in names:
+            path = run_dir / table / name
+            expect = digests.get(_digest_key(table, name))
+            why = file_problem(path, expect, cached=False)
+            if why is None:
+                try:
+                    pq.read_table(path)  # digest ok: it reads; none recorded: the best check there is
+                except (OSError, pa.ArrowException) as e:
+                    why = f"unreadable ({e})"
+            note(path, why, expect)
+    for _, path, expect in _checkpoint_candidates(run_dir, manifest):
+        why = file_problem(path, expect, cached=False)
+        if why is None:
+            why, _ = _load_checkpoint(path, None)
+        note(path, why, expect)
+    return report
 
 
 # ----------------------------------------------------------------------------------------------- CLI
@@ -984,15 +1502,45 @@ def _cmd_info(a) -> int:
 def _cmd_compact(a) -> int:
     try:
         out = compact(a.run, a.out)
-    except (FileNotFoundError, FileExistsError, ValueError) as e:
+    except (FileNotFoundError, FileExistsError, ValueError) as e:  # StoreError, StoreLocked included
         print(f"hemosph: error: {e}", file=sys.stderr)
         return 2
     print(f"compacted store: {out}")
     return 0
 
 
+def _cmd_verify(a) -> int:
+    """Exit 0: every part and checkpoint good (or unverified: no digest recorded); 1: something is bad (each
+    printed by path with what is wrong); 2: RUN is not a store."""
+    run = Path(a.run)
+    try:
+        report = verify_store(run)
+    except FileNotFoundError as e:
+        if run.is_dir() and (_checkpoints(run) or any((run / t).is_dir() for t in TABLES)):
+            print(f"bad {run / _MANIFEST}: missing (the run directory holds a store's folders)")
+            return 1  # a store that lost its manifest: damaged, not a usage error
+        print(f"hemosph: error: {e}", file=sys.stderr)
+        return 2
+    except StoreError as e:  # a manifest that cannot be read: the store is damaged
+        print(f"bad {run / _MANIFEST}: {e}")
+        return 1
+    holder = lock_holder(run)
+    if holder is not None:
+        print(f"note: {run} is being written by {_describe_holder(holder)}; what it commits after this check is "
+              "not covered")
+    for path, why in report["bad"]:
+        print(f"bad {path}: {why}")
+    if report["unverified"]:
+        print(f"unverified (no digest recorded: written before digests): {len(report['unverified'])} files, "
+              "each readable")
+    print(f"{run}: {report['checked']} files checked: {report['good']} good, {len(report['unverified'])} "
+          f"unverified, {len(report['bad'])} bad")
+    return 1 if report["bad"] else 0
+
+
 def add_store_cli(subparsers) -> argparse.ArgumentParser:
-    """Add ``store compact RUN [--out DIR]`` and ``store info RUN`` to an argparse subparsers object."""
+    """Add ``store compact RUN [--out DIR]``, ``store info RUN`` and ``store verify RUN`` to an argparse
+    subparsers object."""
     p = subparsers.add_parser("store", help="inspect or compact a run directory (store)")
     sub = p.add_subparsers(dest="store_cmd", required=True)
     c = sub.add_parser("compact", help="copy the store with samples sorted by particle id")
@@ -1002,4 +1550,7 @@ def add_store_cli(subparsers) -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="summary of the manifest: tables, parts, rows, bytes")
     i.add_argument("run", help="run directory")
     i.set_defaults(func=_cmd_info)
+    v = sub.add_parser("verify", help="check every part and checkpoint against its digest (exit 1 if any is bad)")
+    v.add_argument("run", help="run directory")
+    v.set_defaults(func=_cmd_verify)
     return p
