@@ -6,7 +6,7 @@
     hemosph keys                    every scene key with its default, range and meaning
     hemosph scenes                  the built-in scenes
     hemosph show SCENE [--set ...]  the resolved scene as TOML
-    hemosph store compact RUN | store info RUN
+    hemosph store compact RUN | store info RUN | store verify RUN   (verify: exit 1 if a part or checkpoint is bad)
     hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
     hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
     hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K]   the analysis report of a run
@@ -155,6 +155,8 @@ def cmd_run(a) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     if a.resume:
+        for path, why in res.skipped:
+            print(f"hemosph: passed over the checkpoint {path}: {why}", file=sys.stderr)
         print("resumed from " + (f"the checkpoint at step {res.resumed_from}" if res.resumed_from is not None
                                  else "the start (no checkpoint)"))
     print(f"finished: {res.steps} steps to t = {res.t:.6g} s in {res.wall_s:.1f} s wall "

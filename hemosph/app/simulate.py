@@ -39,6 +39,7 @@ class RunResult:
     status: str
     message: str | None = None
     resumed_from: int | None = None  # the checkpoint step a resumed run continued from
+    skipped: tuple = ()  # (path, problem) of the newer checkpoints a resumed run passed over
 
     @property
     def particle_steps_per_s(self) -> float:
@@ -46,6 +47,7 @@ class RunResult:
 
 
 # scene keys that may differ when resuming: they do not change the results
+_RESUME_DROP = ("particles",)  # tables a resumed run writes again whole (the solver's particles table)
 _RESUME_FREE = {("numerics", "threads"), ("output", "progress"), ("run", "t_end")}
 
 
@@ -69,10 +71,13 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
              start_if_missing: bool = False) -> RunResult:
     """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given.
 
-    ``resume=True`` continues the store at ``out`` from its newest checkpoint (from the start when it has
-    none).  Where ``out`` holds no manifest.json it refuses (:class:`hemosph.io.store.StoreError`): always if
-    checkpoints are there (a damaged store), else unless ``start_if_missing`` (then a fresh run).  What was
-    recorded after that checkpoint is dropped
+    ``resume=True`` continues the store at ``out`` from its newest good checkpoint (from the start when it has
+    none): a checkpoint that fails its digest or does not load, or whose rewind would keep a bad part
+    (missing, truncated, digest mismatch), is passed over for the next older one (:attr:`RunResult.skipped`);
+    when none is good it refuses (StoreError) before the store is touched.  Where ``out`` holds no
+    manifest.json it refuses (:class:`hemosph.io.store.StoreError`): always if checkpoints are there (a
+    damaged store), else unless ``start_if_missing`` (then a fresh run).  What was recorded after that
+    checkpoint is dropped
     (:meth:`hemosph.io.store.Recorder.rewind`, the particles table too) and recorded again, so the store ends
     holding the rows of an uninterrupted run, bit for bit.  The scene must equal the store's scene.toml up
     to numerics.threads, output.progress and run.t_end (else :class:`SceneError`).  Every checkpoint hands
@@ -80,7 +85,7 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     repeats (:meth:`Simulation.rebuild_neighbors`).
     """
     from hemosph.io.geometry import geometry_record
-    from hemosph.io.store import Recorder, read_checkpoint
+    from hemosph.io.store import Recorder
 
     t_end = scene.run.t_end if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
@@ -107,14 +112,21 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                                  "start, or pass --start-if-missing with --resume")
             resume = False
         text = _stored_scene_text(scene, Path(out)) if resume else dump_scene(scene)
-        rec = Recorder(Path(out), text, meta=info, resume=resume)
-        rec.write_geometry(geometry_record(scene, sim.layout, sim.openings))  # the store is self-contained
-        if resume:
-            ckpt = read_checkpoint(out)
-            if ckpt is not None:
-                sim.restore(ckpt[2], ckpt[3])
-            # forget what the killed run recorded after the checkpoint; the particles table is rewritten
-            rec.rewind(ckpt[0] if ckpt is not None else -1, drop=("particles",))
+        # the Recorder takes the run directory's writer lock and, resuming, finds the newest good checkpoint
+        # before it marks the store running (it refuses, leaving the store as it was, when there is none)
+        rec = Recorder(Path(out), text, meta=info, resume=resume, resume_drop=_RESUME_DROP)
+        try:
+            rec.write_geometry(geometry_record(scene, sim.layout, sim.openings))  # the store is self-contained
+            if resume:
+                ckpt = rec.checkpoint
+                if ckpt is not None:
+                    sim.restore(ckpt[2], ckpt[3])
+                # forget what the killed run recorded after the checkpoint (bad parts and newer checkpoints
+                # included); the particles table is rewritten
+                rec.rewind(ckpt[0] if ckpt is not None else -1, drop=_RESUME_DROP)
+        except BaseException as e:  # never leave the store "running" and locked
+            rec.close(status="failed", message=f"{type(e).__name__}: {e} (while opening the store)")
+            raise
     fi, gi = scene.output.frame_interval, scene.output.globals_interval
     ci = scene.output.checkpoint_interval
     next_frame, next_glob = 0.0, 0.0
@@ -225,4 +237,5 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                 if status == "finished":  # the run is done but its store could not be closed: say so
                     raise
     return RunResult(Path(out) if out is not None else None, sim.step_count, sim.t, wall, sim.P.n, n_fluid,
-                     status, message, ckpt[0] if ckpt is not None else None)
+                     status, message, ckpt[0] if ckpt is not None else None,
+                     tuple(rec.skipped) if rec is not None else ())
