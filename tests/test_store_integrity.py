@@ -532,3 +532,24 @@ def test_store_verify_exit_codes_for_no_store_a_lost_and_a_garbage_manifest(pris
     (run / "manifest.json").unlink()
     assert cli.main(["store", "verify", str(run)]) == 1
     assert f"bad {run / 'manifest.json'}: missing" in capsys.readouterr().out
+
+
+def test_a_lock_whose_pid_was_reused_by_a_later_process_is_stale(tmp_path):
+    """A pid alive again (reused, as after a reboot) but started after the lock was taken is not its writer."""
+    import time
+
+    other = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"], stdin=subprocess.PIPE)
+    try:
+        run = tmp_path / "run"
+        run.mkdir()
+        lock = {"pid": other.pid, "host": socket.gethostname(), "started": "an hour ago"}
+        (run / "writer.lock").write_text(json.dumps({**lock, "started_unix": time.time()}))
+        with pytest.raises(StoreLocked, match=f"pid {other.pid}"):  # taken after the process started: held
+            WriterLock(run).acquire()
+        (run / "writer.lock").write_text(json.dumps({**lock, "started_unix": time.time() - 3600}))
+        with pytest.warns(UserWarning, match="stale writer lock"):
+            held = WriterLock(run).acquire()
+        held.release()
+        assert not (run / "writer.lock").exists()
+    finally:
+        other.communicate(b"")

@@ -253,6 +253,17 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _process_start(pid: int) -> float | None:
+    """When process ``pid`` started (Unix time), from /proc; None where that cannot be told."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
+                    if line.startswith("btime "))
+        return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
 def _read_lock(path: Path) -> dict | None:
     """The holder recorded in a lock file ({pid, host, started, ...}); {} when unreadable; None when absent."""
     try:
@@ -287,8 +298,9 @@ class WriterLock:
         self.held = False
 
     def acquire(self) -> WriterLock:
-        mine = {"pid": os.getpid(), "host": socket.gethostname(),
-                "started": datetime.now(UTC).isoformat(timespec="seconds"), "what": self.what}
+        now = datetime.now(UTC)
+        mine = {"pid": os.getpid(), "host": socket.gethostname(), "started": now.isoformat(timespec="seconds"),
+                "started_unix": now.timestamp(), "what": self.what}
         for _ in range(3):
             try:
                 fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
@@ -314,11 +326,16 @@ class WriterLock:
 
     @staticmethod
     def _stale(holder: dict) -> bool:
-        """A lock left by a process that is gone: same host, pid not alive.  A lock of another host (or an
-        unreadable one) is never taken as stale."""
+        """A lock left by a process that is gone: same host, and the pid not alive or (where /proc tells)
+        alive but started after the lock was taken (the pid reused, e.g. after a reboot).  A lock of another
+        host (or an unreadable one) is never taken as stale."""
         pid = holder.get("pid")
-        return (isinstance(pid, int) and holder.get("host") == socket.gethostname() and pid != os.getpid()
-                and not _pid_alive(pid))
+        if not (isinstance(pid, int) and holder.get("host") == socket.gethostname() and pid != os.getpid()):
+            return False
+        if not _pid_alive(pid):
+            return True
+        taken, started = holder.get("started_unix"), _process_start(pid)
+        return isinstance(taken, (int, float)) and started is not None and started > taken + 2.0
 
     def _take_over(self, holder: dict) -> None:
         """Remove a stale lock, guarded so that of two writers taking it over at once only one removes it
