@@ -46,8 +46,8 @@ class RunResult:
         return self.n_particles * self.steps / self.wall_s if self.wall_s > 0 else float("nan")
 
 
-# scene keys that may differ when resuming: they do not change the results
 _RESUME_DROP = ("particles",)  # tables a resumed run writes again whole (the solver's particles table)
+# scene keys that may differ when resuming: they do not change the results
 _RESUME_FREE = {("numerics", "threads"), ("output", "progress"), ("run", "t_end")}
 
 
@@ -125,7 +125,10 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                 # included); the particles table is rewritten
                 rec.rewind(ckpt[0] if ckpt is not None else -1, drop=_RESUME_DROP)
         except BaseException as e:  # never leave the store "running" and locked
-            rec.close(status="failed", message=f"{type(e).__name__}: {e} (while opening the store)")
+            try:
+                rec.close(status="failed", message=f"{type(e).__name__}: {e} (while opening the store)")
+            except Exception:  # the original error is the one to report; close released the lock
+                pass
             raise
     fi, gi = scene.output.frame_interval, scene.output.globals_interval
     ci = scene.output.checkpoint_interval

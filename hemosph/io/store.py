@@ -419,6 +419,7 @@ def load_manifest(path: Path) -> dict:
             if not (isinstance(d, dict) and isinstance(d.get("size"), int) and d["size"] >= 0
                     and isinstance(d.get(DIGEST), str) and _HEX_RE.match(d[DIGEST])):
                 raise StoreError(f"{path}: digest entry {key!r} is not {{size, {DIGEST}}}")
+    m["digests"] = digests or {}  # none recorded (a store written before digests): every file unverified
     return m
 
 
