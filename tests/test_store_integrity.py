@@ -100,6 +100,7 @@ def test_a_run_that_crashes_on_a_full_disk_is_not_marked_finished(tmp_path, comp
     assert r.returncode == 1, (r.returncode, r.stderr[-2000:])
     status, message = _status(run)
     assert status == "failed" and "File too large" in message
+    assert not (run / "writer.lock").exists()  # a failed close releases the lock
 
 
 def test_sigterm_closes_the_store_as_interrupted(tmp_path, compiled):
@@ -119,6 +120,7 @@ def test_sigterm_closes_the_store_as_interrupted(tmp_path, compiled):
     assert proc.returncode == 143, err[-2000:]
     status, message = _status(run)
     assert status == "interrupted" and "SIGTERM" in message
+    assert not (run / "writer.lock").exists()  # an interrupted close releases the lock
     hemosph.open_store(run).frames()  # still readable
 
 
