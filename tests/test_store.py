@@ -7,7 +7,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hemosph.io.store import SCHEMA_VERSION, Recorder, Store, open_store, read_checkpoint
+from hemosph.io.store import (
+    SCHEMA_VERSION,
+    NoSamples,
+    NotTracked,
+    OutOfRange,
+    Recorder,
+    Store,
+    open_store,
+    read_checkpoint,
+)
 from hemosph.setup.particles import KIND_NAMES
 
 SCENE = 'name = "box"\n[fluid]\nrho0 = 1060.0\n'
@@ -66,7 +75,9 @@ def test_round_trip(tmp_path):
     num = [c for c in exp.columns if c != "kind"]
     pd.testing.assert_frame_equal(snap[num], exp[num], check_dtype=False)
     assert snap["id"].dtype == np.int64 and snap["x"].dtype == np.float64
-    assert (st.snapshot(1.0)["step"] == 20).all()
+    assert (st.snapshot(1.0, nearest=True)["step"] == 20).all()
+    with pytest.raises(OutOfRange, match=r"t in \[0, 0.02\] s .* nearest=True"):
+        st.snapshot(1.0)
 
     glob = st.globals()
     assert glob["step"].tolist() == [0, 10, 20]
@@ -179,7 +190,9 @@ def test_missing_store_and_empty_tables(tmp_path):
     with Recorder(run, SCENE):
         pass
     st = Store(run)
-    assert st.history([1, 2]).empty and st.particles().empty and st.events().empty
+    with pytest.raises(NoSamples, match="has no samples"):
+        st.history([1, 2])
+    assert st.particles().empty and st.events().empty
     assert st.globals().empty and st.frames().empty
     with pytest.raises(ValueError, match="has no frames"):
         st.snapshot(0.0)
@@ -204,7 +217,9 @@ def test_samples_history(tmp_path):
     assert h.index.get_level_values("id").tolist() == [1, 1, 1, 3, 3, 3]
     assert h["step"].tolist() == [1, 2, 3] * 2
     np.testing.assert_allclose(h.loc[3]["x"], [13.0, 23.0, 33.0])
-    assert st.history(99).empty
+    with pytest.raises(NotTracked, match=r"no samples of id\(s\) 99: it tracked 5 particles, ids between 0 and 4"):
+        st.history(99)
+    assert st.history([3, 99]).index.get_level_values("id").unique().tolist() == [3]  # the tracked ones
     assert st.events()["kind"].tolist() == ["exit"]
     assert st.particles()["kind"].astype(str).tolist() == ["fluid"] * 5
 

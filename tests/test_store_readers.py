@@ -14,6 +14,7 @@ from hemosph.app.testing import write_synthetic_store
 from hemosph.io.export import add_cli, to_vtk, to_xarray, write_netcdf
 from hemosph.io.store import (
     ROW_GROUP_ROWS,
+    NotTracked,
     Recorder,
     Store,
     add_store_cli,
@@ -102,7 +103,9 @@ def test_history_reads_only_row_groups_that_can_hold_the_ids(duct, monkeypatch):
     monkeypatch.undo()
     for ids in ([int(ids_all[3])], [int(ids_all[1]), int(ids_all[-2]), 10**9]):
         pd.testing.assert_frame_equal(duct.history(ids), reference_history(duct, ids))
-    assert duct.history([10**9]).empty and duct.last_read["row_groups_read"] == 0
+    with pytest.raises(NotTracked, match="no samples of id"):
+        duct.history([10**9])
+    assert duct.last_read["row_groups_read"] == 0
     assert duct.history([]).empty
     h = duct.history(int(ids_all[5]), columns=["age"])
     assert list(h.columns) == ["step", "age"]

@@ -77,7 +77,8 @@ def animate(run, out: str | Path | None = None, *, field: str = "speed", t0: flo
                          f"[{frames['t'].min():g}, {frames['t'].max():g}] s")
     sample_times = None
     if field in SAMPLE_FIELDS:
-        sample_times = np.unique(store.samples(columns=["t"])["t"].to_numpy())
+        sample_times = (np.unique(store.samples(columns=["t"])["t"].to_numpy()) if store.part_paths("samples")
+                        else np.zeros(0))
         if sample_times.size == 0:
             raise ValueError(f"store {store.path} tracked no particles, so it has no {field!r}: run it with "
                              "tracking.select set (e.g. --set tracking.select=all)")

@@ -14,7 +14,15 @@
   ``OUT/frames.pvd`` (the time series for ParaView) and ``OUT/pathlines.vtp``: one polyline per tracked
   particle through its samples, sorted by step, with every sample column as point data (``t``, ``tau``,
   ``age``, ``sacc``, ...) and ``id`` plus the particles table's numeric columns as cell data (columns
-  whose schema field says ``vtk=False`` left out).
+  whose schema field says ``vtk=False`` left out).  ``frames.pvd`` is written only for a store with frames,
+  ``pathlines.vtp`` only for one with samples.
+
+Nothing to write is refused, not written empty: :func:`to_xarray` raises
+:class:`~hemosph.io.store.NoSamples` for a store that tracked nothing (and
+:class:`~hemosph.io.store.NotTracked` for ``ids`` it has no samples of), :func:`write_netcdf` refuses a
+dataset without trajectories and writes through a hidden temp file (a failed write leaves no file), and
+:func:`to_vtk` raises :class:`~hemosph.io.store.StoreError` for a store with neither frames nor samples.
+The CLI turns these into a message and exit status 2.
 
 xarray and pyvista are imported inside the functions: ``import hemosph`` stays fast and needs no display
 (pyvista writes files without rendering).  :func:`add_cli` adds ``hemosph export vtk|xarray``.
@@ -24,7 +32,9 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -33,9 +43,9 @@ import pandas as pd
 
 from hemosph.config import fields as particle_fields
 from hemosph.config.kinds import KIND_NAMES
-from hemosph.io.store import SAMPLE_UNITS, Store
+from hemosph.io.store import SAMPLE_UNITS, Store, StoreError
 
-__all__ = ["to_xarray", "to_vtk", "write_netcdf", "add_cli"]
+__all__ = ["to_xarray", "to_vtk", "write_vtk", "VtkFiles", "write_netcdf", "add_cli"]
 
 # long names and CF attributes come from the per-particle schema (hemosph.config.fields); these are the
 # export's own variables
@@ -130,36 +140,33 @@ def _particles_by_id(store: Store, uid: np.ndarray) -> pd.DataFrame:
 
 # ------------------------------------------------------------------------------------------- xarray
 def to_xarray(store, ids=None):
-    """The samples of ``ids`` (default: all tracked particles) as a CF trajectory ``xarray.Dataset``."""
+    """The samples of ``ids`` (default: all tracked particles) as a CF trajectory ``xarray.Dataset``.
+
+    A store without samples raises :class:`~hemosph.io.store.NoSamples` (naming ``tracking.select``), ids it
+    has no samples of :class:`~hemosph.io.store.NotTracked`: there is no empty dataset to write."""
     import xarray as xr
 
     st = _open(store)
     df = _sorted_samples(st, ids)
     units = _units(st)
     if df.empty:
-        id_values = np.zeros(0, np.int64)
-        inv = obs = counts = np.zeros(0, np.int64)
-        nobs = 0
-        columns = [c for c in st.schema("samples").names if c != "id"] or ["t", "x", "y"]
-    else:
-        id_values, inv, obs, counts = _ragged_index(df["id"].to_numpy(np.int64))
-        nobs = int(counts.max())
-        columns = [c for c in df.columns if c != "id"]
+        raise StoreError(f"nothing to export: store {st.path} has no sample rows"
+                         + (f" of the ids {list(ids)}" if ids is not None else ""))
+    id_values, inv, obs, counts = _ragged_index(df["id"].to_numpy(np.int64))
+    nobs = int(counts.max())
+    columns = [c for c in df.columns if c != "id"]
     ntraj = id_values.size
 
     data_vars, coords = {}, {"id": ("trajectory", id_values)}
     for col in columns:
         name = _cf_name(col)
-        if df.empty:
+        values = df[col]
+        if pd.api.types.is_numeric_dtype(values.dtype) or pd.api.types.is_bool_dtype(values.dtype):
             arr = np.full((ntraj, nobs), np.nan)
+            arr[inv, obs] = values.to_numpy(np.float64, na_value=np.nan)
         else:
-            values = df[col]
-            if pd.api.types.is_numeric_dtype(values.dtype) or pd.api.types.is_bool_dtype(values.dtype):
-                arr = np.full((ntraj, nobs), np.nan)
-                arr[inv, obs] = values.to_numpy(np.float64, na_value=np.nan)
-            else:
-                arr = np.full((ntraj, nobs), "", dtype=object)
-                arr[inv, obs] = values.astype(str).to_numpy()
+            arr = np.full((ntraj, nobs), "", dtype=object)
+            arr[inv, obs] = values.astype(str).to_numpy()
         target = coords if _is_coordinate(col) else data_vars
         target[name] = (("trajectory", "obs"), arr)
     data_vars["row_size"] = ("trajectory", counts.astype(np.int32))
@@ -191,14 +198,25 @@ def _netcdf_engine() -> str | None:
 
 
 def write_netcdf(ds, path) -> Path:
-    """Write ``ds`` with the first netCDF engine available (netCDF4, h5netcdf, else scipy's netCDF3)."""
+    """Write ``ds`` with the first netCDF engine available (netCDF4, h5netcdf, else scipy's netCDF3).
+
+    A dataset without trajectories is refused (ValueError; scipy's netCDF3 writes a file of zero-length
+    dimensions that it cannot read back).  The file is written under a hidden temp name and renamed to
+    ``path`` when complete, so a failed write leaves no file at ``path``."""
     engine = _netcdf_engine()
     if engine is None:
         raise RuntimeError("writing netCDF needs one of the packages netCDF4, h5netcdf or scipy; "
                            "install one (e.g. pip install netCDF4)")
+    if ds.sizes.get("trajectory", 1) == 0 or ds.sizes.get("obs", 1) == 0:
+        raise ValueError(f"nothing to write to {path}: the dataset has no trajectories")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    ds.to_netcdf(path, engine=engine)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        ds.to_netcdf(tmp, engine=engine)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -240,15 +258,43 @@ def _write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
     path.write_text("\n".join(lines), encoding="utf-8")
 
 
-def to_vtk(store, out_dir) -> Path:
-    """Write frames (``frames/*.vtp`` + ``frames.pvd``) and ``pathlines.vtp`` under ``out_dir``; returns it."""
-    import pyvista as pv
+@dataclass(frozen=True)
+class VtkFiles:
+    """What :func:`write_vtk` wrote: the folder, ``frames.pvd`` (None without frames) and the number of frame
+    files, ``pathlines.vtp`` (None without samples) and, then, why it was not written."""
 
+    out: Path
+    pvd: Path | None
+    n_frames: int
+    pathlines: Path | None
+    no_pathlines: str | None = None
+
+
+def to_vtk(store, out_dir) -> Path:
+    """Write frames (``frames/*.vtp`` + ``frames.pvd``) and ``pathlines.vtp`` under ``out_dir``; returns it.
+
+    Each is written only when the store has it (frames, samples); a store with neither raises
+    :class:`~hemosph.io.store.StoreError` and creates nothing.  :func:`write_vtk` says what was written."""
+    return write_vtk(store, out_dir).out
+
+
+def write_vtk(store, out_dir) -> VtkFiles:
+    """:func:`to_vtk`, returning what it wrote (:class:`VtkFiles`)."""
     st = _open(store)
     out = Path(out_dir)
-    (out / "frames").mkdir(parents=True, exist_ok=True)
+    frames = st.frames()
+    no_pathlines = None
+    if not st.part_paths("samples"):
+        no_pathlines = str(st._no_samples())
+        if frames.empty:
+            raise StoreError(f"nothing to export: store {st.path} has no frames, and {no_pathlines}")
+    import pyvista as pv
+
+    pvd = None
+    if not frames.empty:
+        (out / "frames").mkdir(parents=True, exist_ok=True)
     entries = []
-    for step, t in st.frames().itertuples(index=False):
+    for step, t in frames.itertuples(index=False):
         df = st.frame(int(step))
         mesh = pv.PolyData(_xyz(df))
         for col in df.columns:
@@ -270,9 +316,14 @@ def to_vtk(store, out_dir) -> Path:
         rel = f"frames/frame_{int(step):010d}.vtp"
         mesh.save(out / rel, binary=True)
         entries.append((float(t), rel))
-    _write_pvd(out / "frames.pvd", entries)
+    if entries:
+        pvd = out / "frames.pvd"
+        _write_pvd(pvd, entries)
 
-    df = _sorted_samples(st)
+    pathlines = None
+    df = _sorted_samples(st) if no_pathlines is None else pd.DataFrame()
+    if no_pathlines is None and df.empty:
+        no_pathlines = f"store {st.path} has no sample rows"
     if not df.empty:
         uid, _, _, counts = _ragged_index(df["id"].to_numpy(np.int64))
         n = len(df)
@@ -301,8 +352,10 @@ def to_vtk(store, out_dir) -> Path:
                 codes = {"initial": 0, "inlet": 1, "outlet": 2}
                 mesh.cell_data["origin"] = np.array([codes.get(v, -1) for v in extra[col]], dtype=np.int8)
                 mesh.field_data["origin_names"] = list(codes)
-        mesh.save(out / "pathlines.vtp", binary=True)
-    return out
+        out.mkdir(parents=True, exist_ok=True)
+        pathlines = out / "pathlines.vtp"
+        mesh.save(pathlines, binary=True)
+    return VtkFiles(out, pvd, len(entries), pathlines, no_pathlines)
 
 
 # ---------------------------------------------------------------------------------------------- CLI
@@ -313,11 +366,17 @@ def _default_out(run: str, suffix: str) -> Path:
 
 def _cmd_vtk(a) -> int:
     try:
-        out = to_vtk(Store(a.run), a.out or _default_out(a.run, "-vtk"))
+        w = write_vtk(Store(a.run), a.out or _default_out(a.run, "-vtk"))
     except (FileNotFoundError, ValueError) as e:
         print(f"hemosph: error: {e}", file=sys.stderr)
         return 2
-    print(f"VTK files: {out}/frames.pvd (frames), {out}/pathlines.vtp (pathlines)")
+    files = ([f"{w.pvd} ({w.n_frames} frames)"] if w.pvd is not None else []) + \
+        ([f"{w.pathlines} (pathlines)"] if w.pathlines is not None else [])
+    print("VTK files: " + ", ".join(files))
+    if w.pathlines is None:
+        print(f"hemosph: note: no pathlines.vtp written: {w.no_pathlines}", file=sys.stderr)
+    elif w.pvd is None:
+        print(f"hemosph: note: no frames.pvd written: store {a.run} has no frames", file=sys.stderr)
     return 0
 
 

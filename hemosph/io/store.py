@@ -627,6 +627,21 @@ def _as_expression(filters):
     return pq.filters_to_expression(filters)
 
 
+_COUNT_IDS_ROWS = 20_000_000  # NotTracked counts the tracked ids exactly in stores of at most this many samples
+
+
+class NoSamples(StoreError):
+    """A reader was asked for samples of a store that holds none (the message names ``tracking.select``)."""
+
+
+class NotTracked(StoreError):
+    """:meth:`Store.history` was asked only for ids the store has no samples of (the message gives some it has)."""
+
+
+class OutOfRange(StoreError):
+    """:meth:`Store.snapshot` was asked for a time outside the stored frames (the message gives their range)."""
+
+
 class Store:
     """Reads a run directory.  Only parts listed in the manifest are read.
 
@@ -762,12 +777,26 @@ class Store:
             tables.append(pq.read_table(p, columns=cols, filters=[("step", "==", step)]))
         return _concat(tables).to_pandas().sort_values("id", ignore_index=True)
 
-    def snapshot(self, t: float) -> pd.DataFrame:
-        """All particles of the committed frame nearest to ``t`` (earlier one on a tie), sorted by id."""
+    def snapshot(self, t: float, *, nearest: bool = False) -> pd.DataFrame:
+        """All particles of the committed frame nearest to ``t`` (earlier one on a tie), sorted by id.
+
+        ``t`` must lie within the time range of the stored frames, ``[t_first, t_last]`` (up to a rounding
+        tolerance): outside it :class:`OutOfRange` (a :class:`StoreError`) names the range that exists, so a
+        2 s run asked for ``t = 20`` does not silently answer with its frame at 2 s.  ``nearest=True`` takes
+        the nearest frame wherever ``t`` lies (the first or the last one outside the range).
+        """
         frames = self.frames()
         if frames.empty:
-            raise ValueError(f"store {self.path} has no frames")
-        step = int(frames["step"].iloc[int(np.argmin(np.abs(frames["t"].to_numpy() - float(t))))])
+            raise StoreError(f"store {self.path} has no frames")
+        times = frames["t"].to_numpy()
+        t = float(t)
+        lo, hi = float(times.min()), float(times.max())
+        tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+        if not nearest and not (lo - tol <= t <= hi + tol):
+            raise OutOfRange(f"store {self.path} has frames for t in [{lo:.6g}, {hi:.6g}] s ({len(times)} frames, "
+                             f"status {self.status}); t = {t:.6g} s lies outside that range: ask for a time "
+                             "inside it, or pass nearest=True to take the nearest frame")
+        step = int(frames["step"].iloc[int(np.argmin(np.abs(times - t)))])
         paths = self._parts("frames")
         holding = [p for p in paths if (r := _part_range(p.name)) is not None and r[0] <= step <= r[1]]
         df = self._read(holding or paths, filters=[("step", "==", step)])
@@ -789,9 +818,12 @@ class Store:
 
         ``columns``: names to read (default all); ``filters``: a pyarrow compute Expression or DNF tuples
         as for ``pyarrow.parquet.read_table``, e.g. ``[("t", ">=", 0.1), ("tau", ">", 1.0)]``.
+
+        Raises :class:`NoSamples` (naming ``tracking.select``) when the store holds no samples at all; a
+        filter that matches no row gives an empty DataFrame.
         """
         if not self._parts("samples"):
-            return pd.DataFrame(columns=columns or [])
+            raise self._no_samples()
         return self.dataset("samples").to_table(columns=columns, filter=_as_expression(filters)).to_pandas()
 
     def _rows_for_ids(self, table: str, ids, columns=None) -> pa.Table | None:
@@ -831,19 +863,64 @@ class Store:
         return _concat(tables) if tables else None
 
     def history(self, ids, columns=None) -> pd.DataFrame:
-        """Samples of the given particle ids, indexed by (id, t); empty if there are none.
+        """Samples of the given particle ids, indexed by (id, t).
 
         Reads only the row groups whose ``id`` min/max statistics can hold one of the ids (see
         :attr:`last_read`); ``columns`` limits the columns read (``id``, ``step`` and ``t`` are always read).
+        Ids without samples are left out; when none of them has any, :class:`NotTracked` says how many ids
+        the store tracked and gives a few; a store without samples raises :class:`NoSamples`.  An empty
+        ``ids`` gives an empty DataFrame.
         """
+        if not self._parts("samples"):
+            raise self._no_samples()
         ids = [int(i) for i in np.atleast_1d(np.asarray(ids))]
         cols = None if columns is None else list(dict.fromkeys(["id", "step", "t", *columns]))
         tbl = self._rows_for_ids("samples", ids, cols)
+        if tbl is None and ids:
+            raise self._not_tracked(ids)
         if tbl is None or "t" not in tbl.column_names:
             return pd.DataFrame(index=pd.MultiIndex.from_arrays([[], []], names=["id", "t"]))
         df = tbl.to_pandas()
         keys = [k for k in ("id", "step", "t") if k in df.columns]
         return df.sort_values(keys, kind="stable").set_index(["id", "t"])
+
+    def _tracking_select(self) -> str:
+        """The scene's ``tracking.select`` as the store's scene.toml records it (its default when unset)."""
+        try:
+            select = self.scene().get("tracking", {}).get("select", "none")
+        except ValueError:  # tomllib.TOMLDecodeError
+            return "unknown (scene.toml unreadable)"
+        return repr(select)
+
+    def _no_samples(self) -> NoSamples:
+        """The error of a reader asked for samples of a store that holds none: why, and what to change."""
+        select = self._tracking_select()
+        if select == "'none'":
+            why = (f"its scene tracked no particles (tracking.select = 'none' in {self.path / _SCENE}); run it "
+                   "with tracking.select set, e.g. --set tracking.select=all (or entered, region, random)")
+        else:
+            why = (f"its scene has tracking.select = {select}, but no sample was committed"
+                   + (" (the run is still going or was killed before its first flush)" if self.status == "running"
+                      else f" (status {self.status}: no particle was selected, or the run ended before the "
+                           "first sample time)"))
+        return NoSamples(f"store {self.path} has no samples: {why}")
+
+    def _not_tracked(self, ids: list[int]) -> NotTracked:
+        """The error of :meth:`history` asked only for ids the store has no samples of."""
+        asked = ", ".join(str(i) for i in sorted(set(ids))[:5]) + (", ..." if len(set(ids)) > 5 else "")
+        parts = self._parts("samples")
+        rows = sum(self._part_meta(p)[0].num_rows for p in parts)
+        stats = [st for p in parts for st in _id_stats(self._part_meta(p)[0]) if st is not None]
+        span = f" between {min(s[0] for s in stats)} and {max(s[1] for s in stats)}" if stats else ""
+        if rows <= _COUNT_IDS_ROWS:  # small enough to count the tracked ids exactly
+            tracked = np.unique(np.concatenate([pq.read_table(p, columns=["id"])["id"].to_numpy() for p in parts]))
+            e = ", ".join(str(int(i)) for i in tracked[np.linspace(0, tracked.size - 1, min(tracked.size, 5),
+                                                                    dtype=int)]) if tracked.size else ""
+            have = f"it tracked {tracked.size} particles, ids{span} (e.g. {e})"
+        else:
+            have = f"it holds {rows} samples of ids{span}"
+        return NotTracked(f"store {self.path} has no samples of id(s) {asked}: {have}; tracking.select = "
+                          f"{self._tracking_select()} in its scene.toml chooses which particles are tracked")
 
     def table(self, name: str) -> pd.DataFrame:
         """Every committed row of a table, in part order; an empty DataFrame if it has none."""
