@@ -2,7 +2,9 @@
 
     hemosph run SCENE [--set KEY=VALUE ...] [--t-end SECONDS] [--out DIR] [--threads N] [--no-progress]
                 [--resume]     continue a killed run in DIR (default runs/NAME) from its last checkpoint
-                               (prints the estimated steps and particles first; guards.max_steps_estimate)
+                               (prints the estimated steps and particles first; guards.max_steps_estimate;
+                               DIR/run.log gets the start summary, progress, guard trips, end summary;
+                               --no-progress prints progress lines on stderr instead of the bar)
     hemosph keys                    every scene key with its default, range and meaning
     hemosph scenes                  the built-in scenes
     hemosph show SCENE [--set ...]  the resolved scene as TOML
@@ -136,7 +138,7 @@ def cmd_run(a) -> int:
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        res = simulate(scene, out=out, t_end=a.t_end, progress=not a.no_progress, resume=a.resume,
+        res = simulate(scene, out=out, t_end=a.t_end, progress="log" if a.no_progress else True, resume=a.resume,
                        start_if_missing=a.start_if_missing)
     except SystemExit as e:
         print(f"hemosph: {e}; the store at {out} holds what was committed (status interrupted).", file=sys.stderr)
@@ -206,7 +208,8 @@ def _main(argv: list[str] | None) -> int:
     r.add_argument("--t-end", type=float, help="simulated end time, s (default: run.t_end)")
     r.add_argument("--out", help="run directory (default: runs/NAME)")
     r.add_argument("--threads", type=int, help="worker threads")
-    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--no-progress", action="store_true",
+                   help="no progress bar: periodic progress lines on stderr instead (every 10 s or 5 %% of t_end)")
     r.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its newest checkpoint (same scene and --set); what it "
                         "recorded after the checkpoint is recorded again")

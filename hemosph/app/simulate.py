@@ -7,6 +7,10 @@ Contract
   :class:`hemosph.io.store.Recorder` at the scene's output intervals; ``resume=True`` continues a store from
   its newest checkpoint, bit for bit.
 * The store is closed with the run's status (``finished``, ``failed``, ``interrupted``) and its message.
+* With a run directory, ``RUN/run.log`` (:mod:`hemosph.app.runlog`) receives the start-of-run summary, the
+  progress lines, a guard trip or other stop, and the end summary; ``progress="log"`` (``hemosph run
+  --no-progress``) prints the progress lines on stderr as well, ``True`` draws a bar whose ETA excludes the
+  compiling first step.
 * This module joins the run layer (the solver) to the io layer (the store), so it sits above both.
 """
 
@@ -65,7 +69,7 @@ def _stored_scene_text(scene: Scene, out: Path) -> str:
 
 
 def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = None, *,
-             progress: bool | None = None, meta: dict | None = None, resume: bool = False,
+             progress: bool | str | None = None, meta: dict | None = None, resume: bool = False,
              start_if_missing: bool = False) -> RunResult:
     """Run ``scene`` to ``t_end`` (default ``run.t_end``), recording into ``out`` when given.
 
@@ -78,7 +82,14 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     to numerics.threads, output.progress and run.t_end (else :class:`SceneError`).  Every checkpoint hands
     the pending events to the store and is followed by a neighbour-list rebuild, which the resumed run
     repeats (:meth:`Simulation.rebuild_neighbors`).
+
+    ``progress``: ``True`` a progress bar (its ETA measured from the end of the first step, which compiles;
+    ``compiling`` until then), ``"log"`` periodic progress lines on stderr (every 10 s of wall time or 5 %
+    of ``t_end``: step, t, particle-steps/s, ETA) for batch jobs, ``False`` nothing; default
+    ``output.progress`` (a bar or nothing).  With ``out``, the run log ``out/run.log`` is written in every
+    mode (:mod:`hemosph.app.runlog`).
     """
+    from hemosph.app.runlog import Progress, RunLog, end_summary, start_summary
     from hemosph.io.geometry import geometry_record
     from hemosph.io.store import Recorder, read_checkpoint
 
@@ -88,6 +99,9 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     if resume and out is None:
         raise ValueError("resume needs the run directory (out)")
     show = scene.output.progress if progress is None else progress
+    if show not in (True, False, "log"):
+        raise ValueError(f"progress must be True, False or 'log', got {show!r}")
+    mode = "log" if show == "log" else "bar" if show else "none"
     sim = Simulation(scene)
     rec = None
     ckpt = None
@@ -119,12 +133,13 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     ci = scene.output.checkpoint_interval
     next_frame, next_glob = 0.0, 0.0
     next_ckpt = ci if ci > 0 else math.inf
-    bar = None
-    if show:
-        from tqdm import tqdm
+    runlog = RunLog(out) if out is not None else None
+    if runlog is not None:
+        from hemosph import __version__
 
-        bar = tqdm(total=t_end, unit="s(sim)", desc=scene.scene.name, dynamic_ncols=True,
-                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s sim [{elapsed}<{remaining}{postfix}]")
+        runlog.write(start_summary(scene, sim, t_end, get_threads(), out=out, version=__version__,
+                                   resumed=(ckpt[0], ckpt[1]) if ckpt is not None else None))
+    prog = Progress(mode, t_end, scene.scene.name, t0=sim.t, log=runlog)
     n_fluid = int(np.count_nonzero(sim.P.kind == 0))
     t_wall0 = time.perf_counter()
     status, message = "finished", None
@@ -173,11 +188,10 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         sim.check_guards()
         record()
         max_steps = scene.run.max_steps
-        last_bar = 0.0
         last_flush = [time.perf_counter()]
         while sim.t < t_end - 1e-12:
             target = min(next_frame, next_glob, next_ckpt, next_sample, t_end)
-            sim.advance(target, max_steps=(max_steps - sim.step_count) if max_steps else 0)
+            sim.advance(target, max_steps=(max_steps - sim.step_count) if max_steps else 0, on_step=prog.on_step)
             record()
             if rec is not None and time.perf_counter() - last_flush[0] > FLUSH_WALL_S:
                 rec.flush()  # commit what is buffered: a killed run loses at most this much
@@ -191,10 +205,7 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                                      "sample": next_sample, "last": dict(last)}
                 rec.write_checkpoint(sim.step_count, sim.t, arrays, state)
                 sim.rebuild_neighbors()  # as the run resumed from this checkpoint does
-            if bar is not None:
-                bar.update(min(sim.t, t_end) - last_bar)
-                last_bar = min(sim.t, t_end)
-                bar.set_postfix_str(f"step {sim.step_count}, drho {sim.max_density_variation:.2%}")
+            prog.update(sim)
             if max_steps and sim.step_count >= max_steps:
                 break
         if rec is not None and sim.t > 0:
@@ -204,6 +215,8 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
             rec.add_rows("particles", sim.particles_table())
     except Unstable as e:
         status, message = "failed", str(e)
+        if runlog is not None:
+            runlog.write(f"GUARD TRIP: {e}")
         raise
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted at step {sim.step_count}, t = {sim.t:.6g} s"
@@ -216,8 +229,12 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         raise
     finally:
         wall = time.perf_counter() - t_wall0
-        if bar is not None:
-            bar.close()
+        prog.close()
+        if runlog is not None:
+            if status != "finished" and not (message or "").startswith("run stopped by guard"):
+                runlog.write(f"{status.upper()}: {message}")
+            runlog.write(end_summary(sim, status, message, wall, prog))
+            runlog.close()
         if rec is not None:
             try:
                 rec.close(status=status, message=message)
