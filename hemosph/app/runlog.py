@@ -217,7 +217,7 @@ class Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(total=self.t_end, initial=self._bar_n, unit="s(sim)", desc=name, dynamic_ncols=True,
-                            file=self.stream, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s sim [{elapsed}, "
+                            file=self.stream, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s sim [{elapsed}"
                                                          "{postfix}]")
             self.bar.set_postfix_str("compiling", refresh=True)
 
