@@ -168,7 +168,12 @@ class RunLog:
 
     def __init__(self, run_dir=None):
         self.path = Path(run_dir) / RUN_LOG if run_dir is not None else None
-        self._f = open(self.path, "a", encoding="utf-8") if self.path is not None else None  # noqa: SIM115
+        self._f = None
+        if self.path is not None:
+            try:
+                self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (kept open for the run)
+            except OSError as e:  # the run goes on without its log; say so once
+                print(f"hemosph: warning: cannot write the run log {self.path}: {e}", file=sys.stderr)
 
     def write(self, lines) -> None:
         if self._f is None:

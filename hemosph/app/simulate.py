@@ -137,8 +137,11 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     if runlog is not None:
         from hemosph import __version__
 
-        runlog.write(start_summary(scene, sim, t_end, get_threads(), out=out, version=__version__,
-                                   resumed=(ckpt[0], ckpt[1]) if ckpt is not None else None))
+        try:
+            runlog.write(start_summary(scene, sim, t_end, get_threads(), out=out, version=__version__,
+                                       resumed=(ckpt[0], ckpt[1]) if ckpt is not None else None))
+        except Exception as e:  # the log never stops a run (the store is open: it must be closed)
+            runlog.write(f"start summary unavailable: {type(e).__name__}: {e}")
     prog = Progress(mode, t_end, scene.scene.name, t0=sim.t, log=runlog)
     n_fluid = int(np.count_nonzero(sim.P.kind == 0))
     t_wall0 = time.perf_counter()
@@ -231,10 +234,14 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         wall = time.perf_counter() - t_wall0
         prog.close()
         if runlog is not None:
-            if status != "finished" and not (message or "").startswith("run stopped by guard"):
-                runlog.write(f"{status.upper()}: {message}")
-            runlog.write(end_summary(sim, status, message, wall, prog))
-            runlog.close()
+            try:
+                if status != "finished" and not (message or "").startswith("run stopped by guard"):
+                    runlog.write(f"{status.upper()}: {message}")
+                runlog.write(end_summary(sim, status, message, wall, prog))
+            except Exception as e:  # never in the way of closing the store
+                runlog.write(f"end summary unavailable: {type(e).__name__}: {e}")
+            finally:
+                runlog.close()
         if rec is not None:
             try:
                 rec.close(status=status, message=message)
