@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from hemosph.config.kinds import KIND_NAMES
+from hemosph.io.store import RUN_LOG  # the log's file name, defined with the store's other files
 
-RUN_LOG = "run.log"
 LOG_EVERY_S = 10.0  # a progress line at least this often (wall-clock seconds)
 LOG_EVERY_FRACTION = 0.05  # ... and at every 5 % of t_end
 BAR_REFRESH_S = 0.5  # the bar's postfix (ETA) is refreshed at most this often from inside a stretch of steps

@@ -8,6 +8,7 @@ A run directory ``RUN`` holds::
       scene.toml        the resolved scene text, exactly as run
       geometry.json     the geometry record: outline, openings and their laws (hemosph.io.geometry)
       manifest.json     the index of everything committed (see below)
+      run.log           the run's plain-text log (hemosph.app.runlog; not a part: no digest)
       frames/           part-{s0:010d}-{s1:010d}.parquet: full snapshots, rows sorted by (step, id)
       samples/          tracked particles, long format, rows sorted by (id, step)
       particles/        per-particle records
@@ -156,6 +157,9 @@ def _hemosph_version() -> str:
 
 
 _PART_NAME_RE = re.compile(r"^part-(?:\d+-\d+(?:-\d+)?|seq\d+)\.parquet$")
+
+
+RUN_LOG = "run.log"  # the run's plain-text log (written by hemosph.app.runlog; not a part, no digest)
 
 
 class StoreError(ValueError):
@@ -1458,6 +1462,8 @@ def _compact_into(src: Store, out: Path, part_rows: int, row_group_rows: int) ->
         shutil.copy2(src.path / _SCENE, out / _SCENE)
     if src.manifest.get("geometry"):
         shutil.copy2(src.path / src.manifest["geometry"], out / src.manifest["geometry"])
+    if (src.path / RUN_LOG).is_file():  # the run's log (hemosph.app.runlog) travels with its store
+        shutil.copy2(src.path / RUN_LOG, out / RUN_LOG)
     for table, names in src.manifest["parts"].items():
         if table == "samples":
             continue
@@ -1582,6 +1588,9 @@ def format_info(store: Store) -> str:
     if samples["rows"]:
         lines.append(f"  bytes per sample: {samples['bytes'] / samples['rows']:.1f} "
                      f"({samples['rows']} samples)")
+    log = store.path / RUN_LOG
+    if log.is_file():
+        lines.append(f"  run log {log} ({_fmt_bytes(log.stat().st_size)})")
     return "\n".join(lines)
 
 
