@@ -21,11 +21,27 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
     residence_km.png/.csv   residence-time distribution (first entry to final exit, one value per
                             particle): Kaplan-Meier survival per cohort (inflow through the inlet,
                             backflow through the outlet, initial), censored at t_end
-    washout.png/.csv        washout from t = 0 over the complete cycles, with the well-mixed (1 - EF)^n,
-                            EF = net stroke volume / volume
+    washout.png/.csv        washout from t = 0 over the complete cycles, with the well-mixed references:
+                            through-flow exp(-n SV / V) (a rigid chamber) and batch (1 - EF)^n (a chamber
+                            that fills, then ejects), EF = SV / V = net stroke volume / volume
     components.csv/.md      four-component volumes per cycle (Eriksson et al. 2010) by the inflow (inlet)
                             and outflow (outlet) openings, the backflow through the outlet apart, with the
                             prescribed inflow of each cycle beside the measured one
+    residence_km_cycles.png/.csv
+                            Kaplan-Meier of the inflow per cycle of entry and pooled from ``first_cycle``
+                            (the periodic-state criterion, default 1: the start-up cycle 0 left out)
+    residence_phase.png/.csv  residence-time maps at four phases, mean and std over the cycles >= first_cycle
+    stagnant.csv            area with residence time > 2 T at the end of the window (grid and particles), m^2
+                            and fraction of the chamber
+    entry_phase_km.png/.csv residence time of the inflow by its phase of entry (the inlet law's waves: E, A)
+    region_exposure.csv     mean exposure time per tracking region (the solver's region crossing events)
+    residence_eulerian.png/.csv
+                            dT/dt + u . grad T = 1 on a grid through the frames against the particle ages:
+                            the fields, their difference map and the RMS
+    ftle.png/.csv           forward and backward FTLE at the middle of the window with their ridges, and
+                            their change at half the integration time and twice the seed spacing
+    wall_shear.png/.csv, wall_shear_stats.csv
+                            wall shear stress along the outline over the window (s-t map), TAWSS and OSI
     vortex_tracks.png/.csv  vortex-centre tracks over the analysed cycle (Graftieaux Gamma1/Gamma2), cores
                             smaller than the kernel-support disc or weaker than 5 % of the strongest and
                             tracks shorter than 3 frames dropped (analysis.vortex.cores_from_store); the
@@ -41,7 +57,8 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
   whole run (maps at up to four frames spread over it), and summary.md says so.
 * Robustness: every piece runs on its own; an exception in one (an expected :class:`Skip`, e.g. "no
   vortex core found", or any error) is caught, the piece is listed as skipped with its reason in
-  summary.md and report.json, and the others are written.  Only an unreadable store raises.
+  summary.md and report.json (its section reads "Not available: <reason>"), and the others are written.
+  Only an unreadable store raises.
 * Geometry (the outline, the inlet's segment and width, the inflow law) comes from the store's geometry
   record (:meth:`hemosph.io.store.Store.geometry`), never from the geometry builder or the solver.  An old
   store without the record is read from its scene.toml; what that does not hold (the outline and segments
@@ -76,7 +93,7 @@ from hemosph.config.inflow import inlet_volume, law_from
 from hemosph.io import geometry
 from hemosph.io.store import Store, open_store
 
-from . import fields, pathlines, plots, residence, shear, vortex
+from . import fields, ftle, pathlines, plots, residence, residence_cycles, residence_eulerian, shear, vortex, wall_shear
 
 __all__ = ["DEFAULT_TIMES", "Skip", "Piece", "Report", "make_report", "velocity_figure", "add_arguments", "cli_main",
            "main"]
@@ -152,8 +169,10 @@ def _img(name: str, alt: str) -> str:
 class _Context:
     """What the pieces share: the store, its scene, geometry, numerics, the cycle and cached tables."""
 
-    def __init__(self, store: Store, out: Path, cycle_period, cycle, times, release_points, log):
+    def __init__(self, store: Store, out: Path, cycle_period, cycle, times, release_points, log, first_cycle=1):
         self.store = store
+        self.first_cycle = int(first_cycle)
+        self._inflow_times = None
         self.out = out
         self.log = log
         self.scene = residence.scene_dict(store)
@@ -547,13 +566,22 @@ def _piece_washout(ctx: _Context, piece: Piece) -> None:
     df.to_csv(ctx.out / "washout.csv", index=False)
     piece.files += ["washout.png", "washout.csv"]
     tab = df.rename(columns={"n": "cycles n", "t": "t [s]", "remaining": "remaining (mass) [-]",
-                             "remaining_number": "remaining (number) [-]", "well_mixed": "well mixed [-]",
+                             "remaining_number": "remaining (number) [-]",
+                             "through_flow": "well mixed, through-flow exp(-n SV/V) [-]",
+                             "well_mixed": "well mixed, batch (1 - EF)^n [-]",
                              "ef_of_cycle": "EF of cycle n [-]", "stroke_volume_of_cycle": "net SV of cycle n [m^2]"})
+    last = len(w.n) - 1
     piece.markdown = (f"Mass fraction of the blood present at t = 0 that has not left after n cycles of "
-                      f"T = {ctx.period:.4g} s ({ctx.period_source}), beside a well-mixed chamber with the mean "
-                      f"ejection fraction EF = {w.ejection_fraction:.4g}: (1 - EF)^n. EF = net stroke volume / "
-                      f"volume at the cycle start, the net stroke volume being the outflow through the outlet less "
-                      f"the backflow through it (mean {np.mean(w.stroke_volume):.4g} m^2 per cycle, volume "
+                      f"T = {ctx.period:.4g} s ({ctx.period_source}), beside two well-mixed chambers with "
+                      f"SV / V = EF = {w.ejection_fraction:.4g} (the net stroke volume over the volume at the cycle "
+                      f"start, mean over the cycles; EF = net stroke volume / volume). With through-flow (inflow and "
+                      f"outflow at once: a rigid chamber, its outlet always open) a well-mixed chamber "
+                      f"keeps exp(-n SV / V) (the continuous stirred tank, Danckwerts 1953): "
+                      f"**{100 * w.through_flow[last]:.3g} %** after {last} cycle(s), against "
+                      f"**{100 * w.remaining[last]:.3g} %** in the run; the batch formula (1 - EF)^n "
+                      f"({100 * w.well_mixed[last]:.3g} %) is the reference for a chamber that fills and then ejects "
+                      f"(a beating ventricle with valves). The net stroke volume is the outflow through the outlet "
+                      f"less the backflow through it (mean {np.mean(w.stroke_volume):.4g} m^2 per cycle, volume "
                       f"{w.volume_start:.4g} m^2 at t = 0; {ctx.opening_words()}). A particle that crosses an "
                       f"opening and comes back through it has not left. Data: [washout.csv](washout.csv).\n\n"
                       f"{_img('washout.png', 'washout')}\n\n{_md_table(tab)}")
@@ -778,6 +806,456 @@ def _piece_shear(ctx: _Context, piece: Piece) -> None:
                       f"{_md_table(pd.DataFrame(rows))}")
 
 
+# ----------------------------------------------------------------------- residence, cycle by cycle (issue 22)
+def _inflow_times(ctx: _Context) -> pd.DataFrame:
+    """Residence times of the inflow cohort (first entry through an inflow opening), cached."""
+    if ctx._inflow_times is None:
+        ctx._inflow_times = residence.residence_times(ctx.store, "inflow", stays_table=ctx.stays(), t_end=ctx.t_end)
+    return ctx._inflow_times
+
+
+def _cycle_words(ctx: _Context) -> str:
+    return (f"cycles of entry k >= {ctx.first_cycle} (0-based; the periodic-state criterion, --first-cycle, "
+            f"default 1: the start-up cycle 0 is left out)")
+
+
+def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
+    ctx.require_cycles()
+    res = _inflow_times(ctx)
+    if res.empty:
+        raise Skip("no particle entered through an inflow opening")
+    ck = residence_cycles.km_by_entry_cycle(res, ctx.period, first_cycle=ctx.first_cycle, t_end=ctx.t_end)
+    if ck.pooled is None:
+        raise Skip(f"no complete cycle of entry from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
+                   f"cycle(s) of T = {ctx.period:.4g} s; the start-up cycle(s) before cycle {ctx.first_cycle} are "
+                   "not pooled)")
+    curves = {f"cycle {k} ({k * ctx.period:.3g}-{(k + 1) * ctx.period:.3g} s)"
+              + ("" if k >= ctx.first_cycle else ", start-up"): km for k, km in ck.curves.items()}
+    curves[f"cycles {ctx.first_cycle}-{ctx.n_complete - 1} pooled"] = ck.pooled
+    residence.km_figure(curves, ctx.out / "residence_km_cycles.png", band=False,
+                        title=f"{ctx.name}: inflow residence time by cycle of entry")
+    tab = ck.summary.copy()
+    pooled = {"cycle": f"{ctx.first_cycle}-{ctx.n_complete - 1} pooled",
+              "particles": int(ck.summary.loc[ck.summary["included"], "particles"].sum()),
+              "left": int(ck.summary.loc[ck.summary["included"], "left"].sum()),
+              "censored": int(ck.summary.loc[ck.summary["included"], "censored"].sum()),
+              "median_s": ck.pooled.median(), "S_T": float(ck.pooled(ctx.period * (1 - 1e-12))),
+              "rmst_T_s": residence_cycles.restricted_mean(ck.pooled, ctx.period), "included": True}
+    tab = pd.concat([tab, pd.DataFrame([pooled])], ignore_index=True)
+    tab.to_csv(ctx.out / "residence_km_cycles.csv", index=False)
+    piece.files += ["residence_km_cycles.png", "residence_km_cycles.csv"]
+    show = tab[["cycle", "particles", "left", "censored", "median_s", "S_T", "rmst_T_s", "included"]].rename(
+        columns={"median_s": "median [s]", "S_T": "S(T) [-]", "rmst_T_s": "mean to T [s]"})
+    piece.markdown = (f"Kaplan-Meier survival of the inflow's residence time (mass-weighted, right-censored at t_end "
+                      f"= {ctx.t_end:.4g} s) for the blood that entered in each complete cycle, and pooled over the "
+                      f"{_cycle_words(ctx)}. S(T) is the fraction still inside one cycle after entry; 'mean to T' "
+                      f"the restricted mean int_0^T S dt (Royston & Parmar 2013); both NaN where no entrant of the "
+                      f"cycle could be followed for T. Data: [residence_km_cycles.csv](residence_km_cycles.csv).\n\n"
+                      f"{_img('residence_km_cycles.png', 'Kaplan-Meier per cycle')}\n\n{_md_table(show)}")
+
+
+def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
+    ctx.require_cycles()
+    T = ctx.period
+    phases = [0.0, 0.25 * T, 0.5 * T, 0.75 * T]
+    try:
+        pm = residence_cycles.phase_maps(ctx.store, T, phases, first_cycle=ctx.first_cycle, nx=60, t_end=ctx.t_end)
+    except ValueError as e:
+        raise Skip(str(e)) from e
+    n = len(phases)
+    X, Y = pm.X, pm.Y
+    w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
+    fig, axes = plots.new_figure(n, 2, size=(3.2, float(np.clip(2.8 * hh / w + 0.8, 2.0, 5.5))))
+    vmax = float(np.nanmax(pm.mean)) if np.isfinite(pm.mean).any() else 1.0
+    smax = float(np.nanmax(pm.std)) if np.isfinite(pm.std).any() else 1.0
+    rows = []
+    for p, phi in enumerate(phases):
+        for r, (F, lab, vm) in enumerate(((pm.mean[p], "mean RT [s]", vmax), (pm.std[p], "std over cycles [s]",
+                                                                                  smax))):
+            ax = axes[r, p]
+            mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(F), shading="nearest", cmap=plots.STYLE["cmap"],
+                                 vmin=0.0, vmax=vm or 1.0)
+            if ctx.outline is not None:
+                ol = np.vstack([ctx.outline, ctx.outline[:1]])
+                ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=0.8)
+            ax.set_aspect("equal", adjustable="box")
+            plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]" if p == 0 else None,
+                              title=f"{lab}, phase {phi:.3g} s" if r == 0 else f"std, phase {phi:.3g} s", grid=False)
+            if p == n - 1:
+                fig.colorbar(mesh, ax=ax).set_label(lab, fontsize=plots.STYLE["axes.labelsize"])
+        sa = residence_cycles.stagnant_area(X, Y, pm.mean[p], 2 * T)
+        rows.append({"phase [s]": phi, "cycles": len(pm.times[p]), "mean RT [s]": float(np.nanmean(pm.mean[p])),
+                     "mean std [s]": float(np.nanmean(pm.std[p])) if np.isfinite(pm.std[p]).any() else math.nan,
+                     "RT > 2T area [m^2]": sa["area"], "RT > 2T fraction [-]": sa["fraction"]})
+    fig.suptitle(f"{ctx.name}: residence time averaged over cycles {pm.cycles[0]}-{pm.cycles[-1]} at equal phase",
+                 fontsize=plots.STYLE["axes.titlesize"])
+    plots.save(fig, ctx.out / "residence_phase.png")
+    tab = pd.DataFrame(rows)
+    tab.to_csv(ctx.out / "residence_phase.csv", index=False)
+    piece.files += ["residence_phase.png", "residence_phase.csv"]
+    one = " With one cycle the spread is not defined (NaN)." if len(pm.cycles) < 2 else ""
+    skipped = f" Left out: {'; '.join(pm.skipped)}." if pm.skipped else ""
+    piece.markdown = (f"Particle ages interpolated on one {X.shape[1]} x {X.shape[0]} grid at phases "
+                      f"{', '.join(f'{p:.3g}' for p in phases)} s of the cycles {list(pm.cycles)} "
+                      f"({_cycle_words(ctx).replace('cycles of entry', 'cycles')}); node by node the mean and the "
+                      f"sample standard deviation over the cycles (a node outside the fluid in any cycle is "
+                      f"blank). Blood present at t = 0 has ages that are lower bounds.{one}{skipped} Data: "
+                      f"[residence_phase.csv](residence_phase.csv).\n\n{_img('residence_phase.png', 'phase maps')}"
+                      f"\n\n{_md_table(tab)}")
+
+
+def _piece_stagnant(ctx: _Context, piece: Piece) -> None:
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
+    ctx.require_cycles()
+    T = ctx.period
+    _a, b, words = ctx.span()
+    X, Y, RT, ts = residence.residence_map(ctx.store, b, nx=80)
+    if not np.isfinite(RT).any():
+        raise Skip(f"no fluid particle to interpolate at t = {ts:.4g} s")
+    grid = residence_cycles.stagnant_area(X, Y, RT, 2 * T)
+    snap = residence.age_snapshot(ctx.store, b, stays_table=ctx.stays())
+    part = residence_cycles.stagnant_volume(snap, 2 * T, ctx.rho0)
+    tab = pd.DataFrame([{"from": "grid (80 columns)", **grid}, {"from": "particles", **part}])
+    tab = tab[["from", "threshold", "area", "fluid_area", "fraction"]]
+    tab.to_csv(ctx.out / "stagnant.csv", index=False)
+    piece.files.append("stagnant.csv")
+    young = ("" if ts >= 2 * T else f" The store's blood is at most {ts:.4g} s old at t = {ts:.4g} s, less than "
+             f"2 T: nothing can be stagnant yet.")
+    piece.markdown = (f"Stagnant region: residence time above 2 cycles (2 T = {2 * T:.4g} s) at t = {ts:.4g} s, the "
+                      f"end of the window ({words}). From the age map (area = cell area x nodes above the threshold, "
+                      f"fraction of the fluid nodes): **{grid['area']:.4g} m^2, {100 * grid['fraction']:.3g} %** of "
+                      f"{grid['fluid_area']:.4g} m^2; from the particles (sum m / rho0 of those older than 2 T): "
+                      f"{part['area']:.4g} m^2, {100 * part['fraction']:.3g} % of {part['fluid_area']:.4g} m^2. "
+                      f"Blood present at t = 0 counts with its age since t = 0 (a lower bound).{young} Data: "
+                      f"[stagnant.csv](stagnant.csv).\n\n{_md_table(tab)}")
+
+
+def _inlet_law(ctx: _Context) -> dict | None:
+    for op in ctx.inlets:
+        if op.get("law"):
+            return dict(op["law"])
+    law = ctx.scene.get("inlet")
+    return dict(law) if law else None
+
+
+def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
+    ctx.require_cycles()
+    law = _inlet_law(ctx)
+    if law is None:
+        raise Skip("no inlet law in the store's geometry record or scene (no inflow phases)")
+    waves = residence_cycles.waves_of(law, ctx.period)
+    res = _inflow_times(ctx)
+    if res.empty:
+        raise Skip("no particle entered through an inflow opening")
+    tab, curves = residence_cycles.entry_phase_split(res, ctx.period, waves, first_cycle=ctx.first_cycle,
+                                                     t_end=ctx.t_end)
+    if tab.empty:
+        raise Skip(f"no inflow entry in a complete cycle from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
+                   f"cycle(s) of T = {ctx.period:.4g} s)")
+    residence.km_figure(curves, ctx.out / "entry_phase_km.png",
+                        title=f"{ctx.name}: residence time by entry phase")
+    tab.to_csv(ctx.out / "entry_phase.csv", index=False)
+    piece.files += ["entry_phase_km.png", "entry_phase.csv"]
+    wv = "; ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in waves)
+    how = ("the runs of u > 0 of the inlet's t_table / u_table" if law.get("waveform") == "table" else
+           f"the halves of the cycle (the inlet's waveform is {law.get('waveform', 'unknown')!r}, not a table)")
+    show = tab.drop(columns=["weight"]).rename(columns={"median_s": "median [s]", "S_T": "S(T) [-]",
+                                                         "rmst_T_s": "mean to T [s]"})
+    piece.markdown = (f"The inflow split by the phase of its entry into the cycle: {wv} ({how}; 'other': entries "
+                      f"outside them). Kaplan-Meier per group (mass-weighted, censored at t_end), {_cycle_words(ctx)}. "
+                      f"S(T): still inside one cycle after entry; 'mean to T': the restricted mean int_0^T S dt. "
+                      f"Data: [entry_phase.csv](entry_phase.csv).\n\n{_img('entry_phase_km.png', 'entry phase')}\n\n"
+                      f"{_md_table(show)}")
+
+
+def _piece_region_exposure(ctx: _Context, piece: Piece) -> None:
+    ev = ctx.store.events()
+    if ev.empty or "region" not in ev.columns or not ev["event"].astype(str).str.startswith("region_").any():
+        raise Skip("the store records no region crossings (the scene declares no tracking.regions)")
+    a, b, words = ctx.span()
+    tab = residence_cycles.region_exposure(ev, t_end=ctx.t_end, window=(a, b))
+    if tab.empty:
+        raise Skip(f"no tracked particle inside a region in the window ({words})")
+    tab.to_csv(ctx.out / "region_exposure.csv", index=False)
+    piece.files.append("region_exposure.csv")
+    show = tab.drop(columns=["window_start", "window_end"]).rename(columns={
+        "total_s": "total [s]", "mean_exposure_s": "mean exposure [s]", "median_exposure_s": "median exposure [s]",
+        "mean_visit_s": "mean visit [s]", "mean_inside": "mean number inside"})
+    piece.markdown = (f"Time the tracked blood spends in each of the scene's regions (tracking.regions; the solver "
+                      f"records every crossing), within the window ({words}): per particle the sum of its visits "
+                      f"clipped to the window, averaged over the particles that were in the region; visits open at "
+                      f"t_end end there (censored, lower bounds). Mean number inside = total / window length "
+                      f"(Little's law). Data: [region_exposure.csv](region_exposure.csv).\n\n{_md_table(show)}")
+
+
+# ------------------------------------------------------------------------- Eulerian cross-check, FTLE, WSS
+def _grid_nodes(ctx: _Context, spacing: float):
+    """(bounds, nx, ny) of a grid with nodes at both ends of the bounding box, about ``spacing`` apart."""
+    x0, x1, y0, y1 = ctx.bbox()
+    nx = max(2, int(round((x1 - x0) / spacing)) + 1)
+    ny = max(2, int(round((y1 - y0) / spacing)) + 1)
+    return (x0, x1, y0, y1), nx, ny
+
+
+def _grid_velocity(ctx: _Context, a: float, b: float, spacing: float):
+    bounds, nx, ny = _grid_nodes(ctx, spacing)
+    vel = ftle.GridVelocity.from_store(ctx.store, a, b, ctx.h, nx, ny, bounds, kernel=ctx.kernel)
+    if ctx.outline is not None:
+        from matplotlib.path import Path as MplPath
+
+        X, Y = np.meshgrid(vel.x, vel.y)
+        inside = MplPath(ctx.outline).contains_points(np.column_stack([X.ravel(), Y.ravel()]), radius=1e-12)
+        out = ~inside.reshape(X.shape)
+        vel.U[:, out] = np.nan
+        vel.V[:, out] = np.nan
+    return vel, bounds, nx, ny
+
+
+def _opening_segments(ctx: _Context, kind: str | None = None) -> list[np.ndarray]:
+    ctx._geometry()
+    if ctx._record is None:
+        return []
+    segs = []
+    for op in geometry.openings(ctx._record):
+        if kind is not None and op.get("kind") != kind:
+            continue
+        try:
+            segs.append(geometry.segment(op, ctx._record, ctx.store.path))
+        except geometry.GeometryMissing:
+            pass
+    return segs
+
+
+def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty or len(ctx.frames) < 2:
+        raise Skip("the store has fewer than two frames (the transport equation needs the velocity fields)")
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (no tracked particles' ages to compare with)")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    _a, b, words = ctx.span()
+    t0 = float(ctx.frames["t"].iloc[0])
+    if b <= t0:
+        raise Skip(f"the window ends at t = {b:.4g} s, not after the first frame")
+    x0, x1, y0, y1 = ctx.bbox()
+    # 2 dx (coarser when the grid would exceed ~6000 nodes), at least 10 cells across the narrower side
+    spacing = min(max(2 * ctx.dx, math.sqrt((x1 - x0) * (y1 - y0) / 6000.0)), min(x1 - x0, y1 - y0) / 10.0)
+    vel, bounds, nx, ny = _grid_velocity(ctx, t0, b, spacing)
+    X, Y = np.meshgrid(vel.x, vel.y)
+    # the initial field: the particles' ages at the first frame (0 everywhere when the run starts there)
+    T0 = np.zeros(X.shape)
+    if t0 > 0:
+        _, _, A0, _ = residence.residence_map(ctx.store, t0, nx=nx, ny=ny, bounds=bounds)
+        T0 = np.where(np.isfinite(A0), A0, 0.0)
+    segs = _opening_segments(ctx, "inlet")
+    inflow = residence_eulerian.near_segments(X, Y, segs, 2.0 * spacing) if segs else None
+    umax = float(np.nanmax(np.hypot(vel.U, vel.V))) if np.isfinite(vel.U).any() else 0.0
+    frame_dt = float(np.median(np.diff(vel.t)))
+    dt = min(0.5 * frame_dt, 2.0 * spacing / umax) if umax > 0 else 0.5 * frame_dt
+    res = residence_eulerian.solve(vel, t0, b, dt, T0=T0, inflow=inflow)
+    parts, rms = residence_eulerian.compare_ages(ctx.store, res, b)
+    _, _, TL, ts = residence.residence_map(ctx.store, b, nx=nx, ny=ny, bounds=bounds)
+    D = res.T - TL
+    ok = np.isfinite(D)
+    rms_grid = float(np.sqrt(np.mean(D[ok] ** 2))) if ok.any() else math.nan
+    if not np.isfinite(res.T).any():
+        raise Skip(f"the Eulerian field has no fluid node on the {spacing:.3g} m grid")
+    vmax = float(np.nanmax(np.r_[res.T[np.isfinite(res.T)], TL[np.isfinite(TL)]]))
+    dmax = float(np.nanmax(np.abs(D))) if ok.any() else 1.0
+    w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
+    fig, axes = plots.new_figure(3, 1, size=(3.4, float(np.clip(3.0 * hh / w + 0.9, 2.2, 6.0))))
+    for ax, F, title, cmap, lo, hi, lab in (
+            (axes[0, 0], res.T, "Eulerian T", plots.STYLE["cmap"], 0.0, vmax, "T [s]"),
+            (axes[0, 1], TL, "particle ages", plots.STYLE["cmap"], 0.0, vmax, "age [s]"),
+            (axes[0, 2], D, "T - age", "RdBu_r", -dmax, dmax, "difference [s]")):
+        mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(F), shading="nearest", cmap=cmap, vmin=lo, vmax=hi or 1.0)
+        fig.colorbar(mesh, ax=ax).set_label(lab, fontsize=plots.STYLE["axes.labelsize"])
+        if ctx.outline is not None:
+            ol = np.vstack([ctx.outline, ctx.outline[:1]])
+            ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=0.8)
+        ax.set_aspect("equal", adjustable="box")
+        plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
+    fig.suptitle(f"{ctx.name}: residence time at t = {b:.4g} s, Eulerian against Lagrangian",
+                 fontsize=plots.STYLE["axes.titlesize"])
+    plots.save(fig, ctx.out / "residence_eulerian.png")
+    mean_age = float(parts["age"].mean()) if len(parts) else math.nan
+    tab = pd.DataFrame([{"t [s]": b, "grid spacing [m]": spacing, "nodes": int(np.isfinite(res.T).sum()),
+                         "steps": res.steps, "particles compared": len(parts), "RMS T - age, particles [s]": rms,
+                         "mean T - age, particles [s]": float(parts["diff"].mean()) if len(parts) else math.nan,
+                         "mean age [s]": mean_age, "RMS (T - age map), grid [s]": rms_grid}])
+    tab.to_csv(ctx.out / "residence_eulerian.csv", index=False)
+    piece.files += ["residence_eulerian.png", "residence_eulerian.csv"]
+    piece.markdown = (f"The residence-time transport equation dT/dt + u . grad T = 1 (Ghirelli & Leckner 2004; "
+                      f"Esmaily-Moghadam et al. 2013) solved semi-Lagrangian (analysis.residence_eulerian) from "
+                      f"t = {t0:.4g} s to {b:.4g} s ({words}) on a {spacing:.3g} m grid through the stored frames "
+                      f"(velocity linear in time between frames), T = 0 where fluid comes in through the inlet; "
+                      f"compared with the solver's own particle ages at t = {ts:.4g} s: RMS of T - age over "
+                      f"{len(parts)} particles **{rms:.3g} s** (mean age {mean_age:.3g} s), RMS of the gridded "
+                      f"difference map {rms_grid:.3g} s. The Eulerian field diffuses (bilinear interpolation at each "
+                      f"of {res.steps} steps) where the ages jump between blood of different cycles. Data: "
+                      f"[residence_eulerian.csv](residence_eulerian.csv).\n\n"
+                      f"{_img('residence_eulerian.png', 'Eulerian cross-check')}\n\n{_md_table(tab)}")
+
+
+def _piece_ftle(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty:
+        raise Skip("the store has no frames")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    a, b, words = ctx.span()
+    fr = ctx.frames_in(a, b)
+    if len(fr) < 2:
+        raise Skip(f"{len(fr)} frame(s) in the window ({words}); the flow maps need at least two")
+    a, b = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])
+    x0, x1, y0, y1 = ctx.bbox()
+    # dx (coarser when the grid would exceed ~20000 nodes), at least 10 cells across the narrower side
+    spacing = min(max(ctx.dx, math.sqrt((x1 - x0) * (y1 - y0) / 20000.0)), min(x1 - x0, y1 - y0) / 10.0)
+    vel, _bounds, nx, ny = _grid_velocity(ctx, a, b, spacing)
+    X, Y = np.meshgrid(vel.x, vel.y)
+    t_mid, tau = 0.5 * (a + b), 0.5 * (b - a)
+    umax = float(np.nanmax(np.hypot(vel.U, vel.V))) if np.isfinite(vel.U).any() else 0.0
+    frame_dt = float(np.median(np.diff(vel.t)))
+    dt = min(0.5 * frame_dt, spacing / umax) if umax > 0 else 0.5 * frame_dt
+    u0, _ = vel(X, Y, t_mid)
+    seeds = np.isfinite(u0)
+    if not seeds.any():
+        raise Skip(f"no fluid on the grid at t = {t_mid:.4g} s")
+    X0, Y0 = np.where(seeds, X, np.nan), np.where(seeds, Y, np.nan)
+    fields_, rows = {}, []
+    for label, T_int in (("forward", tau), ("backward", -tau), ("forward, T/2", 0.5 * tau), ("backward, T/2",
+                                                                                          -0.5 * tau)):
+        XT, YT, left = ftle.flow_map(vel, X0, Y0, t_mid, T_int, dt)
+        sig = ftle.ftle(X, Y, XT, YT, T_int, left=left)
+        sig = np.where(seeds, sig, np.nan)
+        rid = ftle.ridges(sig, X, Y, quantile=0.9)
+        fields_[label] = (sig, rid)
+        # resolution: the seeds of every second node, the same velocity
+        sc = ftle.ftle(X[::2, ::2], Y[::2, ::2], XT[::2, ::2], YT[::2, ::2], T_int, left=left[::2, ::2])
+        fine = sig[::2, ::2]
+        both = np.isfinite(sc) & np.isfinite(fine)
+        rel = float(np.sqrt(np.mean((sc[both] - fine[both]) ** 2)) / np.sqrt(np.mean(fine[both] ** 2))) \
+            if both.any() else math.nan
+        fin = sig[np.isfinite(sig)]
+        rows.append({"map": label, "T [s]": T_int, "seeds": int(seeds.sum()),
+                     "left the fluid [%]": 100.0 * float(left[seeds].mean()),
+                     "median FTLE [1/s]": float(np.median(fin)) if fin.size else math.nan,
+                     "90th pct [1/s]": float(np.percentile(fin, 90)) if fin.size else math.nan,
+                     "max [1/s]": float(fin.max()) if fin.size else math.nan, "ridge nodes": int(rid.sum()),
+                     "2x spacing: RMS diff / RMS": rel})
+    w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
+    fig, axes = plots.new_figure(2, 1, size=(4.2, float(np.clip(3.6 * hh / w + 0.9, 2.4, 6.5))))
+    for ax, label in zip(axes[0], ("forward", "backward")):
+        sig, rid = fields_[label]
+        hi = float(np.nanpercentile(sig, 99)) if np.isfinite(sig).any() else 1.0
+        mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(sig), shading="nearest", cmap=plots.STYLE["cmap"],
+                             vmin=0.0, vmax=hi if hi > 0 else 1.0)
+        fig.colorbar(mesh, ax=ax).set_label("FTLE [1/s]", fontsize=plots.STYLE["axes.labelsize"])
+        ax.plot(X[rid], Y[rid], ".", color="white" if label == "forward" else "red", markersize=1.5,
+                label=("repelling" if label == "forward" else "attracting") + " ridges")
+        if ctx.outline is not None:
+            ol = np.vstack([ctx.outline, ctx.outline[:1]])
+            ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=0.8)
+        ax.set_aspect("equal", adjustable="box")
+        ax.legend(loc="upper right", fontsize=plots.STYLE["legend.fontsize"])
+        plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", grid=False,
+                          title=f"{label} FTLE, t = {t_mid:.4g} s, |T| = {tau:.3g} s")
+    plots.save(fig, ctx.out / "ftle.png")
+    tab = pd.DataFrame(rows)
+    tab.to_csv(ctx.out / "ftle.csv", index=False)
+    piece.files += ["ftle.png", "ftle.csv"]
+    piece.markdown = (f"Finite-time Lyapunov exponent sigma = ln(lambda_max(F^T F)) / (2 |T|) (Haller 2001; Shadden, "
+                      f"Lekien & Marsden 2005) of the flow map of a {nx} x {ny} grid of seeds ({spacing:.3g} m) at "
+                      f"t = {t_mid:.4g} s, the middle of the window ({words}), advected by RK4 (step {dt:.3g} s) "
+                      f"through the stored frames ({len(fr)}, {a:.4g}-{b:.4g} s) over T = +-{tau:.3g} s: forward "
+                      f"(repelling structures, white) and backward (attracting, red); ridges: nodes in the top 10 % "
+                      f"that are second-derivative maxima across the ridge. Seeds that leave the fluid (the outlet, "
+                      f"the walls' masked band) stop, and the FTLE is blank where their stencil touches them. "
+                      f"Convergence: the maps at half the integration time and, on every second seed, at twice the "
+                      f"spacing (RMS difference over RMS value on the common nodes) in the table. Data: "
+                      f"[ftle.csv](ftle.csv).\n\n{_img('ftle.png', 'FTLE')}\n\n{_md_table(tab)}")
+
+
+def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty:
+        raise Skip("the store has no frames")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    if ctx.outline is None:
+        raise Skip("the store's geometry record has no outline (the wall polyline)")
+    fl = ctx.scene.get("fluid", {})
+    if "nu" not in fl or not math.isfinite(ctx.rho0):
+        raise Skip("the scene has no fluid.nu or fluid.rho0 (the viscosity)")
+    mu = ctx.rho0 * float(fl["nu"])
+    a, b, words = ctx.span()
+    fr = ctx.frames_in(a, b)
+    if fr.empty:
+        raise Skip(f"no frame in the window ({words})")
+    ol = np.asarray(ctx.outline, float)
+    poly = np.vstack([ol, ol[:1]])
+    area2 = float(np.sum(ol[:, 0] * np.roll(ol[:, 1], -1) - np.roll(ol[:, 0], -1) * ol[:, 1]))
+    inward = "left" if area2 > 0 else "right"  # counter-clockwise: the fluid is on the left
+    spacing = 2.0 * ctx.dx
+    tabs = []
+    for step, t in zip(fr["step"], fr["t"]):
+        snap = ctx.store.frame(int(step))
+        ws = wall_shear.wall_shear(snap, poly, mu, ctx.h, spacing=spacing, inward=inward, kernel=ctx.kernel)
+        tabs.append(ws.assign(t=float(t)))
+    s0 = tabs[0]
+    segs = _opening_segments(ctx)
+    near = residence_eulerian.near_segments(s0["x"].to_numpy()[None], s0["y"].to_numpy()[None], segs,
+                                            2.5 * ctx.h)[0] if segs else np.zeros(len(s0), bool)
+    tau = np.array([tb["tau_w"].to_numpy(float) for tb in tabs])
+    tau[:, near] = np.nan
+    if not np.isfinite(tau).any():
+        raise Skip(f"no wall station has fluid at both probe points, 2.5 h and 5 h = {5 * ctx.h:.3g} m from the wall")
+    ts = fr["t"].to_numpy(float)
+    s = s0["s"].to_numpy(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tawss = np.nanmean(np.abs(tau), axis=0)
+        osi = 0.5 * (1.0 - np.abs(np.nanmean(tau, axis=0)) / tawss)
+    long = pd.concat([tb.assign(opening=near) for tb in tabs], ignore_index=True)
+    long.loc[long["opening"], "tau_w"] = np.nan
+    long[["t", "s", "x", "y", "tau_w", "opening"]].to_csv(ctx.out / "wall_shear.csv", index=False)
+    stats = pd.DataFrame({"s": s, "x": s0["x"], "y": s0["y"], "tawss_pa": tawss, "osi": osi, "opening": near})
+    stats.to_csv(ctx.out / "wall_shear_stats.csv", index=False)
+    fig, axes = plots.new_figure(1, 2, size=(8.0, 3.4))
+    lim = float(np.nanpercentile(np.abs(tau), 99)) or 1.0
+    mesh = axes[0, 0].pcolormesh(s, ts, np.ma.masked_invalid(tau), shading="nearest", cmap="RdBu_r", vmin=-lim,
+                                 vmax=lim)
+    fig.colorbar(mesh, ax=axes[0, 0]).set_label("tau_w [Pa]", fontsize=plots.STYLE["axes.labelsize"])
+    plots.apply_style(axes[0, 0], xlabel="arc length along the outline s [m]", ylabel="t [s]", grid=False,
+                      title=f"{ctx.name}: wall shear stress over {words}")
+    ax = axes[1, 0]
+    ax.plot(s, tawss, "-", label="time-averaged |tau_w| [Pa]")
+    ax2 = ax.twinx()
+    ax2.plot(s, osi, "-", color="C1", label="OSI [-]")
+    ax2.set_ylim(0, 0.5)
+    ax2.set_ylabel("OSI [-]", fontsize=plots.STYLE["axes.labelsize"])
+    plots.apply_style(ax, xlabel="arc length along the outline s [m]", ylabel="TAWSS [Pa]")
+    ax.legend(loc="upper left", fontsize=plots.STYLE["legend.fontsize"])
+    ax2.legend(loc="upper right", fontsize=plots.STYLE["legend.fontsize"])
+    plots.save(fig, ctx.out / "wall_shear.png")
+    piece.files += ["wall_shear.png", "wall_shear.csv", "wall_shear_stats.csv"]
+    fin = np.isfinite(tawss)
+    k = int(np.nanargmax(tawss))
+    tab = pd.DataFrame([{"stations": int(fin.sum()), "frames": len(ts), "mean TAWSS [Pa]": float(np.nanmean(tawss)),
+                         "max TAWSS [Pa]": float(tawss[k]), "at (x, y) [m]": f"({s0['x'].iloc[k]:.4g}, "
+                         f"{s0['y'].iloc[k]:.4g})", "max |tau_w| [Pa]": float(np.nanmax(np.abs(tau))),
+                         "mean OSI [-]": float(np.nanmean(osi)), "stations with OSI > 0.2": int(np.sum(osi > 0.2))}])
+    piece.markdown = (f"Wall shear stress tau_w = mu du_t/dn (mu = {mu:.3g} Pa s) at stations every {spacing:.3g} m "
+                      f"along the outline (analysis.wall_shear: the SPH velocity at 2.5 h and 5 h from the wall, "
+                      f"one-sided second-order difference, exact for a parabolic profile), in the {len(ts)} frames "
+                      f"of the window ({words}); stations within 2.5 h of an opening (not a wall) are blank. Sign: "
+                      f"positive where the near-wall flow runs along the outline's counter-clockwise direction. "
+                      f"Time-averaged WSS TAWSS = mean |tau_w| and oscillatory shear index OSI = (1 - |mean tau_w| / "
+                      f"mean |tau_w|) / 2 (He & Ku 1996) per station. Data: [wall_shear.csv](wall_shear.csv), "
+                      f"[wall_shear_stats.csv](wall_shear_stats.csv).\n\n{_img('wall_shear.png', 'wall shear')}\n\n"
+                      f"{_md_table(tab)}")
+
+
 # ------------------------------------------------------------------------------------------ parameters
 def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
     """(rows of the run-parameter table, notes on what could not be told)."""
@@ -859,6 +1337,14 @@ _PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
     ("residence_distribution", "Residence-time distribution", _piece_residence_km),
     ("washout", "Washout", _piece_washout),
     ("components", "Four components per cycle", _piece_components),
+    ("residence_cycles", "Residence time per cycle of entry (Kaplan-Meier after the start-up)", _piece_km_cycles),
+    ("residence_phase", "Residence-time maps averaged over phase, with their spread", _piece_residence_phase),
+    ("stagnant", "Stagnant area (residence time > 2 cycles)", _piece_stagnant),
+    ("entry_phase", "Residence time by entry phase (E wave, A wave)", _piece_entry_phase),
+    ("region_exposure", "Mean exposure time per region", _piece_region_exposure),
+    ("eulerian_residence", "Eulerian residence-time cross-check", _piece_eulerian),
+    ("ftle", "Finite-time Lyapunov exponents (forward, backward, ridges)", _piece_ftle),
+    ("wall_shear", "Wall shear stress along the wall", _piece_wall_shear),
     ("vortex", "Vortex-centre track", _piece_vortex),
     ("shear", "Shear exposure", _piece_shear),
     ("periodicity", "Cycle-to-cycle periodicity", _piece_periodicity),
@@ -875,21 +1361,26 @@ def _log_fn(progress: bool):
 
 def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int | None = None,
                 times: Sequence[float] = DEFAULT_TIMES, release_points=None, progress: bool = True,
-                pieces: Sequence[str] | None = None) -> Report:
+                pieces: Sequence[str] | None = None, first_cycle: int = 1) -> Report:
     """Write the report of the store ``run`` into ``out`` (default ``RUN/report``); see the module docstring.
 
     ``cycle_period`` [s] (default the scene's ``inlet.period``), ``cycle`` (the cycle k analysed, default
     the last complete one), ``times`` (instants of the velocity maps [s into the cycle]), ``release_points``
     ((N, 2) [m], default a 3 x 3 grid over the outline's bounding box kept inside it, plus a point 4 dx
     inside the inlet), ``pieces`` (names to make, default all: velocity, pathlines, residence_map,
-    residence_distribution, washout, components, vortex, shear).  Raises only when ``run`` holds no
-    readable store or for a bad argument; returns a :class:`Report`.
+    residence_distribution, washout, components, residence_cycles, residence_phase, stagnant, entry_phase,
+    region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity), ``first_cycle`` (the
+    periodic-state criterion of the per-cycle residence pieces: cycles before it are the start-up, left out;
+    default 1, i.e. without cycle 0).  Raises only when ``run`` holds no readable store or for a bad
+    argument; returns a :class:`Report`.
     """
     store = run if isinstance(run, Store) else open_store(run)
     if cycle_period is not None and not (float(cycle_period) > 0 and math.isfinite(float(cycle_period))):
         raise ValueError(f"cycle_period must be > 0, got {cycle_period!r}")
     if cycle is not None and int(cycle) < 0:
         raise ValueError(f"cycle must be >= 0, got {cycle!r}")
+    if int(first_cycle) < 0:
+        raise ValueError(f"first_cycle must be >= 0, got {first_cycle!r}")
     known = [p[0] for p in _PIECES]
     if pieces is not None and set(pieces) - set(known):
         raise ValueError(f"unknown pieces {sorted(set(pieces) - set(known))}; known: {known}")
@@ -898,7 +1389,7 @@ def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int 
     log = _log_fn(progress)
     t_start = time.perf_counter()
     log(f"{store.path} -> {out}")
-    ctx = _Context(store, out, cycle_period, cycle, times, release_points, log)
+    ctx = _Context(store, out, cycle_period, cycle, times, release_points, log, first_cycle=first_cycle)
     todo = [p for p in _PIECES if pieces is None or p[0] in pieces]
     done: list[Piece] = []
     for i, (name, title, fn) in enumerate(todo, start=1):
@@ -953,6 +1444,8 @@ def _write_summary(ctx: _Context, pieces: list[Piece]) -> Path:
     for p in pieces:
         if p.status == "done":
             lines += ["", f"## {p.title}", "", p.markdown.strip()]
+        else:
+            lines += ["", f"## {p.title}", "", f"Not available: {p.reason}"]
     skipped = [p for p in pieces if p.status != "done"]
     lines += ["", "## Skipped", ""]
     lines += [f"- {p.title} (`{p.name}`): {p.reason}" for p in skipped] if skipped else ["Nothing."]
@@ -968,14 +1461,18 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", help="report directory (default: RUN/report)")
     p.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period)")
     p.add_argument("--cycle", type=int, help="cycle k analysed, [k T, (k+1) T] (default: the last complete one)")
+    p.add_argument("--first-cycle", type=int, default=1,
+                   help="first cycle of the periodic state for the per-cycle residence pieces (default 1: "
+                        "the start-up cycle 0 left out)")
     return p
 
 
 def cli_main(a) -> int:
     """Run :func:`make_report` for parsed arguments (``run``, ``out``, ``cycle_period``, ``cycle``)."""
     try:
+        first = getattr(a, "first_cycle", None)
         rep = make_report(a.run, getattr(a, "out", None), cycle_period=getattr(a, "cycle_period", None),
-                          cycle=getattr(a, "cycle", None))
+                          cycle=getattr(a, "cycle", None), first_cycle=1 if first is None else first)
     except (FileNotFoundError, ValueError) as e:
         print(f"hemosph: error: {e}", file=sys.stderr)
         return 2

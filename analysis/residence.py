@@ -36,7 +36,10 @@ Contract
   and residual volume (Eriksson et al. 2010) by the inflow and outflow openings, with the backflow, the
   gross and the net outflow (the stroke volume) beside them (identities in its docstring);
   :func:`washout` gives the mass fraction of the blood present at a cycle's start that has not left after
-  n cycles, beside the well-mixed bound ``(1 - EF)^n`` with EF = net stroke volume / volume.
+  n cycles, beside two well-mixed references with EF = net stroke volume / volume: the through-flow one
+  ``exp(-n SV / V)`` (:func:`well_mixed_through_flow`: a rigid chamber, inflow and outflow at once, as the
+  rigid LV scenes with an always-open outlet) and the batch one ``(1 - EF)^n`` (a chamber that fills, mixes
+  and then ejects, as a beating ventricle with valves).
 * :func:`residence_map` interpolates the particles' ages onto a grid with :func:`analysis.fields.to_grid`
   (NaN outside the fluid).
 * Figure functions save a PNG (style of :mod:`analysis.plots`, SI units on every axis) and return its path.
@@ -72,6 +75,8 @@ __all__ = [
     "KaplanMeier",
     "kaplan_meier",
     "Washout",
+    "well_mixed_through_flow",
+    "well_mixed_batch",
     "washout",
     "four_components",
     "age_snapshot",
@@ -524,8 +529,10 @@ def _inside(t_in, t_out, t) -> np.ndarray:
 @dataclass(frozen=True)
 class Washout:
     """Washout from the cycle starting at ``t_start``: ``remaining[n]`` (mass fraction of the blood
-    present at ``t_start`` that has not left by ``t[n] = t_start + n T``), the well-mixed reference
-    ``well_mixed[n] = (1 - EF)^n``, the mean ejection fraction ``ejection_fraction`` and its values
+    present at ``t_start`` that has not left by ``t[n] = t_start + n T``), the well-mixed references
+    ``through_flow[n] = exp(-n EF)`` (:func:`well_mixed_through_flow`, EF = SV / V: the reference of a rigid
+    chamber with through-flow) and ``well_mixed[n] = (1 - EF)^n`` (:func:`well_mixed_batch`: a chamber that
+    fills and then ejects), the mean ejection fraction ``ejection_fraction`` and its values
     per cycle ``ef_per_cycle`` (net stroke volume of the cycle / volume at its start), the net stroke
     volumes ``stroke_volume`` [m^2] (outflow - backflow through the outflow openings, per cycle), the
     volume present at ``t_start`` ``volume_start`` [m^2] and the ``inflow`` / ``outflow`` openings."""
@@ -543,10 +550,52 @@ class Washout:
     period: float
     inflow: tuple = ()
     outflow: tuple = ()
+    through_flow: np.ndarray | None = None
 
     def to_frame(self) -> pd.DataFrame:
-        return pd.DataFrame({"n": self.n, "t": self.t, "remaining": self.remaining,
-                             "remaining_number": self.remaining_number, "well_mixed": self.well_mixed})
+        df = pd.DataFrame({"n": self.n, "t": self.t, "remaining": self.remaining,
+                           "remaining_number": self.remaining_number, "well_mixed": self.well_mixed})
+        if self.through_flow is not None:
+            df["through_flow"] = self.through_flow
+        return df
+
+
+def well_mixed_through_flow(n, stroke_volume, volume) -> np.ndarray:
+    """Fraction of a well-mixed chamber's content left after ``n`` cycles of through-flow: ``exp(-n SV / V)``.
+
+    A chamber of constant volume V (a rigid ventricle: what flows in flows out at the same time) whose content
+    is perfectly mixed at every instant loses blood of the original cohort, of mass M, at the rate at which
+    it flows out times its concentration, ``dM/dt = -Q(t) M / V``, so ``M(t) / M(0) = exp(-int_0^t Q dt / V)``
+    and after n cycles of stroke volume ``SV = int_cycle Q dt``::
+
+        R(n) = exp(-n SV / V)
+
+    the washout of the continuous stirred-tank reactor (Danckwerts 1953, *Continuous flow systems:
+    distribution of residence times*, Chem. Eng. Sci. 2, 1-13; Levenspiel 1999, *Chemical Reaction
+    Engineering*, 3rd ed., ch. 11: the mixed-flow reactor, ``exp(-t / tau)`` with ``tau = V / Q``).  It lies
+    above the batch reference ``(1 - EF)^n`` (:func:`well_mixed_batch`, EF = SV / V) because blood that has
+    just come in leaves again in the same cycle.  ``stroke_volume`` and ``volume`` in one unit (m^2 per unit
+    depth in 2-D; their ratio may be passed with ``volume = 1``); ``n`` may be an array.
+    """
+    ratio = float(stroke_volume) / float(volume)
+    if not (ratio >= 0 and math.isfinite(ratio)):
+        raise ValueError(f"SV / V must be finite and >= 0, got {ratio!r}")
+    return np.exp(-np.asarray(n, dtype=np.float64) * ratio)
+
+
+def well_mixed_batch(n, ejection_fraction) -> np.ndarray:
+    """Fraction left after ``n`` cycles of a chamber that fills, mixes completely and then ejects the fraction
+    EF of its content each cycle: ``(1 - EF)^n``.
+
+    After filling, the original cohort is ``1 - EF`` of the end-diastolic volume (ESV / EDV); ejection takes
+    every part alike, so each cycle multiplies it by ``1 - EF`` (the indicator-dilution washout of a ventricle
+    with valves, e.g. Holt 1956, *Estimation of the residual volume of the ventricle of the dog's heart by two
+    indicator dilution technics*, Circ. Res. 4, 187-195).  For a rigid chamber with through-flow use
+    :func:`well_mixed_through_flow`."""
+    ef = float(ejection_fraction)
+    if not (0.0 <= ef <= 1.0):
+        raise ValueError(f"the ejection fraction must lie in [0, 1], got {ef!r}")
+    return (1.0 - ef) ** np.asarray(n, dtype=np.float64)
 
 
 def _cycle_volumes(v: pd.DataFrame, cls: np.ndarray, bounds: np.ndarray, rho0: float,
@@ -582,7 +631,7 @@ def _cycle_volumes(v: pd.DataFrame, cls: np.ndarray, bounds: np.ndarray, rho0: f
 def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho0: float | None = None,
             t_end: float | None = None, stays_table: pd.DataFrame | None = None, inflow=None,
             outflow=None) -> Washout:
-    """Washout curve of the blood present at ``t0``, beside the well-mixed bound.
+    """Washout curve of the blood present at ``t0``, beside the well-mixed references.
 
     On the :func:`visits` (a particle out on an excursion through an opening and back has not left).
     Present at ``t0``: visits with ``t_in <= t0 < t_out``.  After n cycles::
@@ -593,8 +642,11 @@ def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho
     as washed out even if it comes back later through another opening.  ``R(1) = residual / v_start`` of
     :func:`four_components` for the cycle from ``t0``.
 
-    Well-mixed reference: a chamber that ejects the fraction EF of its (perfectly mixed) content each
-    cycle keeps ``(1 - EF)^n`` of it.  EF is the mean over the analysed cycles of the *net* stroke volume
+    Well-mixed references, with EF = SV / V: a rigid chamber with through-flow, perfectly mixed at every
+    instant, keeps ``through_flow = exp(-n SV / V)`` (:func:`well_mixed_through_flow`; the reference for the
+    rigid LV scenes, whose outlet is always open and whose inflow leaves at once); a chamber that fills,
+    mixes and then ejects the fraction EF of its content each cycle keeps ``well_mixed = (1 - EF)^n``
+    (:func:`well_mixed_batch`).  EF is the mean over the analysed cycles of the *net* stroke volume
     over the volume present at the cycle's start, ``net_outflow / v_start`` of :func:`four_components`
     (``net_outflow = outflow - backflow`` through the outflow openings): blood that flows back in through
     an always-open outlet and out again is not ejection (in the main LV job the gross outflow would give
@@ -624,7 +676,8 @@ def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho
     ef = cyc["ejection_fraction"].to_numpy(np.float64)
     EF = float(np.nanmean(ef))
     n = np.arange(bounds.size)
-    return Washout(n=n, t=bounds, remaining=rem, remaining_number=rem_n, well_mixed=(1.0 - EF) ** n,
+    return Washout(n=n, t=bounds, remaining=rem, remaining_number=rem_n, well_mixed=well_mixed_batch(n, EF),
+                   through_flow=well_mixed_through_flow(n, EF, 1.0),
                    ejection_fraction=EF, ef_per_cycle=ef, stroke_volume=cyc["net_outflow"].to_numpy(np.float64),
                    volume_start=m0 / rho0, t_start=float(bounds[0]), period=float(period), inflow=inflow,
                    outflow=outflow)
@@ -795,16 +848,19 @@ def km_figure(curves: Mapping[str, KaplanMeier] | KaplanMeier, path, *, referenc
 
 
 def washout_figure(curves: Mapping[str, Washout] | Washout, path, *, title: str = "") -> Path:
-    """Washout curves: remaining fraction [-] against cycles n [-], each with its well-mixed (1 - EF)^n
-    drawn dashed.  Saves a PNG and returns its path."""
+    """Washout curves: remaining fraction [-] against cycles n [-], each with its well-mixed references drawn
+    dashed (through-flow exp(-n SV / V)) and dotted (batch (1 - EF)^n).  Saves a PNG and returns its path."""
     if isinstance(curves, Washout):
         curves = {f"from t = {curves.t_start:.3g} s": curves}
     fig, axes = plots.new_figure(1, 1)
     ax = axes[0, 0]
     for label, w in curves.items():
         line = ax.plot(w.n, w.remaining, "o-", label=f"{label}")[0]
-        ax.plot(w.n, w.well_mixed, "--", color=line.get_color(),
-                label=f"well mixed (1 - EF)^n, EF = {w.ejection_fraction:.3f}")
+        if w.through_flow is not None:
+            ax.plot(w.n, w.through_flow, "--", color=line.get_color(),
+                    label=f"well mixed, through-flow exp(-n SV/V), SV/V = {w.ejection_fraction:.3f}")
+        ax.plot(w.n, w.well_mixed, ":", color=line.get_color(),
+                label=f"well mixed, batch (1 - EF)^n, EF = {w.ejection_fraction:.3f}")
     ax.set_ylim(0, 1.02)
     plots.apply_style(ax, xlabel="cycles n [-]", ylabel="fraction remaining [-]", title=title)
     ax.legend(loc="best", fontsize=plots.STYLE["legend.fontsize"])

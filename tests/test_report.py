@@ -50,7 +50,7 @@ def test_report_writes_summary_and_every_file_it_lists(full, duct):
         assert name in images, f"{name} not embedded"
     done = {p.name for p in full.pieces if p.status == "done"}
     assert done == {"velocity", "pathlines", "residence_map", "residence_distribution", "washout", "components",
-                    "shear"}
+                    "shear", "stagnant", "eulerian_residence", "ftle"}
     for f in full.files:
         assert f.is_file() and f.stat().st_size > 0
     # the run's parameters
@@ -62,8 +62,13 @@ def test_report_writes_summary_and_every_file_it_lists(full, duct):
 
 
 def test_plug_flow_has_no_vortex_and_says_so(full):
-    assert set(full.skipped) == {"vortex", "periodicity"}  # one complete cycle: nothing to compare it with
+    # one complete cycle: nothing to compare it with, no cycle after the start-up; no regions; the 2 mm duct is
+    # narrower than the wall-shear probes (5 h)
+    assert set(full.skipped) == {"vortex", "periodicity", "residence_cycles", "residence_phase", "entry_phase",
+                                 "region_exposure", "wall_shear"}
     assert "no vortex core" in full.skipped["vortex"]
+    assert "no complete cycle" in full.skipped["residence_cycles"]
+    assert "tracking.regions" in full.skipped["region_exposure"]
     md = full.summary.read_text()
     skipped = md.split("## Skipped", 1)[1]
     assert "Vortex-centre track" in skipped and "no vortex core" in skipped
@@ -200,3 +205,45 @@ def test_periodicity_pairs_frames_less_than_a_step_off_phase(duct, tmp_path):
     far = R.make_report(duct, tmp_path / "far", cycle_period=0.05 + 3.0 * dt, cycle=2, pieces=["periodicity"],
                         progress=False)
     assert far.pieces[0].status == "skipped"
+
+
+def test_report_has_the_cycle_by_cycle_residence_ftle_and_eulerian_sections(duct, tmp_path):
+    """Issue 22: with T = 0.05 s the duct holds three complete cycles, so the per-cycle residence pieces are made
+    (cycles 1 and 2 after the start-up); FTLE (plug flow: zero), the Eulerian cross-check (plug flow: the
+    particle ages within about a grid cell) and the through-flow washout reference are in summary.md, and the
+    pieces the store cannot feed say "Not available" with the reason."""
+    rep = R.make_report(duct, tmp_path / "rep", cycle_period=0.05, cycle=1, times=(0.0,), progress=False)
+    st = {p.name: p.status for p in rep.pieces}
+    for name in ("residence_cycles", "residence_phase", "stagnant", "entry_phase", "eulerian_residence", "ftle",
+                 "washout"):
+        assert st[name] == "done", (name, rep.skipped.get(name))
+    md = rep.summary.read_text()
+    for title in ("Residence time per cycle of entry", "Residence-time maps averaged over phase", "Stagnant area",
+                  "Residence time by entry phase", "Eulerian residence-time cross-check",
+                  "Finite-time Lyapunov exponents", "Wall shear stress along the wall",
+                  "Mean exposure time per region"):
+        assert f"## {title}" in md, title
+    assert "Not available: the store records no region crossings" in md
+    assert "exp(-n SV / V)" in md and "(1 - EF)^n" in md
+    km = pd.read_csv(rep.out / "residence_km_cycles.csv")
+    assert km["included"].tolist()[:3] == [False, True, True]
+    ph = pd.read_csv(rep.out / "residence_phase.csv")
+    assert len(ph) == 4 and (ph["cycles"] == 2).all()
+    ep = pd.read_csv(rep.out / "entry_phase.csv")
+    assert set(ep["entry phase"]) == {"first half", "second half"}  # constant inflow: no waves in the law
+    eu = pd.read_csv(rep.out / "residence_eulerian.csv")
+    assert eu["particles compared"].iloc[0] > 50
+    cell = 0.01 / 50 / 0.1  # 2 ms: one 0.2 mm cell at 0.1 m/s, the offset of test_analysis_eulerian_wall
+    assert eu["RMS T - age, particles [s]"].iloc[0] < 3 * cell
+    fl = pd.read_csv(rep.out / "ftle.csv")
+    assert set(fl["map"]) >= {"forward", "backward"} and (fl["max [1/s]"].abs() < 1e-6).all()  # plug flow
+    w = pd.read_csv(rep.out / "washout.csv")
+    np.testing.assert_allclose(w["through_flow"], np.exp(-w["n"] * w["ef_of_cycle"].mean()), rtol=1e-12)
+    for name in ("residence_km_cycles.png", "residence_phase.png", "entry_phase_km.png", "residence_eulerian.png",
+                 "ftle.png"):
+        assert (rep.out / name).stat().st_size > 0 and f"]({name})" in md
+    # the periodic-state criterion is an argument
+    rep2 = R.make_report(duct, tmp_path / "rep2", cycle_period=0.05, progress=False, first_cycle=3,
+                         pieces=["residence_cycles", "residence_phase"])
+    assert set(rep2.skipped) == {"residence_cycles", "residence_phase"}
+    assert R.main([str(duct), "--out", str(tmp_path / "cli"), "--cycle-period", "0.05", "--first-cycle", "2"]) == 0
