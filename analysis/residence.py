@@ -575,11 +575,10 @@ def well_mixed_through_flow(n, stroke_volume, volume) -> np.ndarray:
     Engineering*, 3rd ed., ch. 11: the mixed-flow reactor, ``exp(-t / tau)`` with ``tau = V / Q``).  It lies
     above the batch reference ``(1 - EF)^n`` (:func:`well_mixed_batch`, EF = SV / V) because blood that has
     just come in leaves again in the same cycle.  ``stroke_volume`` and ``volume`` in one unit (m^2 per unit
-    depth in 2-D; their ratio may be passed with ``volume = 1``); ``n`` may be an array.
+    depth in 2-D; their ratio may be passed with ``volume = 1``); ``n`` may be an array.  Meaningful for
+    0 <= SV / V; not checked (a cycle with more backflow than outflow has a net SV < 0).
     """
-    ratio = float(stroke_volume) / float(volume)
-    if not (ratio >= 0 and math.isfinite(ratio)):
-        raise ValueError(f"SV / V must be finite and >= 0, got {ratio!r}")
+    ratio = float(stroke_volume) / float(volume)  # (a net SV < 0, more backflow than outflow, gives R > 1)
     return np.exp(-np.asarray(n, dtype=np.float64) * ratio)
 
 
@@ -591,11 +590,8 @@ def well_mixed_batch(n, ejection_fraction) -> np.ndarray:
     every part alike, so each cycle multiplies it by ``1 - EF`` (the indicator-dilution washout of a ventricle
     with valves, e.g. Holt 1956, *Estimation of the residual volume of the ventricle of the dog's heart by two
     indicator dilution technics*, Circ. Res. 4, 187-195).  For a rigid chamber with through-flow use
-    :func:`well_mixed_through_flow`."""
-    ef = float(ejection_fraction)
-    if not (0.0 <= ef <= 1.0):
-        raise ValueError(f"the ejection fraction must lie in [0, 1], got {ef!r}")
-    return (1.0 - ef) ** np.asarray(n, dtype=np.float64)
+    :func:`well_mixed_through_flow`.  Meaningful for 0 <= EF <= 1; not checked."""
+    return (1.0 - float(ejection_fraction)) ** np.asarray(n, dtype=np.float64)
 
 
 def _cycle_volumes(v: pd.DataFrame, cls: np.ndarray, bounds: np.ndarray, rho0: float,

@@ -61,10 +61,6 @@ def test_well_mixed_through_flow_is_exp_of_minus_n_sv_over_v():
     assert R.well_mixed_batch(3, 0.6927) == pytest.approx(0.3073**3, rel=1e-12)  # (1 - EF)^3: 3 %
     # the through-flow chamber keeps more than the batch one: exp(-x) > 1 - x
     assert np.all(R.well_mixed_through_flow(n[1:], 0.3, 1.0) > R.well_mixed_batch(n[1:], 0.3))
-    with pytest.raises(ValueError):
-        R.well_mixed_through_flow(1, -1.0, 1.0)
-    with pytest.raises(ValueError):
-        R.well_mixed_batch(1, 1.5)
 
 
 def _exponential_chamber(path, n0=20_000, q=4_000, n_cycles=4):
