@@ -83,6 +83,7 @@ import math
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -824,7 +825,8 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
     res = _inflow_times(ctx)
     if res.empty:
         raise Skip("no particle entered through an inflow opening")
-    ck = residence_cycles.km_by_entry_cycle(res, ctx.period, first_cycle=ctx.first_cycle, t_end=ctx.t_end)
+    ck = residence_cycles.km_by_entry_cycle(res, ctx.period, first_cycle=ctx.first_cycle, t_end=ctx.t_end,
+                                            weights=None)
     if ck.pooled is None:
         raise Skip(f"no complete cycle of entry from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
                    f"cycle(s) of T = {ctx.period:.4g} s; the start-up cycle(s) before cycle {ctx.first_cycle} are "
@@ -846,11 +848,15 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
     piece.files += ["residence_km_cycles.png", "residence_km_cycles.csv"]
     show = tab[["cycle", "particles", "left", "censored", "median_s", "S_T", "rmst_T_s", "included"]].rename(
         columns={"median_s": "median [s]", "S_T": "S(T) [-]", "rmst_T_s": "mean to T [s]"})
-    piece.markdown = (f"Kaplan-Meier survival of the inflow's residence time (mass-weighted, right-censored at t_end "
+    piece.markdown = (f"Kaplan-Meier survival of the inflow's residence time (by particle, right-censored at t_end "
                       f"= {ctx.t_end:.4g} s) for the blood that entered in each complete cycle, and pooled over the "
                       f"{_cycle_words(ctx)}. S(T) is the fraction still inside one cycle after entry; 'mean to T' "
                       f"the restricted mean int_0^T S dt (Royston & Parmar 2013); both NaN where no entrant of the "
-                      f"cycle could be followed for T. Data: [residence_km_cycles.csv](residence_km_cycles.csv).\n\n"
+                      f"cycle could be followed for T. The censoring of the last cycle's entrants depends on their "
+                      f"phase of entry (the late ones are followed least) and so does their residence time (see the "
+                      f"entry-phase piece): beyond the shortest follow-up its curve describes the early entrants "
+                      f"only, and the pooled curve leans on the cycles whose entrants are followed for a whole cycle. "
+                      f"Data: [residence_km_cycles.csv](residence_km_cycles.csv).\n\n"
                       f"{_img('residence_km_cycles.png', 'Kaplan-Meier per cycle')}\n\n{_md_table(show)}")
 
 
@@ -901,7 +907,9 @@ def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
                       f"{', '.join(f'{p:.3g}' for p in phases)} s of the cycles {list(pm.cycles)} "
                       f"({_cycle_words(ctx).replace('cycles of entry', 'cycles')}); node by node the mean and the "
                       f"sample standard deviation over the cycles (a node outside the fluid in any cycle is "
-                      f"blank). Blood present at t = 0 has ages that are lower bounds.{one}{skipped} Data: "
+                      f"blank). Blood present at t = 0 has ages that are lower bounds and grow with the run, so "
+                      f"until that blood has left the mean and the spread hold its ageing (the RT > 2 T area of a "
+                      f"phase-mean map counts nodes whose mean over the cycles exceeds 2 T).{one}{skipped} Data: "
                       f"[residence_phase.csv](residence_phase.csv).\n\n{_img('residence_phase.png', 'phase maps')}"
                       f"\n\n{_md_table(tab)}")
 
@@ -951,7 +959,7 @@ def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
     if res.empty:
         raise Skip("no particle entered through an inflow opening")
     tab, curves = residence_cycles.entry_phase_split(res, ctx.period, waves, first_cycle=ctx.first_cycle,
-                                                     t_end=ctx.t_end)
+                                                     t_end=ctx.t_end, weights=None)
     if tab.empty:
         raise Skip(f"no inflow entry in a complete cycle from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
                    f"cycle(s) of T = {ctx.period:.4g} s)")
@@ -965,7 +973,7 @@ def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
     show = tab.drop(columns=["weight"]).rename(columns={"median_s": "median [s]", "S_T": "S(T) [-]",
                                                          "rmst_T_s": "mean to T [s]"})
     piece.markdown = (f"The inflow split by the phase of its entry into the cycle: {wv} ({how}; 'other': entries "
-                      f"outside them). Kaplan-Meier per group (mass-weighted, censored at t_end), {_cycle_words(ctx)}. "
+                      f"outside them). Kaplan-Meier per group (by particle, censored at t_end), {_cycle_words(ctx)}. "
                       f"S(T): still inside one cycle after entry; 'mean to T': the restricted mean int_0^T S dt. "
                       f"Data: [entry_phase.csv](entry_phase.csv).\n\n{_img('entry_phase_km.png', 'entry phase')}\n\n"
                       f"{_md_table(show)}")
@@ -992,6 +1000,20 @@ def _piece_region_exposure(ctx: _Context, piece: Piece) -> None:
 
 
 # ------------------------------------------------------------------------- Eulerian cross-check, FTLE, WSS
+def _frames_window(ctx: _Context, a: float, b: float) -> pd.DataFrame:
+    """Frames in [a, b] give or take one solver step (a frame is written at the first step at or after its
+    scheduled time, so the frame "at" b may lie up to a step after it)."""
+    tol = _EPS * max(1.0, abs(b))
+    try:
+        g = ctx.store.globals()
+        if "dt" in g and len(g):
+            tol = max(tol, 1.01 * float(np.nanmax(g["dt"].to_numpy(float))))
+    except Exception:  # no globals: the strict window
+        pass
+    ft = ctx.frames["t"].to_numpy(float)
+    return ctx.frames[(ft >= a - tol) & (ft <= b + tol)]
+
+
 def _grid_nodes(ctx: _Context, spacing: float):
     """(bounds, nx, ny) of a grid with nodes at both ends of the bounding box, about ``spacing`` apart."""
     x0, x1, y0, y1 = ctx.bbox()
@@ -1037,7 +1059,8 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
     if ctx.h is None:
         raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
     _a, b, words = ctx.span()
-    t0 = float(ctx.frames["t"].iloc[0])
+    fr = _frames_window(ctx, float(ctx.frames["t"].iloc[0]), b)
+    t0, b = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])  # from the first frame to the window's last
     if b <= t0:
         raise Skip(f"the window ends at t = {b:.4g} s, not after the first frame")
     x0, x1, y0, y1 = ctx.bbox()
@@ -1050,7 +1073,8 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
     if t0 > 0:
         _, _, A0, _ = residence.residence_map(ctx.store, t0, nx=nx, ny=ny, bounds=bounds)
         T0 = np.where(np.isfinite(A0), A0, 0.0)
-    segs = _opening_segments(ctx, "inlet")
+    # fluid comes in with age 0 through every opening: the inlet, and the outlet when blood flows back in
+    segs = _opening_segments(ctx)
     inflow = residence_eulerian.near_segments(X, Y, segs, 2.0 * spacing) if segs else None
     umax = float(np.nanmax(np.hypot(vel.U, vel.V))) if np.isfinite(vel.U).any() else 0.0
     frame_dt = float(np.median(np.diff(vel.t)))
@@ -1091,7 +1115,9 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
     piece.markdown = (f"The residence-time transport equation dT/dt + u . grad T = 1 (Ghirelli & Leckner 2004; "
                       f"Esmaily-Moghadam et al. 2013) solved semi-Lagrangian (analysis.residence_eulerian) from "
                       f"t = {t0:.4g} s to {b:.4g} s ({words}) on a {spacing:.3g} m grid through the stored frames "
-                      f"(velocity linear in time between frames), T = 0 where fluid comes in through the inlet; "
+                      f"(velocity linear in time between frames), T = 0 where fluid comes in through an opening (the "
+                      f"inlet, and the outlet when blood flows back in: the particles created there start at age "
+                      f"0 too), a trace that grazes a wall keeps its T; "
                       f"compared with the solver's own particle ages at t = {ts:.4g} s: RMS of T - age over "
                       f"{len(parts)} particles **{rms:.3g} s** (mean age {mean_age:.3g} s), RMS of the gridded "
                       f"difference map {rms_grid:.3g} s. The Eulerian field diffuses (bilinear interpolation at each "
@@ -1106,7 +1132,7 @@ def _piece_ftle(ctx: _Context, piece: Piece) -> None:
     if ctx.h is None:
         raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
     a, b, words = ctx.span()
-    fr = ctx.frames_in(a, b)
+    fr = _frames_window(ctx, a, b)
     if len(fr) < 2:
         raise Skip(f"{len(fr)} frame(s) in the window ({words}); the flow maps need at least two")
     a, b = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])
@@ -1190,7 +1216,7 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
         raise Skip("the scene has no fluid.nu or fluid.rho0 (the viscosity)")
     mu = ctx.rho0 * float(fl["nu"])
     a, b, words = ctx.span()
-    fr = ctx.frames_in(a, b)
+    fr = _frames_window(ctx, a, b)
     if fr.empty:
         raise Skip(f"no frame in the window ({words})")
     ol = np.asarray(ctx.outline, float)
@@ -1213,12 +1239,13 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
         raise Skip(f"no wall station has fluid at both probe points, 2.5 h and 5 h = {5 * ctx.h:.3g} m from the wall")
     ts = fr["t"].to_numpy(float)
     s = s0["s"].to_numpy(float)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the stations of an opening: all NaN
         tawss = np.nanmean(np.abs(tau), axis=0)
         osi = 0.5 * (1.0 - np.abs(np.nanmean(tau, axis=0)) / tawss)
     long = pd.concat([tb.assign(opening=near) for tb in tabs], ignore_index=True)
     long.loc[long["opening"], "tau_w"] = np.nan
-    long[["t", "s", "x", "y", "tau_w", "opening"]].to_csv(ctx.out / "wall_shear.csv", index=False)
+    long[["t", "s", "x", "y", "tau_w", "opening"]].to_csv(ctx.out / "wall_shear.csv", index=False, float_format="%.6g")
     stats = pd.DataFrame({"s": s, "x": s0["x"], "y": s0["y"], "tawss_pa": tawss, "osi": osi, "opening": near})
     stats.to_csv(ctx.out / "wall_shear_stats.csv", index=False)
     fig, axes = plots.new_figure(1, 2, size=(8.0, 3.4))
