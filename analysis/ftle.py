@@ -32,7 +32,7 @@ Velocity = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarra
 class GridVelocity:
     """u(x, y, t) on a regular grid: ``x`` (nx,), ``y`` (ny,) increasing, ``t`` (nt,) increasing, ``U`` and ``V``
     of shape (nt, ny, nx), NaN where the grid is outside the fluid.  Bilinear in space, linear in time; outside
-    the grid or the time range, and next to a masked node, the velocity is NaN."""
+    the grid or the time range, and in a cell with a masked corner of nonzero weight, the velocity is NaN."""
 
     x: np.ndarray
     y: np.ndarray
@@ -58,8 +58,12 @@ class GridVelocity:
         j = np.clip(np.floor(np.nan_to_num(fy)).astype(np.int64), 0, self.y.size - 2)
         a = fx - i
         b = fy - j
-        out = ((1 - a) * (1 - b) * F[j, i] + a * (1 - b) * F[j, i + 1] + (1 - a) * b * F[j + 1, i]
-               + a * b * F[j + 1, i + 1])
+        out = np.zeros(np.shape(px))
+        for w, Fc in (((1 - a) * (1 - b), F[j, i]), (a * (1 - b), F[j, i + 1]), ((1 - a) * b, F[j + 1, i]),
+                      (a * b, F[j + 1, i + 1])):
+            out = out + np.where(w <= 1e-9, 0.0, w * Fc)  # a corner of zero weight (a point on a grid line, to
+            # round-off) that is masked (NaN) does not mask the point: a fluid node next to a masked one keeps
+            # its own value
         return np.where(inside, out, np.nan)
 
     def __call__(self, px, py, t: float):

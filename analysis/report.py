@@ -1051,21 +1051,8 @@ def _opening_segments(ctx: _Context, kind: str | None = None) -> list[np.ndarray
     return segs
 
 
-def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
-    if ctx.frames.empty or len(ctx.frames) < 2:
-        raise Skip("the store has fewer than two frames (the transport equation needs the velocity fields)")
-    if not ctx.has_samples:
-        raise Skip("the store has no samples (no tracked particles' ages to compare with)")
-    if ctx.h is None:
-        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
-    _a, b, words = ctx.span()
-    fr = _frames_window(ctx, float(ctx.frames["t"].iloc[0]), b)
-    t0, b = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])  # from the first frame to the window's last
-    if b <= t0:
-        raise Skip(f"the window ends at t = {b:.4g} s, not after the first frame")
-    x0, x1, y0, y1 = ctx.bbox()
-    # 2 dx (coarser when the grid would exceed ~6000 nodes), at least 10 cells across the narrower side
-    spacing = min(max(2 * ctx.dx, math.sqrt((x1 - x0) * (y1 - y0) / 6000.0)), min(x1 - x0, y1 - y0) / 10.0)
+def _eulerian_at(ctx: _Context, t0: float, b: float, spacing: float) -> dict:
+    """The Eulerian residence time from t0 to b on a grid of ``spacing`` against the particle ages at b."""
     vel, bounds, nx, ny = _grid_velocity(ctx, t0, b, spacing)
     X, Y = np.meshgrid(vel.x, vel.y)
     # the initial field: the particles' ages at the first frame (0 everywhere when the run starts there)
@@ -1080,19 +1067,61 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
     frame_dt = float(np.median(np.diff(vel.t)))
     dt = min(0.5 * frame_dt, 2.0 * spacing / umax) if umax > 0 else 0.5 * frame_dt
     res = residence_eulerian.solve(vel, t0, b, dt, T0=T0, inflow=inflow)
+    if not np.isfinite(res.T).any():
+        raise Skip(f"the Eulerian field has no fluid node on the {spacing:.3g} m grid")
     parts, rms = residence_eulerian.compare_ages(ctx.store, res, b)
     _, _, TL, ts = residence.residence_map(ctx.store, b, nx=nx, ny=ny, bounds=bounds)
     D = res.T - TL
     ok = np.isfinite(D)
-    rms_grid = float(np.sqrt(np.mean(D[ok] ** 2))) if ok.any() else math.nan
-    if not np.isfinite(res.T).any():
-        raise Skip(f"the Eulerian field has no fluid node on the {spacing:.3g} m grid")
-    vmax = float(np.nanmax(np.r_[res.T[np.isfinite(res.T)], TL[np.isfinite(TL)]]))
+    # apart: the particles within two grid cells of the outline (the near-wall band, where the grid's velocity
+    # falls to the wall's and the Eulerian clock runs on, while the particles' own layer slips)
+    rms_in = rms_wall = math.nan
+    n_wall = 0
+    if ctx.outline is not None and len(parts):
+        ol = np.vstack([ctx.outline, ctx.outline[:1]])
+        band = residence_eulerian.near_segments(parts["x"].to_numpy()[None], parts["y"].to_numpy()[None],
+                                                [ol[k:k + 2] for k in range(len(ol) - 1)], 2.0 * spacing)[0]
+        dd = parts["diff"].to_numpy(float)
+        n_wall = int(band.sum())
+        rms_in = float(np.sqrt(np.mean(dd[~band] ** 2))) if (~band).any() else math.nan
+        rms_wall = float(np.sqrt(np.mean(dd[band] ** 2))) if band.any() else math.nan
+    row = {"t [s]": b, "grid spacing [m]": spacing, "nodes": int(np.isfinite(res.T).sum()), "steps": res.steps,
+           "step [s]": (b - t0) / res.steps, "particles compared": len(parts), "RMS T - age, particles [s]": rms,
+           "mean T - age, particles [s]": float(parts["diff"].mean()) if len(parts) else math.nan,
+           "RMS > 2 cells from the wall [s]": rms_in, "particles within 2 cells": n_wall,
+           "RMS within 2 cells [s]": rms_wall,
+           "mean age [s]": float(parts["age"].mean()) if len(parts) else math.nan,
+           "RMS (T - age map), grid [s]": float(np.sqrt(np.mean(D[ok] ** 2))) if ok.any() else math.nan}
+    return {"X": X, "Y": Y, "T": res.T, "TL": TL, "D": D, "ts": ts, "row": row}
+
+
+def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
+    if ctx.frames.empty or len(ctx.frames) < 2:
+        raise Skip("the store has fewer than two frames (the transport equation needs the velocity fields)")
+    if not ctx.has_samples:
+        raise Skip("the store has no samples (no tracked particles' ages to compare with)")
+    if ctx.h is None:
+        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    _a, b, words = ctx.span()
+    fr = _frames_window(ctx, float(ctx.frames["t"].iloc[0]), b)
+    t0, b = float(fr["t"].iloc[0]), float(fr["t"].iloc[-1])  # from the first frame to the window's last
+    if b <= t0:
+        raise Skip(f"the window ends at t = {b:.4g} s, not after the first frame")
+    x0, x1, y0, y1 = ctx.bbox()
+    # 2 dx (coarser when the grid would exceed ~6000 nodes), at least 10 cells across the narrower side; and
+    # half that where it is not finer than dx (the resolution's convergence: two grids)
+    spacing = min(max(2 * ctx.dx, math.sqrt((x1 - x0) * (y1 - y0) / 6000.0)), min(x1 - x0, y1 - y0) / 10.0)
+    spacings = [spacing] + ([0.5 * spacing] if 0.5 * spacing >= 0.99 * ctx.dx else [])
+    runs = [_eulerian_at(ctx, t0, b, sp) for sp in spacings]
+    fine = runs[-1]
+    X, Y, T, TL, D = fine["X"], fine["Y"], fine["T"], fine["TL"], fine["D"]
+    ok = np.isfinite(D)
+    vmax = float(np.nanmax(np.r_[T[np.isfinite(T)], TL[np.isfinite(TL)]]))
     dmax = float(np.nanmax(np.abs(D))) if ok.any() else 1.0
     w, hh = float(np.ptp(X)) or 1.0, float(np.ptp(Y)) or 1.0
     fig, axes = plots.new_figure(3, 1, size=(3.4, float(np.clip(3.0 * hh / w + 0.9, 2.2, 6.0))))
     for ax, F, title, cmap, lo, hi, lab in (
-            (axes[0, 0], res.T, "Eulerian T", plots.STYLE["cmap"], 0.0, vmax, "T [s]"),
+            (axes[0, 0], T, "Eulerian T", plots.STYLE["cmap"], 0.0, vmax, "T [s]"),
             (axes[0, 1], TL, "particle ages", plots.STYLE["cmap"], 0.0, vmax, "age [s]"),
             (axes[0, 2], D, "T - age", "RdBu_r", -dmax, dmax, "difference [s]")):
         mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(F), shading="nearest", cmap=cmap, vmin=lo, vmax=hi or 1.0)
@@ -1102,26 +1131,31 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
             ax.plot(ol[:, 0], ol[:, 1], "-", color="k", linewidth=0.8)
         ax.set_aspect("equal", adjustable="box")
         plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=title, grid=False)
-    fig.suptitle(f"{ctx.name}: residence time at t = {b:.4g} s, Eulerian against Lagrangian",
+    fsp = fine["row"]["grid spacing [m]"]
+    fig.suptitle(f"{ctx.name}: residence time at t = {b:.4g} s, Eulerian ({fsp:.3g} m grid) against Lagrangian",
                  fontsize=plots.STYLE["axes.titlesize"])
     plots.save(fig, ctx.out / "residence_eulerian.png")
-    mean_age = float(parts["age"].mean()) if len(parts) else math.nan
-    tab = pd.DataFrame([{"t [s]": b, "grid spacing [m]": spacing, "nodes": int(np.isfinite(res.T).sum()),
-                         "steps": res.steps, "particles compared": len(parts), "RMS T - age, particles [s]": rms,
-                         "mean T - age, particles [s]": float(parts["diff"].mean()) if len(parts) else math.nan,
-                         "mean age [s]": mean_age, "RMS (T - age map), grid [s]": rms_grid}])
+    tab = pd.DataFrame([r["row"] for r in runs])
     tab.to_csv(ctx.out / "residence_eulerian.csv", index=False)
     piece.files += ["residence_eulerian.png", "residence_eulerian.csv"]
+    r = fine["row"]
+    conv = (f" On the {spacings[0]:.3g} m grid the RMS is {runs[0]['row']['RMS T - age, particles [s]']:.3g} s."
+            if len(runs) > 1 else "")
     piece.markdown = (f"The residence-time transport equation dT/dt + u . grad T = 1 (Ghirelli & Leckner 2004; "
                       f"Esmaily-Moghadam et al. 2013) solved semi-Lagrangian (analysis.residence_eulerian) from "
-                      f"t = {t0:.4g} s to {b:.4g} s ({words}) on a {spacing:.3g} m grid through the stored frames "
-                      f"(velocity linear in time between frames), T = 0 where fluid comes in through an opening (the "
-                      f"inlet, and the outlet when blood flows back in: the particles created there start at age "
-                      f"0 too), a trace that grazes a wall keeps its T; "
-                      f"compared with the solver's own particle ages at t = {ts:.4g} s: RMS of T - age over "
-                      f"{len(parts)} particles **{rms:.3g} s** (mean age {mean_age:.3g} s), RMS of the gridded "
-                      f"difference map {rms_grid:.3g} s. The Eulerian field diffuses (bilinear interpolation at each "
-                      f"of {res.steps} steps) where the ages jump between blood of different cycles. Data: "
+                      f"t = {t0:.4g} s to {b:.4g} s ({words}) through the stored frames (velocity linear in time "
+                      f"between frames), T = 0 where fluid comes in through an opening (the inlet, and the outlet "
+                      f"when blood flows back in: the particles created there start at age 0 too), a trace that "
+                      f"grazes a wall keeps its T; compared with the solver's own particle ages at t = "
+                      f"{fine['ts']:.4g} s. On the {fsp:.3g} m grid (the figure): RMS of T - age over "
+                      f"{r['particles compared']} particles **{r['RMS T - age, particles [s]']:.3g} s** (mean age "
+                      f"{r['mean age [s]']:.3g} s; {r['RMS > 2 cells from the wall [s]']:.3g} s more than two cells "
+                      f"from the wall, {r['RMS within 2 cells [s]']:.3g} s over the {r['particles within 2 cells']} "
+                      f"particles within them), RMS of the gridded difference map "
+                      f"{r['RMS (T - age map), grid [s]']:.3g} s.{conv} The Eulerian field diffuses (bilinear "
+                      f"interpolation at each of {r['steps']} steps) where the ages jump between blood of different "
+                      f"cycles, and at the walls its clock runs on where the gridded velocity falls to the wall's "
+                      f"while the particles next to the wall slip along it. Data: "
                       f"[residence_eulerian.csv](residence_eulerian.csv).\n\n"
                       f"{_img('residence_eulerian.png', 'Eulerian cross-check')}\n\n{_md_table(tab)}")
 

@@ -72,3 +72,30 @@ def test_wall_shear_of_plane_poiseuille_flow():
     # the top wall walked right to left (fluid on its left): the flow runs against the polyline, tau_w < 0
     top = np.array([[0.75 * L, H], [0.25 * L, H]])
     np.testing.assert_allclose(WS.wall_shear(snap, top, mu, 1.25 * dx)["tau_w"], -mu * G * H, rtol=0.02)
+
+
+def test_eulerian_residence_time_of_a_closed_rotating_disc_is_the_elapsed_time():
+    """Solid-body rotation in a disc (u = -w y, v = w x, no fluid comes in): the residence time is t everywhere.
+    Without an inflow mask the traces that graze the masked band at the rim read as fluid that came in and reset
+    T there; with ``inflow`` = no node they keep it (the bilinear interpolation over the fluid corners)."""
+    n, w, R = 41, 2.0, 0.9
+    x = np.linspace(-1.0, 1.0, n)
+    X, Y = np.meshgrid(x, x)
+    disc = np.hypot(X, Y) <= R
+    U = np.where(disc, -w * Y, np.nan)
+    V = np.where(disc, w * X, np.nan)
+    g = GridVelocity(x, x, np.array([0.0, 1.0]), np.array([U, U]), np.array([V, V]))
+    t1 = 1.0
+    closed = RE.solve(g, 0.0, t1, dt=0.01, inflow=np.zeros(X.shape, bool))
+    np.testing.assert_allclose(closed.T[disc], t1, rtol=1e-12)
+    assert np.isnan(closed.T[~disc]).all()
+    default = RE.solve(g, 0.0, t1, dt=0.01)
+    assert np.nanmin(default.T[disc]) < 0.5 * t1  # the rim taken for an inlet
+
+
+def test_near_segments_is_the_distance_to_a_segment():
+    x = np.linspace(0.0, 1.0, 11)
+    X, Y = np.meshgrid(x, x)
+    near = RE.near_segments(X, Y, [[[0.0, 0.0], [0.5, 0.0]]], 0.2 + 1e-12)
+    d = np.where(X <= 0.5, Y, np.hypot(X - 0.5, Y))
+    np.testing.assert_array_equal(near, d <= 0.2 + 1e-12)

@@ -247,3 +247,22 @@ def test_report_has_the_cycle_by_cycle_residence_ftle_and_eulerian_sections(duct
                          pieces=["residence_cycles", "residence_phase"])
     assert set(rep2.skipped) == {"residence_cycles", "residence_phase"}
     assert R.main([str(duct), "--out", str(tmp_path / "cli"), "--cycle-period", "0.05", "--first-cycle", "2"]) == 0
+
+
+def test_wall_shear_piece_on_plug_flow_is_the_slip_formula(tmp_path):
+    """Plug flow at U = 0.1 m/s slips along the duct's walls: the probes at d = 2.5 h and 2 d both read U, so
+    tau_w = mu (4 U - U) / (2 d) = 1.5 mu U / d (2.4 Pa for mu = 0.01 Pa s, h = 1.25 dx = 0.25 mm), positive on the
+    bottom wall (the outline runs counter-clockwise, +x there) and negative on the top one, OSI = 0; the stations
+    at the inlet and outlet lines are blank."""
+    run = write_synthetic_store(tmp_path / "duct", "duct", dx=0.0002, n_samples=21)
+    rep = R.make_report(run, tmp_path / "rep", progress=False, pieces=["wall_shear"])
+    assert rep.pieces[0].status == "done", rep.pieces[0].reason
+    st = pd.read_csv(rep.out / "wall_shear_stats.csv")
+    d = 2.5 * 1.25 * 0.0002
+    expected = 1.5 * 1000.0 * 1e-5 * 0.1 / d
+    walls = st[~st["opening"]]
+    assert len(walls) > 30 and st["opening"].sum() > 0 and st.loc[st["opening"], "tawss_pa"].isna().all()
+    np.testing.assert_allclose(walls["tawss_pa"], expected, rtol=1e-9)
+    np.testing.assert_allclose(walls["osi"], 0.0, atol=1e-12)
+    ws = pd.read_csv(rep.out / "wall_shear.csv").dropna(subset=["tau_w"])
+    assert (ws.loc[ws["y"] < 1e-9, "tau_w"] > 0).all() and (ws.loc[ws["y"] > 0.002 - 1e-9, "tau_w"] < 0).all()
