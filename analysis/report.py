@@ -831,8 +831,11 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
         raise Skip(f"no complete cycle of entry from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
                    f"cycle(s) of T = {ctx.period:.4g} s; the start-up cycle(s) before cycle {ctx.first_cycle} are "
                    "not pooled)")
+    keys = sorted(ck.curves)
+    if len(keys) > 8:  # a legible figure: eight cycles spread over the run (the table has every one)
+        keys = [keys[i] for i in np.unique(np.linspace(0, len(keys) - 1, 8).round().astype(int))]
     curves = {f"cycle {k} ({k * ctx.period:.3g}-{(k + 1) * ctx.period:.3g} s)"
-              + ("" if k >= ctx.first_cycle else ", start-up"): km for k, km in ck.curves.items()}
+              + ("" if k >= ctx.first_cycle else ", start-up"): ck.curves[k] for k in keys}
     curves[f"cycles {ctx.first_cycle}-{ctx.n_complete - 1} pooled"] = ck.pooled
     residence.km_figure(curves, ctx.out / "residence_km_cycles.png", band=False,
                         title=f"{ctx.name}: inflow residence time by cycle of entry")

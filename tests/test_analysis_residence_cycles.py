@@ -257,3 +257,25 @@ def test_report_region_piece_from_a_store_with_region_events(tmp_path):
     tab = pd.read_csv(rep.out / "region_exposure.csv").set_index("region")
     assert tab.loc["apex", "mean_exposure_s"] == pytest.approx(1.2)
     assert "Mean exposure time per region" in rep.summary.read_text()
+
+
+NEW_PIECES = ["residence_cycles", "residence_phase", "stagnant", "entry_phase", "region_exposure",
+              "eulerian_residence", "ftle", "wall_shear"]
+
+
+@pytest.mark.parametrize("period", [None, 0.02])
+def test_issue22_pieces_degrade_with_a_reason_on_stores_that_lack_what_they_need(tmp_path, period):
+    """The committed old stores (no samples, a few steps, no outline in one) and a store with one frame, no samples
+    and no regions: every new piece is made or says why not ("Not available: ..."), none fails with an error."""
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parent / "data" / "stores"
+    st, _ = _exponential_chamber(tmp_path / "chamber", n0=200, q=40, n_cycles=2)
+    for k, store in enumerate([open_store(data / "lv_simplified_a09b717"), open_store(data / "lv_realistic_a09b717"),
+                               st]):
+        rep = REP.make_report(store, tmp_path / f"rep{k}", cycle_period=period, progress=False, pieces=NEW_PIECES)
+        md = rep.summary.read_text()
+        for p in rep.pieces:
+            assert p.status == "done" or (p.reason and not p.reason.startswith("failed")), (k, p.name, p.reason)
+            if p.status != "done":
+                assert f"Not available: {p.reason}" in md
