@@ -198,8 +198,10 @@ def entry_phase_split(times: pd.DataFrame, period: float, waves: Sequence[tuple[
 # ------------------------------------------------------------------------------------ phase-averaged maps
 def phase_average(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Node-by-node mean, sample standard deviation (ddof = 1) and count of the finite values of ``stack``
-    ``(n_cycles, ny, nx)``: ``mean = sum T_k / n``, ``std = sqrt(sum (T_k - mean)^2 / (n - 1))``.  A node is
-    kept only where every cycle is finite (the same fluid region in each); NaN elsewhere, std NaN for n < 2."""
+    ``(n_cycles, ny, nx)``: ``mean = sum T_k / n``, ``std = sqrt(sum (T_k - mean)^2 / (n - 1))`` -- the phase
+    average of a periodic flow and its cycle-to-cycle spread (Reynolds & Hussain 1972, *The mechanics of an
+    organized wave in turbulent shear flow. Part 3*, J. Fluid Mech. 54, 263-288).  A node is kept only where
+    every cycle is finite (the same fluid region in each); NaN elsewhere, std NaN for n < 2."""
     a = np.asarray(stack, dtype=np.float64)
     if a.ndim != 3 or a.shape[0] < 1:
         raise ValueError("stack must be (n_cycles >= 1, ny, nx)")
