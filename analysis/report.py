@@ -266,10 +266,19 @@ class _Context:
     def _set_cycle(self, cycle_period, cycle) -> None:
         period = float(self.scene.get("inlet", {}).get("period", 0.0) or 0.0)
         self.period_source = "scene inlet.period"
+        motion = self.scene.get("motion", {})
+        self.origin = 0.0  # the first cycle's start: 0, or a beating chamber's end of settling
+        self.beat_origin = 0.0  # the four components' first beat
+        if motion.get("law", "none") != "none":  # a beating chamber: its cardiac cycle (hemosph.config.cardiac)
+            period, self.period_source = float(motion.get("period", 0.0)), "scene motion.period"
+            self.origin = float(motion.get("settle", 0.0))
+            # Eriksson et al.'s beat for the four components: from the mitral opening (the end of the IVR)
+            self.beat_origin = self.origin + sum(float(motion.get(k, 0.0)) for k in ("ivc", "ejection", "ivr"))
         if cycle_period is not None:
             period, self.period_source = float(cycle_period), "--cycle-period"
         self.period = period if period > 0 else None
-        self.n_complete = int(math.floor(self.t_end / self.period * (1 + _EPS) + _EPS)) if self.period else 0
+        span = self.t_end - self.origin
+        self.n_complete = int(math.floor(span / self.period * (1 + _EPS) + _EPS)) if self.period and span > 0 else 0
         self.cycle_index = None
         self.window = None  # (a, b) of the analysed cycle
         self.no_cycle = None  # why there is no analysed cycle
@@ -282,16 +291,24 @@ class _Context:
         else:
             k = self.n_complete - 1 if cycle is None else int(cycle)
             if k >= self.n_complete:
-                self.no_cycle = (f"cycle {k} ([{k * self.period:.4g}, {(k + 1) * self.period:.4g}] s) is not "
+                self.no_cycle = (f"cycle {k} ([{self.origin + k * self.period:.4g}, "
+                                 f"{self.origin + (k + 1) * self.period:.4g}] s) is not "
                                  f"complete in the store (t_end = {self.t_end:.4g} s; complete cycles: 0.."
                                  f"{self.n_complete - 1})")
             else:
                 self.cycle_index = k
-                self.window = (k * self.period, (k + 1) * self.period)
+                self.window = (self.origin + k * self.period, self.origin + (k + 1) * self.period)
 
     def require_cycles(self) -> None:
         if self.period is None or self.n_complete < 1:
             raise Skip(self.no_cycle)
+
+    def require_origin_zero(self) -> None:
+        """The per-cycle residence pieces (analysis.residence_cycles) count cycles from t = 0."""
+        self.require_cycles()
+        if self.origin:
+            raise Skip(f"its cycles are counted from t = 0 and this scene's first cycle starts at t = "
+                       f"{self.origin:.4g} s (motion.settle); not supported yet")
 
     def span(self) -> tuple[float, float, str]:
         """(a, b, words) of the analysed window: the cycle, else the whole run."""
@@ -559,7 +576,7 @@ def _piece_residence_km(ctx: _Context, piece: Piece) -> None:
 
 def _piece_washout(ctx: _Context, piece: Piece) -> None:
     ctx.require_cycles()
-    w = residence.washout(ctx.store, 0.0, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end, stays_table=ctx.stays())
+    w = residence.washout(ctx.store, ctx.origin, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end, stays_table=ctx.stays())
     residence.washout_figure(w, ctx.out / "washout.png", title=f"{ctx.name}: washout, T = {ctx.period:.4g} s")
     df = w.to_frame()
     df["ef_of_cycle"] = np.r_[w.ef_per_cycle, np.nan]
@@ -660,7 +677,7 @@ def _prescribed_inflow(ctx: _Context, t0: float, t1: float) -> float:
 
 def _piece_components(ctx: _Context, piece: Piece) -> None:
     ctx.require_cycles()
-    df = residence.four_components(ctx.store, 0.0, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end,
+    df = residence.four_components(ctx.store, ctx.beat_origin, ctx.period, rho0=ctx.rho0, t_end=ctx.t_end,
                                    stays_table=ctx.stays())
     try:
         df["prescribed_inflow"] = [_prescribed_inflow(ctx, a, b) for a, b in zip(df["t_start"], df["t_end"])]
@@ -821,7 +838,7 @@ def _cycle_words(ctx: _Context) -> str:
 
 
 def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
-    ctx.require_cycles()
+    ctx.require_origin_zero()
     res = _inflow_times(ctx)
     if res.empty:
         raise Skip("no particle entered through an inflow opening")
@@ -866,7 +883,7 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
 def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
     if not ctx.has_samples:
         raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
-    ctx.require_cycles()
+    ctx.require_origin_zero()
     T = ctx.period
     phases = [0.0, 0.25 * T, 0.5 * T, 0.75 * T]
     try:
@@ -953,7 +970,7 @@ def _inlet_law(ctx: _Context) -> dict | None:
 
 
 def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
-    ctx.require_cycles()
+    ctx.require_origin_zero()
     law = _inlet_law(ctx)
     if law is None:
         raise Skip("no inlet law in the store's geometry record or scene (no inflow phases)")

@@ -61,8 +61,10 @@ def main() -> None:
         lines.append(f"| {r['scene']} | {r['particles']} ({r['fluid']}) | {r['steps']} | {r['dt']:.3g} | "
                      f"{r['wall']:.1f} | {r['rate']:.2f} | {r['cycle']:.0f} |")
     lines += ["", f"Beating over rigid, per cycle: **{ratio:.2f}x** (issue 21 asks at most 1.3x).", "",
-              "The beating chamber has no tracts (fewer particles) and a slower sound speed (u_max 0.6 against "
-              "1.0 m/s, c = 20 u_max), hence larger steps; the moving walls and the valves cost the rest."]
+              "Per cycle the beating chamber is cheaper: it has no tracts (fewer particles) and a slower sound speed "
+              "(u_max 0.6 against 1.0 m/s, c = 20 u_max), hence larger steps.  Per particle-step (the rate column) "
+              "the moving walls' kinematics (numpy, on the wall particles, three times a step) and the valves show "
+              "no cost above the two scenes' difference in numerics (no tracts, no reverse-flow outlet)."]
     OUT.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

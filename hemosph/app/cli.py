@@ -11,7 +11,7 @@
     hemosph store compact RUN | store info RUN | store verify RUN   (verify: exit 1 if a part or checkpoint is bad)
     hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
     hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
-    hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K]   the analysis report of a run
+    hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K] [--first-cycle K]   the analysis report
     hemosph --version               also: python -m hemosph ...
 
 SCENE is a built-in scene name (``hemosph scenes``; a folder of that name in the working directory does not
@@ -234,8 +234,12 @@ def _main(argv: list[str] | None) -> int:
     rep = sub.add_parser("report", help="write the analysis report of a run (figures, tables, summary.md)")
     rep.add_argument("run", help="run directory (store)")
     rep.add_argument("--out", help="report directory (default: RUN/report)")
-    rep.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period)")
-    rep.add_argument("--cycle", type=int, help="cycle k analysed, [k T, (k+1) T] (default: the last complete one)")
+    rep.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period, "
+                     "or motion.period for a beating chamber)")
+    rep.add_argument("--cycle", type=int, help="cycle k analysed, [t0 + k T, t0 + (k+1) T], t0 = 0 or a beating "
+                     "chamber's motion.settle (default: the last complete one)")
+    rep.add_argument("--first-cycle", type=int, help="the first cycle the per-cycle residence pieces pool (the "
+                     "periodic-state criterion; default 1: the start-up cycle 0 left out)")
 
     def cmd_report(args) -> int:
         from analysis.report import cli_main  # lazy: the analysis package loads only for this command

@@ -6,14 +6,19 @@ time), written to ``runs/main/lv_realistic``; then the analysis report of the la
 (:func:`analysis.report.make_report`) in ``runs/main/report/``: velocity vector maps at t = 0.2, 0.4,
 0.5, 0.6 s of the cycle (the paper's Fig. 7), pathlines (Fig. 8), the residence-time map and
 distribution, the washout curve, the four-component table, the vortex-centre track, shear-exposure
-distributions, the cycle-to-cycle periodicity and a summary.md linking them with the run's parameters.
-About 11 minutes on 2 cores (102,400 steps of ~7,750 particles at c = 20 u_max, cfl = 0.375; solver rate
-measured by benchmarks/mainjob_time.py: 636 s extrapolated, plus 10-20 s of report; 2026-12-16).
+distributions, the cycle-to-cycle periodicity, the per-cycle residence pieces, FTLE maps, wall shear stress,
+the Eulerian residence-time cross-check and a summary.md linking them with the run's parameters.  The run's
+and the report's wall times are measured in benchmarks/results/mainjob_time.md and validation/lv_realistic/
+(102,400 steps of ~7,750 particles at c = 20 u_max, cfl = 0.375; the report adds about 1-2 minutes).
 
 ``--scene cavity``: the lid-driven cavity at Re = 1000 (the paper's validation case) at dx = L/60 to
 t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
 
-    python -m hemosph.app.mainjob [--scene lv_realistic|cavity] [--out runs/main] [--cycles 3] [--dx 0.001]
+``--scene lv_beating``: the beating LV (geometries/lv_beating.toml: contracting walls, mitral and aortic
+valves) for its settling and three cycles, every fluid particle tracked, and the same report.
+
+    python -m hemosph.app.mainjob [--scene lv_realistic|lv_beating|cavity] [--out runs/main] [--cycles 3]
+                                  [--dx 0.001]
 """
 
 from __future__ import annotations
@@ -28,14 +33,14 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hemosph.app.mainjob", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scene", choices=("lv_realistic", "cavity"), default="lv_realistic")
+    ap.add_argument("--scene", choices=("lv_realistic", "lv_beating", "cavity"), default="lv_realistic")
     ap.add_argument("--out", default="runs/main")
     ap.add_argument("--cycles", type=int, default=3, help="cardiac cycles (lv_realistic)")
     ap.add_argument("--t-end", type=float, default=30.0, help="end time (cavity), s")
     ap.add_argument("--dx", type=float, help="particle spacing, m (default: 1 mm for the LV, L/60 for the cavity)")
     a = ap.parse_args(argv)
-    if a.scene == "lv_realistic":
-        return lv_job(Path(a.out), a.cycles, a.dx)
+    if a.scene in ("lv_realistic", "lv_beating"):
+        return lv_job(Path(a.out), a.cycles, a.dx, a.scene)
     return cavity_job(Path(a.out), a.t_end, a.dx or 1 / 60)
 
 
@@ -121,8 +126,10 @@ def notebook_setup(name: str) -> Notebook:
     return Notebook(small, out, os.environ.get("HEMOSPH_NOTEBOOK_STORE"), root, time.perf_counter())
 
 
-def lv_job(out: Path, cycles: int, dx: float | None) -> int:
-    """Run the realistic LV for ``cycles`` cycles and write the report of the last one."""
+def lv_job(out: Path, cycles: int, dx: float | None, name: str = "lv_realistic") -> int:
+    """Run an LV scene for ``cycles`` cycles and write the report of the last one: ``lv_realistic`` (the rigid
+    paper LV, cycles from t = 0 of its inlet's period) or ``lv_beating`` (the beating LV, cycles of its
+    ``motion.period`` after ``motion.settle``)."""
     import hemosph
     from analysis.report import make_report
 
@@ -131,16 +138,18 @@ def lv_job(out: Path, cycles: int, dx: float | None) -> int:
     ov = {"tracking.select": "all", "tracking.interval": 0.01}
     if dx:
         ov["numerics.dx"] = dx
-    scene = hemosph.load_scene("lv_realistic", ov)
-    T = scene.inlet.period
-    run_dir = out / "lv_realistic"
+    scene = hemosph.load_scene(name, ov)
+    beating = scene.motion.law != "none"
+    T = scene.motion.period if beating else scene.inlet.period
+    t0_cycle = scene.motion.settle if beating else 0.0
+    run_dir = out / name
     if run_dir.exists():
         shutil.rmtree(run_dir)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"main job: realistic LV, dx = {scene.numerics.dx * 1e3:g} mm, {cycles} cycles of T = {T:g} s "
+    print(f"main job: {scene.scene.description}, dx = {scene.numerics.dx * 1e3:g} mm, {cycles} cycles of T = {T:g} s "
           f"-> {run_dir}")
     t0 = time.time()
-    res = hemosph.simulate(scene, out=run_dir, t_end=cycles * T)
+    res = hemosph.simulate(scene, out=run_dir, t_end=t0_cycle + cycles * T)
     print(f"run: {res.steps} steps, {res.n_fluid} fluid of {res.n_particles} particles, {res.wall_s:.0f} s wall "
           f"({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s)")
     rep = make_report(run_dir, out / "report", cycle=cycles - 1)
