@@ -116,7 +116,7 @@ def test_piston_outflow_equals_its_swept_volume(compiled):
     estimate of the mean of int u dy over its cross-sections), averaged over t in [1.25, 3.25] t_r while
     the piston moves at V, against V times the piston's width (the 9 fluid rows it spans: the vessel layout
     puts wall particles on the outline, so fluid and Adami's no-slip planes lie dx/2 inside each side
-    wall).  Measured: 1.0003.  Bound 1 %."""
+    wall).  Measured: 1.0032 (1.0003 over the strip 6-9 mm).  Bound 1 %."""
     V, dx = 0.05, 0.0002
     scene = hemosph.load_scene("duct", {"numerics.wall": "adami", "numerics.threads": 1, "numerics.dx": dx,
                                          "numerics.u_max": 2 * V, "tracking.select": "none"})
