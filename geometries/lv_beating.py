@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from geometries.lv_realistic import DIAMETER_DEPTH, LV_DIAMETER, LV_LENGTH
+from geometries.lv_realistic import DIAMETER_DEPTH, LV_DIAMETER, LV_LENGTH, merged_params
 from hemosph.setup.polygons import polygon_area, resample_polyline
 
 MITRAL_WIDTH = 0.025
@@ -34,12 +34,7 @@ DEFAULTS = dict(lv_length=LV_LENGTH, lv_diameter=LV_DIAMETER, diameter_depth=DIA
 
 def build_outline(params=None) -> dict:
     """The end-diastolic chamber (see the module docstring); ``params`` overrides :data:`DEFAULTS`."""
-    p = dict(DEFAULTS)
-    if params:
-        unknown = set(params) - set(p)
-        if unknown:
-            raise ValueError(f"unknown parameters: {sorted(unknown)}")
-        p.update(params)
+    p = merged_params(DEFAULTS, params)
     a = 0.5 * p["lv_diameter"]
     yc = -p["diameter_depth"]
     b = p["lv_length"] - p["diameter_depth"]  # semi-axis along the long axis: the apex at y = -lv_length

@@ -121,6 +121,17 @@ DEFAULTS = dict(
 
 # ------------------------------------------------------------------------------------------ helpers
 
+def merged_params(defaults: dict, params: dict | None) -> dict:
+    """``defaults`` updated by ``params`` (ValueError naming any parameter ``defaults`` does not have)."""
+    p = dict(defaults)
+    if params:
+        unknown = set(params) - set(p)
+        if unknown:
+            raise ValueError(f"unknown parameters: {sorted(unknown)}")
+        p.update(params)
+    return p
+
+
 def _line(p0, p1, h):
     n = max(2, int(np.ceil(np.hypot(*(np.asarray(p1) - p0)) / h)) + 1)
     t = np.linspace(0.0, 1.0, n)[:, None]
@@ -245,12 +256,7 @@ def _geometry(p, tract_length):
 
 def build_outline(params=None) -> dict:
     """Build the LV outline (see the module docstring).  ``params``: dict overriding :data:`DEFAULTS`."""
-    p = dict(DEFAULTS)
-    if params:
-        unknown = set(params) - set(p)
-        if unknown:
-            raise ValueError(f"unknown parameters: {sorted(unknown)}")
-        p.update(params)
+    p = merged_params(DEFAULTS, params)
 
     def assemble(lm):
         w1, w2, inl, outl, n_in, n_out, der = _geometry(p, lm)

@@ -39,6 +39,9 @@ import pandas as pd
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _machine import commit, cpu_name  # noqa: E402
 
 import hemosph  # noqa: E402
 from analysis import residence, vortex  # noqa: E402
@@ -48,16 +51,6 @@ from hemosph.config.scene import load_scene  # noqa: E402
 
 OUT = HERE / "lv_beating"
 BANDS = {"direct": (38, 4), "retained": (16, 4), "delayed": (16, 3), "residual": (30, 4)}  # Stoll et al. 2018, %
-
-
-def _machine() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def run(out: Path, dx: float, cycles: int) -> float:
@@ -190,7 +183,7 @@ def summary(st, scene, res, files, wall, args) -> str:
     m = scene.motion
     L = [f"# The beating left ventricle (`lv_beating`) at dx = {scene.numerics.dx * 1e3:g} mm", "",
          f"Command: `python validation/lv_beating.py {' '.join(sys.argv[1:])}`  ",
-         f"Date: {datetime.date.today()}; machine: {_machine()}; store `{args.out}`"
+         f"Date: {datetime.date.today()}, commit {commit()}; machine: {cpu_name()}; store `{args.out}`"
          + (f"; run wall time {wall:.0f} s" if wall else "") + ".", "",
          f"Cycle: T = {m.period} s after {m.settle} s of settling; phases IVC {m.ivc}, ejection {m.ejection}, IVR "
          f"{m.ivr}, E {m.e_wave}, diastasis {m.diastasis}, A {m.a_wave} s; area ejection fraction "

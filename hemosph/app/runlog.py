@@ -27,7 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from hemosph.config.kinds import KIND_NAMES
-from hemosph.io.store import RUN_LOG  # the log's file name, defined with the store's other files
+from hemosph.io.store import (
+    RUN_LOG,  # the log's file name, defined with the store's other files
+    _fmt_bytes,
+)
 
 LOG_EVERY_S = 10.0  # a progress line at least this often (wall-clock seconds)
 LOG_EVERY_FRACTION = 0.05  # ... and at every 5 % of t_end
@@ -64,14 +67,6 @@ def next_fraction_time(t: float, t_end: float, fraction: float = LOG_EVERY_FRACT
     """The first multiple of ``fraction * t_end`` after ``t`` (where the next progress line is due)."""
     step = fraction * t_end
     return (math.floor(t / step + 1e-9) + 1) * step
-
-
-def _fmt_bytes(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if abs(n) < 1024 or unit == "GiB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1024
-    return f"{n:.1f} GiB"
 
 
 def peak_rss() -> int | None:
