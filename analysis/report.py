@@ -1387,12 +1387,16 @@ def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
             measured, how = float(g["mass_in"].iloc[-1]) / ctx.rho0, "mass_in / rho0"
         else:
             measured, how = math.nan, ""
+        beating = ctx.scene.get("motion", {}).get("law", "none") != "none"
         try:
-            presc = _prescribed_inflow(ctx, 0.0, t_last)
+            presc = math.nan if beating else _prescribed_inflow(ctx, 0.0, t_last)
         except Exception as e:
             presc = math.nan
             notes.append(f"prescribed inflow not computed: {type(e).__name__}: {e}")
-        if math.isfinite(measured) or math.isfinite(presc):
+        if beating and math.isfinite(measured):  # the mitral valve follows the chamber: no inlet law to compare
+            rows.append((f"inflow volume to t = {t_last:.4g} s", f"{_g(measured)} m^2 ({how}); a beating chamber's "
+                         "mitral inflow follows its area rate (motion.law), no inlet law to compare with"))
+        elif math.isfinite(measured) or math.isfinite(presc):
             diff = (f", {100 * (measured - presc) / presc:+.2f} %" if math.isfinite(measured) and
                     math.isfinite(presc) and presc > 0 else "")
             quantum = f"; one particle: {ctx.dx ** 2:.3g} m^2" if ctx.dx else ""
