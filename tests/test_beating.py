@@ -132,13 +132,13 @@ def test_beating_needs_a_short_axis_shortening_in_range(compiled):
 
 @pytest.fixture(scope="module")
 def beating_run(compiled, tmp_path_factory):
-    """lv_beating at 2 mm to t = 0.2 s: the settling, the isovolumic contraction and the first 0.06 s of the
-    ejection."""
+    """lv_beating at 2 mm to t = 0.12 s: a short settling (0.02 s; the fluid laid dx/2 from the walls starts
+    at rest in equilibrium with p_b = 0), the isovolumic contraction and the first 0.06 s of the ejection."""
     out = tmp_path_factory.mktemp("beat") / "run"
     scene = load_scene("lv_beating", {"numerics.dx": 0.002, "numerics.threads": 1, "tracking.select": "all",
                                       "tracking.interval": 0.01, "output.frame_interval": 0.05,
-                                      "output.globals_interval": 0.005})
-    res = hemosph.simulate(scene, out=out, t_end=0.2, progress=False)
+                                      "output.globals_interval": 0.005, "motion.settle": 0.02})
+    res = hemosph.simulate(scene, out=out, t_end=0.12, progress=False)
     return res, hemosph.open_store(out), scene
 
 
@@ -172,8 +172,8 @@ def test_beating_walls_rest_while_settling_and_follow_the_law_after(beating_run)
 
 def test_beating_volume_ledger(beating_run):
     """The fluid fills the chamber: V_f / A_c (``volume_fluid`` / ``volume_chamber``, the chamber inside its
-    no-slip surface) stays near its start while the chamber contracts.  Measured at 2 mm to t = 0.2 s:
-    0.988 -> 0.998 (+1.0 %: the fluid moves into the band along the walls as the pressure rises in the
+    no-slip surface) stays near its start while the chamber contracts.  Measured at 2 mm over the first 0.06 s
+    of the ejection: 0.988 -> 0.999 (+1.1 %: the fluid moves into the band along the walls as the pressure rises in the
     ejection; 0.8 % over the first cycle at 1 mm, validation/lv_beating).  Bound 1.5 % at 2 mm; a mitral or
     motion law off by its band correction or by the taper would be off by 3-10 %."""
     _, st, _ = beating_run
