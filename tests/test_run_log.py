@@ -116,3 +116,25 @@ def test_progress_none_prints_nothing():
     assert stream.getvalue() == ""
     with pytest.raises(ValueError, match="progress mode"):
         Progress("loud", 1.0, "box")
+
+
+def test_a_run_that_commits_nothing_for_a_long_time_says_so():
+    """Issue 26: a run that commits nothing for a long wall time says so in its log (every QUIET_S), and
+    stops saying so once something is committed."""
+    from hemosph.app.runlog import QUIET_S
+
+    clock, stream = _Clock(), io.StringIO()
+    committed = {"step": 0}
+    prog = Progress("log", 1e6, "box", stream=stream, clock=clock, committed=lambda: committed["step"])
+    quiet = []
+    for k in range(1, 40):
+        clock.now += 20.0
+        prog.on_step(_sim(k, 1e-3 * k))
+        quiet = [ln for ln in stream.getvalue().splitlines() if "nothing committed" in ln]
+    assert len(quiet) == int(38 * 20.0 // QUIET_S) and "last committed step 0" in quiet[0]
+    committed["step"] = 39
+    n = len(quiet)
+    for k in range(40, 40 + int(QUIET_S // 20.0) - 1):
+        clock.now += 20.0
+        prog.on_step(_sim(k, 1e-3 * k))
+    assert len([ln for ln in stream.getvalue().splitlines() if "nothing committed" in ln]) == n

@@ -33,6 +33,7 @@ from hemosph.io.store import (
 )
 
 LOG_EVERY_S = 10.0  # a progress line at least this often (wall-clock seconds)
+QUIET_S = 300.0  # wall seconds without a commit to the store after which the log says so (then as often again)
 LOG_EVERY_FRACTION = 0.05  # ... and at every 5 % of t_end
 BAR_REFRESH_S = 0.5  # the bar's postfix (ETA) is refreshed at most this often from inside a stretch of steps
 
@@ -196,7 +197,10 @@ class Progress:
     """
 
     def __init__(self, mode: str, t_end: float, name: str, *, t0: float = 0.0, log: RunLog | None = None,
-                 stream=None, clock=time.perf_counter):
+                 stream=None, clock=time.perf_counter, committed=None):
+        """``committed``: a callable giving the store's last committed step (None: no store); when it has not
+        changed for :data:`QUIET_S` of wall time a line says so (issue 26: a run that commits nothing for a
+        long time says so in its log), in every mode but ``"none"``, and in the run log."""
         if mode not in ("bar", "log", "none"):
             raise ValueError(f"progress mode must be 'bar', 'log' or 'none', got {mode!r}")
         self.mode, self.t_end, self.name = mode, float(t_end), name
@@ -211,6 +215,10 @@ class Progress:
         self._last_line = self.start
         self._next_t = next_fraction_time(t0, self.t_end)
         self._last_bar = self.start
+        self.committed = committed
+        self._commit_seen = committed() if committed is not None else None
+        self._commit_wall = self.start
+        self._last_quiet = self.start
         self._bar_n = min(t0, self.t_end)
         self.bar = None
         if mode == "bar":
@@ -265,12 +273,26 @@ class Progress:
             return
         self._steps_after += 1
         self._psteps_after += int(sim.P.n)
+        if self.committed is not None:
+            self._watch_commits(sim, wall)
         if wall - self._last_line >= LOG_EVERY_S or sim.t >= self._next_t - 1e-12:
             self._emit(self.line(sim, wall))
             self._last_line = wall
             self._next_t = next_fraction_time(sim.t, self.t_end)
         if self.bar is not None and wall - self._last_bar >= BAR_REFRESH_S:
             self._refresh_bar(sim, wall)
+
+    def _watch_commits(self, sim, wall: float) -> None:
+        c = self.committed()
+        if c != self._commit_seen:
+            self._commit_seen, self._commit_wall = c, wall
+        elif wall - self._commit_wall >= QUIET_S and wall - self._last_quiet >= QUIET_S:
+            self._last_quiet = wall
+            text = (f"{self.name}: nothing committed to the store for {format_duration(wall - self._commit_wall)} "
+                    f"of wall time (last committed step {c}); the run is at step {sim.step_count}, t = {sim.t:.6g} s")
+            self._emit(text)
+            if self.bar is not None:
+                self.bar.write(f"hemosph: {text}", file=self.stream)
 
     def update(self, sim) -> None:
         """After each stretch of steps (an output time): move the bar."""

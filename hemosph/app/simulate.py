@@ -157,7 +157,8 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                                        resumed=(ckpt[0], ckpt[1]) if ckpt is not None else None))
         except Exception as e:  # the log never stops a run (the store is open: it must be closed)
             runlog.write(f"start summary unavailable: {type(e).__name__}: {e}")
-    prog = Progress(mode, t_end, scene.scene.name, t0=sim.t, log=runlog)
+    prog = Progress(mode, t_end, scene.scene.name, t0=sim.t, log=runlog,
+                    committed=(lambda: rec.manifest.get("last_committed_step")) if rec is not None else None)
     n_fluid = int(np.count_nonzero(sim.P.kind == 0))
     t_wall0 = time.perf_counter()
     status, message = "finished", None
