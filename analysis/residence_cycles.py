@@ -98,6 +98,18 @@ def restricted_mean(km: residence.KaplanMeier, horizon: float) -> float:
     return float(np.sum(s * np.diff(t)))
 
 
+def _by_entry_cycle(times: pd.DataFrame, period: float, t0: float, t_end: float | None, weights: str | None):
+    """(t_in, duration, observed, weight, t_end, complete cycles, entry cycle) of a residence-times table;
+    ``t_end`` defaults to the last entry plus its duration."""
+    t_in = times["t_in"].to_numpy(np.float64)
+    dur = times["duration"].to_numpy(np.float64)
+    obs = times["observed"].to_numpy(bool)
+    w = times[weights].to_numpy(np.float64) if weights else np.ones(len(times))
+    if t_end is None:
+        t_end = float(np.max(t_in + dur)) if len(times) else t0
+    return t_in, dur, obs, w, t_end, complete_cycles(period, t_end, t0), entry_cycle(t_in, period, t0)
+
+
 def km_by_entry_cycle(times: pd.DataFrame, period: float, *, t0: float = 0.0, first_cycle: int = 1,
                       t_end: float | None = None, weights: str | None = "m") -> CycleKM:
     """Kaplan-Meier survival of the residence time per cycle of entry, and pooled over the periodic state.
@@ -120,14 +132,7 @@ def km_by_entry_cycle(times: pd.DataFrame, period: float, *, t0: float = 0.0, fi
     if int(first_cycle) < 0:
         raise ValueError(f"first_cycle must be >= 0, got {first_cycle!r}")
     first_cycle = int(first_cycle)
-    t_in = times["t_in"].to_numpy(np.float64)
-    dur = times["duration"].to_numpy(np.float64)
-    obs = times["observed"].to_numpy(bool)
-    w = times[weights].to_numpy(np.float64) if weights else np.ones(len(times))
-    if t_end is None:
-        t_end = float(np.max(t_in + dur)) if len(times) else t0
-    n_cyc = complete_cycles(period, t_end, t0)
-    k = entry_cycle(t_in, period, t0)
+    t_in, dur, obs, w, t_end, n_cyc, k = _by_entry_cycle(times, period, t0, t_end, weights)
     curves, rows = {}, []
     for c in range(n_cyc):
         sel = k == c
@@ -164,14 +169,7 @@ def entry_phase_split(times: pd.DataFrame, period: float, waves: Sequence[tuple[
     right censoring (Kaplan & Meier 1958); S(T) and the restricted mean are NaN when no particle of the group
     could be followed for T.  Returns ``(table, {label: KaplanMeier})``.
     """
-    t_in = times["t_in"].to_numpy(np.float64)
-    dur = times["duration"].to_numpy(np.float64)
-    obs = times["observed"].to_numpy(bool)
-    w = times[weights].to_numpy(np.float64) if weights else np.ones(len(times))
-    if t_end is None:
-        t_end = float(np.max(t_in + dur)) if len(times) else t0
-    n_cyc = complete_cycles(period, t_end, t0)
-    k = entry_cycle(t_in, period, t0)
+    t_in, dur, obs, w, t_end, n_cyc, k = _by_entry_cycle(times, period, t0, t_end, weights)
     use = (k >= int(first_cycle)) & (k < n_cyc)
     phase = (t_in - t0) - k * period
     label = np.full(len(times), "other", dtype=object)

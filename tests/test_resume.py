@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from store_tables import store_tables
 
 import hemosph
 from hemosph.app import cli
@@ -35,28 +36,12 @@ def _keep_threads():
     set_threads(n)
 
 
-def _sorted(df, keys):
-    if df.empty:
-        return df
-    return df.sort_values(keys, kind="stable", ignore_index=True)
-
-
-def _tables(st):
-    """Every table of a store, in a canonical row order (globals without the wall-clock column)."""
-    ev = st.events()
-    return {"samples": _sorted(st.samples(), ["id", "step"]),
-            "events": _sorted(ev, ["id", "step", "event", *(["region"] if "region" in ev else [])]),
-            "frames": pd.concat([st.frame(s) for s in st.frames().step], ignore_index=True),
-            "globals": st.globals().drop(columns=["wall_s"]),
-            "particles": _sorted(st.particles(), ["id"])}
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("resume") / "reference"
     scene = hemosph.load_scene("duct", SET)
     hemosph.simulate(scene, out=out, t_end=T_END, progress=False)
-    return _tables(hemosph.open_store(out))
+    return store_tables(hemosph.open_store(out))
 
 
 def _last_checkpoint(run):
@@ -115,7 +100,7 @@ def test_killed_store_opens_and_holds_every_committed_part(killed, reference):
     for table, names in st.manifest["parts"].items():
         for name in names:  # every listed part is there, whole
             assert (snap / table / name).is_file()
-    tabs = _tables(st)
+    tabs = store_tables(st)
     for name in ("samples", "events", "frames", "globals"):
         ref = reference[name]
         ref = ref[ref.step <= last].reset_index(drop=True)
@@ -132,7 +117,7 @@ def test_resume_gives_the_rows_of_an_uninterrupted_run(killed, reference, capsys
     assert "resumed from" in capsys.readouterr().out
     st = hemosph.open_store(run)
     assert st.status == "finished"
-    got = _tables(st)
+    got = store_tables(st)
     assert not got["samples"].duplicated(["id", "step"]).any()
     for name, ref in reference.items():
         pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False,

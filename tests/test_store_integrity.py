@@ -13,6 +13,7 @@ import sys
 
 import pandas as pd
 import pytest
+from store_tables import store_tables
 
 import hemosph
 from hemosph import testing
@@ -168,26 +169,12 @@ def _keep_threads():
     set_threads(n)
 
 
-def _sorted(df, keys):
-    return df if df.empty else df.sort_values(keys, kind="stable", ignore_index=True)
-
-
-def _tables(st):
-    """Every table of a store in a canonical row order (globals without the wall-clock column)."""
-    ev = st.events()
-    return {"samples": _sorted(st.samples(), ["id", "step"]),
-            "events": _sorted(ev, ["id", "step", "event", *(["region"] if "region" in ev else [])]),
-            "frames": pd.concat([st.frame(s) for s in st.frames().step], ignore_index=True),
-            "globals": st.globals().drop(columns=["wall_s"]),
-            "particles": _sorted(st.particles(), ["id"])}
-
-
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory):
     """An uninterrupted duct run (its store and its tables)."""
     run = tmp_path_factory.mktemp("integrity") / "pristine"
     hemosph.simulate(hemosph.load_scene("duct", DUCT), out=run, t_end=DUCT_T_END, progress=False)
-    return run, _tables(hemosph.open_store(run))
+    return run, store_tables(hemosph.open_store(run))
 
 
 def _manifest(run):
@@ -283,7 +270,7 @@ def test_resume_past_a_damaged_part_or_checkpoint_ends_as_an_uninterrupted_run_o
     assert m["status"] == "finished"
     for key, digest in _kept_parts(before, resumed).items():  # nothing good before the checkpoint was touched
         assert m["digests"].get(key) == digest, key
-    got = _tables(Store(run))
+    got = store_tables(Store(run))
     for name, ref in pristine[1].items():
         pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False, obj=name)
     assert verify_store(run)["bad"] == []
@@ -320,7 +307,7 @@ def test_resume_falls_back_past_a_bad_part_between_the_checkpoints(pristine, tmp
     captured = capsys.readouterr()
     assert "resumed from the checkpoint at step 128" in captured.out
     assert "ckpt-0000000160.npz" in captured.err and str(part) in captured.err
-    got = _tables(Store(run))
+    got = store_tables(Store(run))
     for name, ref in pristine[1].items():
         pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False, obj=name)
     assert verify_store(run)["bad"] == []
@@ -386,7 +373,7 @@ def test_a_store_written_before_digests_opens_and_is_reported_unverified(pristin
     run = tmp_path / "run"
     shutil.copytree(pristine[0], run)
     _strip_digests(run)
-    got = _tables(Store(run))
+    got = store_tables(Store(run))
     for name, ref in pristine[1].items():
         pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False, obj=name)
     assert read_checkpoint(run)[0] == 160
@@ -404,7 +391,7 @@ def test_a_store_written_before_digests_opens_and_is_reported_unverified(pristin
     assert cli.main(["run", *DUCT_ARGS, "--out", str(run), "--resume"]) == 0
     m = _manifest(run)
     assert m["status"] == "finished" and "samples/part-0000000168-0000000176.parquet" in m["digests"]
-    got = _tables(Store(run))
+    got = store_tables(Store(run))
     for name, ref in pristine[1].items():
         pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False, obj=name)
 

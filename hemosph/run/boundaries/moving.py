@@ -45,6 +45,7 @@ class _Group:
     m0: np.ndarray  # reference masses
     motion: object
     slots: np.ndarray  # where the ids were last seen in sim.P
+    acc: tuple = (None, None, None)  # (t, a_x, a_y) of the last kinematics, which acceleration(t) reuses
 
 
 def _find_slots(P, ids: np.ndarray) -> np.ndarray:
@@ -93,7 +94,8 @@ class MovingWalls(WallSet):
         P = sim.P
         for g in self.groups:
             s = self._slots(P, g)
-            x, y, u, v, _, _, J = g.motion.state(g.X, g.Y, t)
+            x, y, u, v, ax, ay, J = g.motion.state(g.X, g.Y, t)
+            g.acc = (t, ax, ay)
             P.x[s], P.y[s] = x, y
             P.u[s], P.v[s] = u, v
             if g.XS is not g.X:
@@ -120,6 +122,8 @@ class MovingWalls(WallSet):
         awx, awy = self._acc
         for g in self.groups:
             s = self._slots(P, g)
-            _, _, _, _, ax, ay, _ = g.motion.state(g.X, g.Y, t)
+            t_k, ax, ay = g.acc
+            if t_k != t:  # not the time of the last kinematics
+                ax, ay = g.motion.state(g.X, g.Y, t)[4:6]
             awx[s], awy[s] = ax, ay
         return awx, awy
