@@ -303,13 +303,6 @@ class _Context:
         if self.period is None or self.n_complete < 1:
             raise Skip(self.no_cycle)
 
-    def require_origin_zero(self) -> None:
-        """The per-cycle residence pieces (analysis.residence_cycles) count cycles from t = 0."""
-        self.require_cycles()
-        if self.origin:
-            raise Skip(f"its cycles are counted from t = 0 and this scene's first cycle starts at t = "
-                       f"{self.origin:.4g} s (motion.settle); not supported yet")
-
     def span(self) -> tuple[float, float, str]:
         """(a, b, words) of the analysed window: the cycle, else the whole run."""
         if self.window is not None:
@@ -838,12 +831,12 @@ def _cycle_words(ctx: _Context) -> str:
 
 
 def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
-    ctx.require_origin_zero()
+    ctx.require_cycles()
     res = _inflow_times(ctx)
     if res.empty:
         raise Skip("no particle entered through an inflow opening")
-    ck = residence_cycles.km_by_entry_cycle(res, ctx.period, first_cycle=ctx.first_cycle, t_end=ctx.t_end,
-                                            weights=None)
+    ck = residence_cycles.km_by_entry_cycle(res, ctx.period, t0=ctx.origin, first_cycle=ctx.first_cycle,
+                                            t_end=ctx.t_end, weights=None)
     if ck.pooled is None:
         raise Skip(f"no complete cycle of entry from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
                    f"cycle(s) of T = {ctx.period:.4g} s; the start-up cycle(s) before cycle {ctx.first_cycle} are "
@@ -851,7 +844,7 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
     keys = sorted(ck.curves)
     if len(keys) > 8:  # a legible figure: eight cycles spread over the run (the table has every one)
         keys = [keys[i] for i in np.unique(np.linspace(0, len(keys) - 1, 8).round().astype(int))]
-    curves = {f"cycle {k} ({k * ctx.period:.3g}-{(k + 1) * ctx.period:.3g} s)"
+    curves = {f"cycle {k} ({ctx.origin + k * ctx.period:.3g}-{ctx.origin + (k + 1) * ctx.period:.3g} s)"
               + ("" if k >= ctx.first_cycle else ", start-up"): ck.curves[k] for k in keys}
     curves[f"cycles {ctx.first_cycle}-{ctx.n_complete - 1} pooled"] = ck.pooled
     residence.km_figure(curves, ctx.out / "residence_km_cycles.png", band=False,
@@ -883,11 +876,12 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
 def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
     if not ctx.has_samples:
         raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
-    ctx.require_origin_zero()
+    ctx.require_cycles()
     T = ctx.period
     phases = [0.0, 0.25 * T, 0.5 * T, 0.75 * T]
     try:
-        pm = residence_cycles.phase_maps(ctx.store, T, phases, first_cycle=ctx.first_cycle, nx=60, t_end=ctx.t_end)
+        pm = residence_cycles.phase_maps(ctx.store, T, phases, t0=ctx.origin, first_cycle=ctx.first_cycle, nx=60,
+                                         t_end=ctx.t_end)
     except ValueError as e:
         raise Skip(str(e)) from e
     n = len(phases)
@@ -970,7 +964,7 @@ def _inlet_law(ctx: _Context) -> dict | None:
 
 
 def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
-    ctx.require_origin_zero()
+    ctx.require_cycles()
     law = _inlet_law(ctx)
     if law is None:
         raise Skip("no inlet law in the store's geometry record or scene (no inflow phases)")
@@ -978,8 +972,8 @@ def _piece_entry_phase(ctx: _Context, piece: Piece) -> None:
     res = _inflow_times(ctx)
     if res.empty:
         raise Skip("no particle entered through an inflow opening")
-    tab, curves = residence_cycles.entry_phase_split(res, ctx.period, waves, first_cycle=ctx.first_cycle,
-                                                     t_end=ctx.t_end, weights=None)
+    tab, curves = residence_cycles.entry_phase_split(res, ctx.period, waves, t0=ctx.origin,
+                                                     first_cycle=ctx.first_cycle, t_end=ctx.t_end, weights=None)
     if tab.empty:
         raise Skip(f"no inflow entry in a complete cycle from cycle {ctx.first_cycle} on ({ctx.n_complete} complete "
                    f"cycle(s) of T = {ctx.period:.4g} s)")
