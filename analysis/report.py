@@ -49,6 +49,9 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
     shear_sacc.png, shear_hi.png, shear_joint.png, shear_stats.csv
                             shear-exposure distributions (stress accumulation, hemolysis index) per
                             cohort (initial, inflow) and the joint residence time / stress accumulation
+    periodicity.csv         the velocity field of the analysed cycle against the cycle before, phase by phase
+    periodic_state.png/.csv the run's periodic-state criterion per cycle (analysis.periodic_state), with each
+                            metric's threshold and noise floor and the verdict
 
 * Cycles: cycle k is ``[k T, (k + 1) T]`` (``k = 0, 1, ...``, as in :mod:`analysis.residence`) with
   ``T = cycle_period`` or the scene's ``inlet.period``.  The analysed cycle is ``cycle`` or the last
@@ -647,6 +650,33 @@ def _piece_periodicity(ctx: _Context, piece: Piece) -> None:
                       f"{df.loc[df['rel_rms'].idxmax(), 'phase_s']:.3g} s), the largest where the flow is slow (the "
                       f"frame's RMS speed is the denominator). Data: [periodicity.csv](periodicity.csv).\n\n"
                       f"{_md_table(df)}")
+
+
+def _piece_periodic_state(ctx: _Context, piece: Piece) -> None:
+    from analysis import periodic_state as ps
+
+    df = ps.criterion_table(ctx.store)
+    if df.empty:
+        raise Skip("the run did not use the periodic-state criterion (periodic.max_cycles = 0; hemosph run "
+                   "--until-periodic N)")
+    s = ps.settings(ctx.store)
+    ps.criterion_figure(df, ctx.out / "periodic_state.png", s)
+    df.to_csv(ctx.out / "periodic_state.csv", index=False)
+    piece.files += ["periodic_state.png", "periodic_state.csv"]
+    cols = ["cycle", "t", "field_diff", "field_floor", "ke_change", "gamma_pos_change", "gamma_neg_change",
+            "centre_shift", "passes", "converged"]
+    analysed = (f"The pieces of this report analyse cycle {ctx.cycle_index}." if ctx.cycle_index is not None
+                else "No cycle is analysed.")
+    where = f"the region {list(s['region'])}" if s.get("region") else "every fluid particle"
+    piece.markdown = (f"The run's periodic-state criterion (hemosph.run.periodic, evaluated while it ran over "
+                      f"{where}): "
+                      f"{ps.verdict(df, s)}. {analysed} A metric passes at max(tolerance, {s['noise_factor']:g} x its "
+                      f"noise floor); the floor comes from the particles of even and odd id as two independent "
+                      f"estimates. Tolerances: field {s['field_tol']:g}, integrals {s['integral_tol']:g}, vortex "
+                      f"centre {s['centre_tol']:g} dx. Residence-time statistics converge more slowly than the "
+                      f"velocity field: see the per-cycle Kaplan-Meier piece. Data: "
+                      f"[periodic_state.csv](periodic_state.csv).\n\n{_img('periodic_state.png', 'periodic state')}"
+                      f"\n\n{_md_table(df[cols])}")
 
 
 def cycle_rel_rms(df: pd.DataFrame) -> float:
@@ -1427,6 +1457,7 @@ _PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
     ("vortex", "Vortex-centre track", _piece_vortex),
     ("shear", "Shear exposure", _piece_shear),
     ("periodicity", "Cycle-to-cycle periodicity", _piece_periodicity),
+    ("periodic_state", "Periodic state (the run's criterion per cycle)", _piece_periodic_state),
 ]
 
 
@@ -1448,7 +1479,8 @@ def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int 
     ((N, 2) [m], default a 3 x 3 grid over the outline's bounding box kept inside it, plus a point 4 dx
     inside the inlet), ``pieces`` (names to make, default all: velocity, pathlines, residence_map,
     residence_distribution, washout, components, residence_cycles, residence_phase, stagnant, entry_phase,
-    region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity), ``first_cycle`` (the
+    region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity, periodic_state),
+    ``first_cycle`` (the
     periodic-state criterion of the per-cycle residence pieces: cycles before it are the start-up, left out;
     default 1, i.e. without cycle 0).  Raises only when ``run`` holds no readable store or for a bad
     argument; returns a :class:`Report`.

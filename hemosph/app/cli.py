@@ -111,6 +111,8 @@ def cmd_run(a) -> int:
         ov = _overrides(a.set)
         if a.threads is not None:
             ov["numerics.threads"] = a.threads
+        if a.until_periodic is not None:
+            ov["periodic.max_cycles"] = a.until_periodic
         if a.t_end is not None:  # the scene records the end time it runs to, and its step budget uses it
             ov["run.t_end"] = a.t_end
         scene = load_scene(a.scene, ov)
@@ -161,6 +163,10 @@ def cmd_run(a) -> int:
             print(f"hemosph: passed over the checkpoint {path}: {why}", file=sys.stderr)
         print("resumed from " + (f"the checkpoint at step {res.resumed_from}" if res.resumed_from is not None
                                  else "the start (no checkpoint)"))
+    if scene.periodic.max_cycles:
+        print(f"periodic state: reached at cycle {res.periodic_cycle} (the store's periodic table)"
+              if res.periodic_cycle is not None else
+              f"periodic state: not reached in {scene.periodic.max_cycles} cycles (the store's periodic table)")
     print(f"finished: {res.steps} steps to t = {res.t:.6g} s in {res.wall_s:.1f} s wall "
           f"({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s, {res.n_fluid} fluid of "
           f"{res.n_particles} particles); store: {out}")
@@ -209,6 +215,9 @@ def _main(argv: list[str] | None) -> int:
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key (dotted)")
     r.add_argument("--t-end", type=float, help="simulated end time, s (default: run.t_end)")
     r.add_argument("--out", help="run directory (default: runs/NAME)")
+    r.add_argument("--until-periodic", type=int, metavar="MAX_CYCLES",
+                   help="run a cyclic scene until its flow is periodic, at most MAX_CYCLES cycles (sets "
+                        "periodic.max_cycles; the criterion's keys: hemosph keys, [periodic])")
     r.add_argument("--threads", type=int, help="worker threads")
     r.add_argument("--no-progress", action="store_true",
                    help="no progress bar: periodic progress lines on stderr instead (every 10 s or 5 %% of t_end)")

@@ -44,6 +44,7 @@ class RunResult:
     message: str | None = None
     resumed_from: int | None = None  # the checkpoint step a resumed run continued from
     skipped: tuple = ()  # (path, problem) of the newer checkpoints a resumed run passed over
+    periodic_cycle: int | None = None  # the cycle the periodic-state criterion found periodic (None: not, or off)
 
     @property
     def particle_steps_per_s(self) -> float:
@@ -70,6 +71,36 @@ def _stored_scene_text(scene: Scene, out: Path) -> str:
     return path.read_text(encoding="utf-8")
 
 
+def _prime_monitor(monitor, out: Path, t_ckpt: float) -> None:
+    """Feed a resumed run's periodic-state monitor the frames its store kept of the cycle before the
+    checkpoint's and of that cycle (what the monitor would hold had the run not stopped)."""
+    from hemosph.io.store import Store
+
+    st = Store(out)
+    k, _ = monitor.cycle_phase(t_ckpt)
+    start = monitor.t0 + (k - 1) * monitor.T - 0.5 * monitor.fi
+    cols = ["id", "kind", "x", "y", "u", "v", "m"]
+    frames = st.manifest["frames"]
+    if frames:  # the run's first frame fixes the monitor's grid
+        monitor.set_origin({c: v.to_numpy() for c, v in st.frame(int(frames[0][0]), columns=cols).items()})
+    for step, t in frames:
+        if start <= t <= t_ckpt + 1e-12:
+            df = st.frame(int(step), columns=cols)
+            monitor.observe(int(step), float(t), {c: df[c].to_numpy() for c in df.columns})
+
+
+def _periodic_line(row: dict, monitor) -> str:
+    """The run log's line for a cycle of the periodic-state criterion."""
+    if not np.isfinite(row["field_diff"]):
+        return f"periodic state: cycle {row['cycle']} done (the first: nothing to compare yet)"
+    verdict = (f"periodic from cycle {row['cycle']}: the run stops at t = {monitor.stop_time(math.inf):.6g} s"
+               if row["converged"] else "not periodic yet")
+    return (f"periodic state: cycle {row['cycle']} against {row['cycle'] - 1}: field {row['field_diff']:.3g} "
+            f"(floor {row['field_floor']:.3g}), kinetic energy {row['ke_change']:.3g}, circulation "
+            f"{row['gamma_pos_change']:.3g} / {row['gamma_neg_change']:.3g}, vortex centre "
+            f"{row['centre_shift'] * 1e3:.3g} mm; passes: {row['passes'] or 'none'}; {verdict}")
+
+
 def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = None, *,
              progress: bool | str | None = None, meta: dict | None = None, resume: bool = False,
              start_if_missing: bool = False) -> RunResult:
@@ -88,6 +119,11 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     the pending events to the store and is followed by a neighbour-list rebuild, which the resumed run
     repeats (:meth:`Simulation.rebuild_neighbors`).
 
+    With ``periodic.max_cycles`` > 0 (the default ``t_end`` is then t0 + max_cycles T) every frame goes to a
+    :class:`hemosph.run.periodic.PeriodicMonitor`, each cycle's row to the store's ``periodic`` table and a
+    line to the run log, and the run ends at the end of the first periodic cycle
+    (:attr:`RunResult.periodic_cycle`); a resumed run primes the monitor from the frames its store kept.
+
     ``progress``: ``True`` a progress bar (its ETA measured from the end of the first step, which compiles;
     ``compiling`` until then), ``"log"`` periodic progress lines on stderr (every 10 s of wall time or 5 %
     of ``t_end``: step, t, particle-steps/s, ETA) for batch jobs, ``False`` nothing; default
@@ -98,11 +134,19 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
     from hemosph.io.geometry import geometry_record
     from hemosph.io.store import Recorder
 
-    t_end = scene.run.t_end if t_end is None else float(t_end)
+    t_end = scene.end_time if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end must be > 0, got {t_end!r}")
     if resume and out is None:
         raise ValueError("resume needs the run directory (out)")
+    monitor = None
+    if scene.periodic.max_cycles:
+        if out is None:
+            raise ValueError("periodic.max_cycles > 0 compares the frames a store records: give the run "
+                             "directory (out)")
+        from hemosph.run.periodic import PeriodicMonitor
+
+        monitor = PeriodicMonitor(scene)
     show = scene.output.progress if progress is None else progress
     if show not in (True, False, "log"):
         raise ValueError(f"progress must be True, False or 'log', got {show!r}")
@@ -138,6 +182,8 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                 # forget what the killed run recorded after the checkpoint (bad parts and newer checkpoints
                 # included); the particles table is rewritten
                 rec.rewind(ckpt[0] if ckpt is not None else -1, drop=_RESUME_DROP)
+                if monitor is not None and ckpt is not None:
+                    _prime_monitor(monitor, Path(out), ckpt[1])
         except BaseException as e:  # never leave the store "running" and locked
             try:
                 rec.close(status="failed", message=f"{type(e).__name__}: {e} (while opening the store)")
@@ -174,7 +220,7 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
         next_frame = next_glob = next_ckpt = next_sample = math.inf
 
     def record(force=False):
-        nonlocal next_frame, next_glob, next_sample
+        nonlocal next_frame, next_glob, next_sample, t_end
         if rec is None:
             return
         if (sim.t >= next_sample - 1e-12 or (force and next_sample < math.inf)) and last["sample"] != sim.step_count:
@@ -199,7 +245,14 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                 next_glob += gi
         if (sim.t >= next_frame - 1e-12 or force) and last["frame"] != sim.step_count:
             last["frame"] = sim.step_count
-            rec.add_frame(sim.step_count, sim.t, sim.snapshot_arrays())
+            arrays = sim.snapshot_arrays()
+            rec.add_frame(sim.step_count, sim.t, arrays)
+            if monitor is not None:
+                row = monitor.observe(sim.step_count, sim.t, arrays)
+                if row is not None:
+                    rec.add_rows("periodic", {k: np.array([v]) for k, v in row.items()})
+                    runlog.write(_periodic_line(row, monitor))
+                    t_end = monitor.stop_time(t_end)
             while next_frame <= sim.t + 1e-12:
                 next_frame += fi
 
@@ -266,4 +319,5 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
                     raise
     return RunResult(Path(out) if out is not None else None, sim.step_count, sim.t, wall, sim.P.n, n_fluid,
                      status, message, ckpt[0] if ckpt is not None else None,
-                     tuple(rec.skipped) if rec is not None else ())
+                     tuple(rec.skipped) if rec is not None else (),
+                     monitor.converged_cycle if monitor is not None else None)

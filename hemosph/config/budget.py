@@ -104,7 +104,7 @@ def first_step(s) -> FirstStep:
 
 def estimate_steps(s, t_end: float | None = None) -> float:
     """t_end / first_step(s).dt, capped by run.max_steps when that is set (a float: it may be huge)."""
-    t_end = s.run.t_end if t_end is None else t_end
+    t_end = s.end_time if t_end is None else t_end
     dt = first_step(s).dt
     n = t_end / dt if dt > 0 else math.inf
     return min(n, float(s.run.max_steps)) if s.run.max_steps else n
@@ -135,6 +135,12 @@ def _size_keys(s) -> str:
     return "geometry.length"
 
 
+def _end_words(s) -> str:
+    if s.end_time != s.run.t_end:
+        return f"periodic.max_cycles = {s.periodic.max_cycles} cycles: t_end = {s.end_time:g} s"
+    return f"run.t_end = {s.run.t_end:g} s"
+
+
 def check_budget(s, errors: list[str]) -> None:
     """Refuse a scene above guards.max_steps_estimate or guards.max_particles_estimate (module docstring)."""
     limit = s.guards.max_steps_estimate
@@ -142,7 +148,7 @@ def check_budget(s, errors: list[str]) -> None:
     if limit and n > limit:
         f = first_step(s)
         errors.append(
-            f"the run would take about {n:.3g} steps (run.t_end = {s.run.t_end:g} s over a first time step of "
+            f"the run would take about {n:.3g} steps ({_end_words(s)} over a first time step of "
             f"{f.dt:.3g} s, bound by the {f.bound}: {f.formula}), above guards.max_steps_estimate = {limit:g}; "
             f"check {', '.join(f.keys)} or numerics.dx (h = numerics.h_factor dx), or raise "
             "guards.max_steps_estimate (0: no limit)")

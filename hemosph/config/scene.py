@@ -213,6 +213,31 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Periodic:
+    """The periodic-state criterion of a cyclic scene (:mod:`hemosph.run.periodic`): with ``max_cycles`` > 0
+    the run compares each cycle with the one before over ``region`` and stops at the end of the first cycle
+    (from ``min_cycles`` on) whose every metric passes, or after ``max_cycles`` cycles; each cycle's metrics
+    and their noise floors go to the store's ``periodic`` table."""
+
+    max_cycles: int = _f(0, ge=0, doc="run at most this many cycles after the cycle origin, stopping at the end of "
+                                      "the first periodic one (0: off, the run ends at run.t_end)")
+    min_cycles: int = _f(3, ge=2, doc="cycles run at the least before the periodic state can be declared")
+    field_tol: float = _f(0.05, gt=0, lt=1,
+                          doc="largest space-time RMS difference of the binned velocity of two consecutive "
+                              "cycles at equal phases, over the RMS speed")
+    integral_tol: float = _f(0.02, gt=0, lt=1,
+                             doc="largest relative change of the cycle means of the kinetic energy and of the "
+                                 "positive and negative circulations")
+    centre_tol: float = _f(3.0, gt=0, doc="largest median shift of the main vortex's centre at equal phases, in dx")
+    noise_factor: float = _f(2.0, ge=0,
+                             doc="a metric also passes when it is at most this many times its noise floor "
+                                 "(measured from the even- and odd-id particles as two independent estimates)")
+    grid: float = _f(3.0, ge=1, doc="cell size of the binned velocity field, in dx")
+    region: tuple = _f((), shape=True, doc="the chamber the criterion looks at (not the tracts): a box [xmin, xmax, "
+                                           "ymin, ymax] or a polygon [[x, y], ...], m; empty: every fluid particle")
+
+
+@dataclass(frozen=True)
 class Output:
     frame_interval: float = _f(1.0, gt=0, doc="simulated time between full snapshots, s")
     globals_interval: float = _f(0.1, gt=0, doc="simulated time between rows of globals, s")
@@ -299,6 +324,7 @@ class Scene:
     fluid: Fluid = field(default_factory=Fluid)
     numerics: Numerics = field(default_factory=Numerics)
     run: Run = field(default_factory=Run)
+    periodic: Periodic = field(default_factory=Periodic)
     output: Output = field(default_factory=Output)
     guards: Guards = field(default_factory=Guards)
     tracking: Tracking = field(default_factory=Tracking)
@@ -334,6 +360,21 @@ class Scene:
         return self.numerics.c_factor * self.u_max
 
     @property
+    def cycle(self) -> tuple[float, float]:
+        """(t0, T): the cycle origin and period of a cyclic scene -- a beating chamber's ``motion.settle`` and
+        ``motion.period``, a vessel's 0 and ``inlet.period`` -- with T = 0 when the scene has no cycle."""
+        if self.motion.law != "none":
+            return float(self.motion.settle), float(self.motion.period)
+        return 0.0, float(self.inlet.period) if self.scene.type == "vessel" else 0.0
+
+    @property
+    def end_time(self) -> float:
+        """The run's default end: t0 + periodic.max_cycles T with the periodic-state criterion on (the run may
+        stop sooner), else run.t_end, s."""
+        t0, T = self.cycle
+        return t0 + self.periodic.max_cycles * T if self.periodic.max_cycles and T > 0 else self.run.t_end
+
+    @property
     def channel_height(self) -> float:
         return self.geometry.height if self.geometry.height > 0 else self.geometry.length
 
@@ -351,7 +392,8 @@ def _table_classes() -> dict[str, type]:
     return {
         "scene": SceneInfo, "geometry": Geometry, "lid": Lid, "walls": Walls, "inlet": Inlet, "outlet": Outlet,
         "motion": Motion, "fluid": Fluid,
-        "numerics": Numerics, "run": Run, "output": Output, "guards": Guards, "tracking": Tracking,
+        "numerics": Numerics, "run": Run, "periodic": Periodic, "output": Output, "guards": Guards,
+        "tracking": Tracking,
     }
 
 
@@ -597,6 +639,7 @@ def _check_scene(s: Scene) -> None:
     """Cross-field checks: the domain must hold the kernel support, the step must be positive, ..."""
     errors = []
     _check_tracking(s, errors)
+    _check_periodic(s, errors)
     try:  # a wall treatment that works with one wall pressure only (its record says which)
         F.wall_pressure(s.numerics.wall, s.numerics.wall_pressure)
     except ValueError as e:
@@ -690,6 +733,27 @@ def _check_motion(s: Scene, errors: list[str]) -> None:
     if s.inlet.waveform != "constant" or s.inlet.u_peak or s.inlet.u_table:
         errors.append("motion.law = lv sets the mitral inflow from the chamber's area rate: leave inlet.waveform, "
                       "inlet.u_peak and inlet.u_table at their defaults")
+
+
+def _check_periodic(s: Scene, errors: list[str]) -> None:
+    """A periodic-state criterion needs a cycle, frames at whole fractions of it and room for min_cycles."""
+    p = s.periodic
+    if p.max_cycles == 0:
+        return
+    t0, T = s.cycle
+    what = "motion.period" if s.motion.law != "none" else "inlet.period"
+    if T <= 0:
+        errors.append("periodic.max_cycles > 0 needs a cyclic scene (a beating chamber's motion.period or a vessel's "
+                      "inlet.period > 0)")
+        return
+    fi = s.output.frame_interval
+    for name, val in ((what, T), ("the cycle origin", t0)):
+        n = val / fi
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or (name == what and round(n) < 4):
+            errors.append(f"periodic.max_cycles > 0 compares frames at equal phases: output.frame_interval = "
+                          f"{fi:g} s must divide {name} = {val:g} s (at least 4 frames a cycle)")
+    if p.max_cycles < p.min_cycles:
+        errors.append(f"periodic.max_cycles = {p.max_cycles} must be >= periodic.min_cycles = {p.min_cycles}")
 
 
 def _is_edge(seg, outline, tol: float) -> bool:
