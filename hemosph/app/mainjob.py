@@ -1,24 +1,26 @@
 """The main job behind ``make run``: the default scene at a resolution that finishes in minutes.
 
-Default (``--scene lv_realistic``): the realistic left ventricle (geometries/lv_realistic.toml) at its
-default dx = 1 mm for three cardiac cycles, every fluid particle tracked (shear history, residence
-time), written to ``runs/main/lv_realistic``; then the analysis report of the last cycle
-(:func:`analysis.report.make_report`) in ``runs/main/report/``: velocity vector maps at t = 0.2, 0.4,
-0.5, 0.6 s of the cycle (the paper's Fig. 7), pathlines (Fig. 8), the residence-time map and
-distribution, the washout curve, the four-component table, the vortex-centre track, shear-exposure
-distributions, the cycle-to-cycle periodicity, the per-cycle residence pieces, FTLE maps, wall shear stress,
-the Eulerian residence-time cross-check and a summary.md linking them with the run's parameters.  The run's
-and the report's wall times are measured in benchmarks/results/mainjob_time.md and validation/lv_realistic/
-(102,400 steps of ~7,750 particles at c = 20 u_max, cfl = 0.375; the report adds about 1-2 minutes).
+Default (``--scene lv_beating``): the beating left ventricle (geometries/lv_beating.toml: walls contracting over
+a 0.8 s cardiac cycle, mitral and aortic valves at the base) at its default dx = 1 mm, every fluid particle
+tracked (shear history, residence time), run after its settling until its flow is periodic
+(:mod:`hemosph.run.periodic`, at least ``periodic.min_cycles`` = 3 and at most ``--max-cycles`` = 10 cycles),
+written to ``runs/main/lv_beating``; then the analysis report (:func:`analysis.report.make_report`) of the last
+cycle, the periodic one, in ``runs/main/report/``: velocity vector maps at the paper's instants, pathlines, the
+residence-time map and distribution, the washout curve, the four components at the valves, the vortex-centre
+track, shear-exposure distributions, the periodicity and the criterion per cycle, the per-cycle residence
+pieces, FTLE maps, wall shear stress, the Eulerian residence-time cross-check and a summary.md linking them with
+the run's parameters.  Its wall time: benchmarks/results/mainjob_time.md.
+
+``--scene lv_realistic``: the rigid paper LV (the paper's validation scene; aortic outlet always open) the same
+way, the criterion over its chamber below the mitral annulus (``periodic.region`` in its scene file).
+``--cycles N`` runs N cycles instead, without the criterion (the committed validation/lv_realistic report:
+three).
 
 ``--scene cavity``: the lid-driven cavity at Re = 1000 (the paper's validation case) at dx = L/60 to
 t = 30 L/U with the centreline comparison against Ghia et al. (1982) and the vector map.
 
-``--scene lv_beating``: the beating LV (geometries/lv_beating.toml: contracting walls, mitral and aortic
-valves) for its settling and three cycles, every fluid particle tracked, and the same report.
-
-    python -m hemosph.app.mainjob [--scene lv_realistic|lv_beating|cavity] [--out runs/main] [--cycles 3]
-                                  [--dx 0.001]
+    python -m hemosph.app.mainjob [--scene lv_beating|lv_realistic|cavity] [--out runs/main]
+                                  [--max-cycles 10 | --cycles N] [--dx 0.001]
 """
 
 from __future__ import annotations
@@ -33,25 +35,28 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hemosph.app.mainjob", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scene", choices=("lv_realistic", "lv_beating", "cavity"), default="lv_realistic")
+    ap.add_argument("--scene", choices=("lv_beating", "lv_realistic", "cavity"), default="lv_beating")
     ap.add_argument("--out", default="runs/main")
-    ap.add_argument("--cycles", type=int, default=3, help="cardiac cycles (lv_realistic)")
+    ap.add_argument("--max-cycles", type=int, default=10,
+                    help="LV scenes: stop at the periodic state, or after this many cycles (default 10)")
+    ap.add_argument("--cycles", type=int, help="LV scenes: run exactly this many cycles, without the criterion")
     ap.add_argument("--t-end", type=float, default=30.0, help="end time (cavity), s")
     ap.add_argument("--dx", type=float, help="particle spacing, m (default: 1 mm for the LV, L/60 for the cavity)")
     a = ap.parse_args(argv)
     if a.scene in ("lv_realistic", "lv_beating"):
-        return lv_job(Path(a.out), a.cycles, a.dx, a.scene)
+        return lv_job(Path(a.out), a.cycles, a.dx, a.scene, max_cycles=None if a.cycles else a.max_cycles)
     return cavity_job(Path(a.out), a.t_end, a.dx or 1 / 60)
 
 
-#: where `make run` leaves the realistic LV's store, and where a copy run with --out runs/main_lv does
+#: where `python -m hemosph.app.mainjob --scene lv_realistic` leaves the rigid LV's store (the study notebooks'
+#: store), and where a copy run with --out runs/main_lv does
 MAIN_STORES = (Path("runs") / "main" / "lv_realistic", Path("runs") / "main_lv" / "lv_realistic")
 
 
 def finished_lv_store(root: Path, *, run_if_missing: bool = False, min_cycles: int = 2) -> Path | None:
     """The first of :data:`MAIN_STORES` (below ``root``) holding a finished realistic-LV run of at least
     ``min_cycles`` cycles; with ``run_if_missing`` the main job is run into ``root/runs/main`` when there is
-    none (about 9-12 minutes on 2 cores).  Used by the study notebooks."""
+    none (three cycles of the rigid LV, about 9-12 minutes on 2 cores).  Used by the study notebooks."""
     import hemosph
     from analysis import residence
 
@@ -68,7 +73,7 @@ def finished_lv_store(root: Path, *, run_if_missing: bool = False, min_cycles: i
     found = find()
     if found is None and run_if_missing:
         print(f"no finished main-job store below {root} ({', '.join(map(str, MAIN_STORES))}): running the main job")
-        lv_job(Path(root) / "runs" / "main", 3, None)
+        lv_job(Path(root) / "runs" / "main", 3, None, "lv_realistic")
         found = find()
         if found is None:
             raise RuntimeError("the main job did not leave a finished store")
@@ -126,33 +131,42 @@ def notebook_setup(name: str) -> Notebook:
     return Notebook(small, out, os.environ.get("HEMOSPH_NOTEBOOK_STORE"), root, time.perf_counter())
 
 
-def lv_job(out: Path, cycles: int, dx: float | None, name: str = "lv_realistic") -> int:
-    """Run an LV scene for ``cycles`` cycles and write the report of the last one: ``lv_realistic`` (the rigid
-    paper LV, cycles from t = 0 of its inlet's period) or ``lv_beating`` (the beating LV, cycles of its
-    ``motion.period`` after ``motion.settle``)."""
+def lv_job(out: Path, cycles: int | None, dx: float | None, name: str = "lv_realistic", *,
+           max_cycles: int | None = None) -> int:
+    """Run an LV scene and write the report of its last cycle: ``lv_realistic`` (the rigid paper LV, cycles from
+    t = 0 of its inlet's period) or ``lv_beating`` (the beating LV, cycles of its ``motion.period`` after
+    ``motion.settle``).  With ``max_cycles`` the run stops at its periodic state (:mod:`hemosph.run.periodic`)
+    or after ``max_cycles`` cycles; else it runs ``cycles`` cycles."""
     import hemosph
     from analysis.report import make_report
 
-    if cycles < 2:
+    if max_cycles is None and (cycles is None or cycles < 2):
         raise SystemExit("--cycles must be >= 2 (the periodicity check compares the last two cycles)")
     ov = {"tracking.select": "all", "tracking.interval": 0.01}
+    if max_cycles is not None:
+        ov["periodic.max_cycles"] = max_cycles
     if dx:
         ov["numerics.dx"] = dx
     scene = hemosph.load_scene(name, ov)
-    beating = scene.motion.law != "none"
-    T = scene.motion.period if beating else scene.inlet.period
-    t0_cycle = scene.motion.settle if beating else 0.0
+    t0_cycle, T = scene.cycle
+    t_end = None if max_cycles is not None else t0_cycle + cycles * T
     run_dir = out / name
     if run_dir.exists():
         shutil.rmtree(run_dir)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"main job: {scene.scene.description}, dx = {scene.numerics.dx * 1e3:g} mm, {cycles} cycles of T = {T:g} s "
+    how = (f"until periodic ({scene.periodic.min_cycles}-{max_cycles} cycles)" if max_cycles is not None
+           else f"{cycles} cycles")
+    print(f"main job: {scene.scene.description}, dx = {scene.numerics.dx * 1e3:g} mm, {how} of T = {T:g} s "
           f"-> {run_dir}")
     t0 = time.time()
-    res = hemosph.simulate(scene, out=run_dir, t_end=t0_cycle + cycles * T)
-    print(f"run: {res.steps} steps, {res.n_fluid} fluid of {res.n_particles} particles, {res.wall_s:.0f} s wall "
-          f"({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s)")
-    rep = make_report(run_dir, out / "report", cycle=cycles - 1)
+    res = hemosph.simulate(scene, out=run_dir, t_end=t_end)
+    n_cycles = int(round((res.t - t0_cycle) / T))
+    if max_cycles is not None:
+        print("periodic state: " + (f"cycle {res.periodic_cycle}" if res.periodic_cycle is not None
+                                    else f"not reached in {max_cycles} cycles"))
+    print(f"run: {res.steps} steps, {n_cycles} cycles, {res.n_fluid} fluid of {res.n_particles} particles, "
+          f"{res.wall_s:.0f} s wall ({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s)")
+    rep = make_report(run_dir, out / "report", cycle=n_cycles - 1)
     print(f"report: {rep.summary} ({time.time() - t0:.0f} s in all)")
     return 0
 
