@@ -1,10 +1,13 @@
 """The beating left ventricle's own results (issue 21): ledgers, inflow figures, velocity maps, the diastolic
 vortex and the four components at the valve planes, against healthy bands.
 
-    python validation/lv_beating.py [--dx 0.001] [--cycles 3] [--out runs/lv_beating] [--skip-run]
+    python validation/lv_beating.py [--dx 0.001] [--max-cycles 10 | --cycles 3] [--out runs/lv_beating]
+                                    [--skip-run]
 
-Runs ``lv_beating`` (every fluid particle tracked every 0.01 s) for the settling and ``--cycles`` cycles into
-``--out`` (``--skip-run``: analyse the store already there), then writes ``validation/lv_beating/``:
+Runs ``lv_beating`` (every fluid particle tracked every 0.01 s) after its settling until its flow is periodic
+(``hemosph run --until-periodic``: at least 3, at most ``--max-cycles`` cycles; hemosph.run.periodic), or for
+``--cycles`` cycles, into ``--out`` (``--skip-run``: analyse the store already there, e.g. the main job's
+``runs/main/lv_beating``), then writes ``validation/lv_beating/``:
 ``summary.md`` (the command, the machine, the numbers below), ``ledger.csv`` (per cycle), ``components.csv``,
 ``vortex.csv`` and velocity maps of the last cycle (``velocity_*.png``, the moving outline drawn).
 
@@ -53,10 +56,13 @@ OUT = HERE / "lv_beating"
 BANDS = {"direct": (38, 4), "retained": (16, 4), "delayed": (16, 3), "residual": (30, 4)}  # Stoll et al. 2018, %
 
 
-def run(out: Path, dx: float, cycles: int) -> float:
+def run(out: Path, dx: float, cycles: int | None, max_cycles: int) -> float:
     scene = load_scene("lv_beating")
-    t_end = scene.motion.settle + cycles * scene.motion.period
-    cmd = [sys.executable, "-m", "hemosph.app.cli", "run", "lv_beating", "--out", str(out), "--t-end", str(t_end),
+    if cycles:
+        how = ["--t-end", str(scene.motion.settle + cycles * scene.motion.period)]
+    else:
+        how = ["--until-periodic", str(max_cycles)]
+    cmd = [sys.executable, "-m", "hemosph.app.cli", "run", "lv_beating", "--out", str(out), *how,
            "--set", f"numerics.dx={dx}", "--set", "tracking.select=all", "--set", "tracking.interval=0.01",
            "--set", "output.checkpoint_interval=0.2", "--no-progress"]
     t0 = time.perf_counter()
@@ -212,22 +218,43 @@ def summary(st, scene, res, files, wall, args) -> str:
     for c in BANDS:
         tab[f"{c}_fraction"] = 100 * tab[f"{c}_fraction"]
     L += [_md_table(tab, 3), "",
-          "| band | " + " | ".join(f"{c} {v[0]} +- {v[1]}" for c, v in BANDS.items()) + " |", "", "## Velocity maps "
-          "(last cycle)", ""]
+          "| band | " + " | ".join(f"{c} {v[0]} +- {v[1]}" for c, v in BANDS.items()) + " |", ""]
+    L += periodic_section(st)
+    L += ["## Velocity maps (last cycle)", ""]
     for label, t, name, vmax in files:
         L.append(f"- {label}, t = {t:.3f} s, max {vmax:.2f} m/s: ![{label}]({name})")
     return "\n".join(L) + "\n"
 
 
+def periodic_section(st) -> list[str]:
+    """The run's periodic-state criterion per cycle (analysis.periodic_state), when it used one."""
+    from analysis import periodic_state as ps
+
+    df = ps.criterion_table(st)
+    s = ps.settings(st)
+    if df.empty:
+        return ["## Periodic state", "", ps.verdict(df, s) + ".", ""]
+    df.to_csv(OUT / "periodic_state.csv", index=False)
+    ps.criterion_figure(df, OUT / "periodic_state.png", s)
+    cols = ["cycle", "field_diff", "field_floor", "ke_change", "ke_floor", "gamma_pos_change", "gamma_neg_change",
+            "centre_shift", "centre_floor", "passes", "converged"]
+    return ["## Periodic state", "",
+            f"The run's criterion (hemosph.run.periodic; tolerances field {s['field_tol']:g}, integrals "
+            f"{s['integral_tol']:g}, vortex centre {s['centre_tol']:g} dx, each also passed at {s['noise_factor']:g} "
+            f"x its noise floor): {ps.verdict(df, s)}.  Data: periodic_state.csv.", "",
+            "![periodic state](periodic_state.png)", "", _md_table(df[cols], 4), ""]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.001)
-    ap.add_argument("--cycles", type=int, default=3)
+    ap.add_argument("--cycles", type=int, help="a fixed number of cycles (default: until periodic)")
+    ap.add_argument("--max-cycles", type=int, default=10)
     ap.add_argument("--out", default="runs/lv_beating")
     ap.add_argument("--skip-run", action="store_true")
     a = ap.parse_args()
     out = Path(a.out)
-    wall = 0.0 if a.skip_run else run(out, a.dx, a.cycles)
+    wall = 0.0 if a.skip_run else run(out, a.dx, a.cycles, a.max_cycles)
     st = hemosph.open_store(out)
     scene = load_scene("lv_beating", _flat(st.scene()))
     OUT.mkdir(exist_ok=True)

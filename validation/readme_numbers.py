@@ -1,0 +1,177 @@
+"""The README's quoted numbers, generated from the committed results they cite (issue 25 part 5).
+
+    python validation/readme_numbers.py            # rewrite the generated passages of README.md
+    python validation/readme_numbers.py --check    # exit 1, naming each passage that differs
+
+A generated passage sits in README.md between ``<!-- numbers:NAME -->`` and ``<!-- /numbers -->``; NAME is a key
+of :data:`BLOCKS`, whose function builds the passage's text from committed files only (the reports under
+``validation/``, never a run).  tests/test_readme_numbers.py fails when a passage differs from what its files
+give, so a report regenerated without the README (or a README edited by hand) is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+REAL = ROOT / "validation" / "lv_realistic"
+BEAT = ROOT / "validation" / "lv_beating"
+BANDS = {"direct": (38, 4), "retained": (16, 4), "delayed": (16, 3), "residual": (30, 4)}  # Stoll et al. 2018, %
+
+
+def _pct(x: float, digits: int = 3) -> str:
+    return f"{100 * x:.{digits}g} %"
+
+
+def _space_time(df: pd.DataFrame) -> float:
+    """analysis.report.cycle_rel_rms, from the committed periodicity.csv."""
+    den = float((df["rms_speed_m_s"] ** 2).sum())
+    return math.sqrt(float((df["rms_diff_m_s"] ** 2).sum()) / den)
+
+
+def lv_realistic_periodicity(root: Path = ROOT) -> str:
+    d = root / "validation" / "lv_realistic"
+    p = pd.read_csv(d / "periodicity.csv")
+    k = int(pd.read_csv(d / "components.csv")["cycle"].max())
+    return (f"The flow is not yet periodic after three cycles (the RMS velocity difference between equal phases of "
+            f"cycles {k} and {k - 1}, over the whole cycle, is {_space_time(p):.2g} of the RMS speed: "
+            f"{p['rms_diff_m_s'].mean():.2g} m/s on average against "
+            f"{np.sqrt((p['rms_speed_m_s'] ** 2).mean()):.2g} m/s; frame by frame the ratio averages "
+            f"{p['rel_rms'].mean():.2g}, up to {p['rel_rms'].max():.2g} in the slow phases), so these are pictures "
+            f"of a developing flow, not of a periodic state.")
+
+
+def lv_realistic_residence(root: Path = ROOT) -> str:
+    d = root / "validation" / "lv_realistic"
+    w = pd.read_csv(d / "washout.csv")
+    c = pd.read_csv(d / "components.csv")
+    km = pd.read_csv(d / "residence_km_cycles.csv")
+    ep = pd.read_csv(d / "entry_phase.csv").set_index("entry phase")
+    sg = pd.read_csv(d / "stagnant.csv")
+    eu = pd.read_csv(d / "residence_eulerian.csv")
+    n = int(w["n"].max())
+    last = w[w["n"] == n].iloc[0]
+    ef = float(w["ef_of_cycle"].dropna().mean())
+    k = int(c["cycle"].max())
+    ck = c[c["cycle"] == k].iloc[0]
+    inflow = c["inflow"].mean()
+    err = float(np.max(np.abs(c["inflow"] / c["prescribed_inflow"] - 1)))
+    k1 = km[km["cycle"].astype(str) == "1"].iloc[0]
+    grid = sg[sg["from"].str.startswith("grid")].iloc[0]
+    part = sg[sg["from"] == "particles"].iloc[0]
+    e1 = eu.sort_values("grid spacing [m]").iloc[0]
+    e2 = eu.sort_values("grid spacing [m]").iloc[-1]
+    return (
+        f"The washout's SV / V = EF = {ef:.2g} is the net stroke volume (outflow through the aortic outlet less the "
+        f"backflow through it) over the volume.  The rigid chamber's blood leaves while new blood comes in, so its "
+        f"well-mixed reference is that of a chamber with through-flow, exp(-n SV / V) "
+        f"(`analysis.residence.well_mixed_through_flow`): it would keep {_pct(last['through_flow'])} of the first "
+        f"fill after {n} cycles, the LV keeps {_pct(last['remaining'])}.  The batch formula (1 - EF)^n, "
+        f"{_pct(last['well_mixed'], 2)}, is the reference of a chamber that fills and then ejects, and overstates the "
+        f"gap for this one.  The mitral inflow, {inflow:.2g} m^2 per cycle, matches the prescribed one within "
+        f"{_pct(err, 1)}; the blood that flows back in through the open aortic outlet ({c['backflow'].min():.1g}-"
+        f"{c['backflow'].max():.2g} m^2 per cycle) is counted apart.  Cycle {k} splits into "
+        f"{_pct(ck['direct_fraction'], 2)} direct flow, {_pct(ck['retained_fraction'])} retained inflow, "
+        f"{_pct(ck['delayed_fraction'])} delayed ejection and {_pct(ck['residual_fraction'])} residual volume, "
+        f"counted at the ends of the tracts.  The inflow of cycle 1 (after the start-up cycle) has a Kaplan-Meier "
+        f"median residence time of {k1['median_s']:.2g} s, and {_pct(k1['S_T'], 2)} of it is still inside one cycle "
+        f"after entry; E-wave blood stays longer than A-wave blood (medians {ep.loc['E wave', 'median_s']:.2g} and "
+        f"{ep.loc['A wave', 'median_s']:.2g} s, cycles 1-{k}).  At the end of the run {_pct(grid['fraction'], 2)} of "
+        f"the chamber ({grid['area']:.2g} m^2 on the age map; {_pct(part['fraction'], 2)} from the particles) holds "
+        f"blood older than two cycles, in the apex.  The Eulerian residence time differs from the particles' ages by "
+        f"{e1['RMS T - age, particles [s]']:.2g} s RMS on a {e1['grid spacing [m]'] * 1e3:g} mm grid "
+        f"({e2['RMS T - age, particles [s]']:.2g} s on {e2['grid spacing [m]'] * 1e3:g} mm; mean age "
+        f"{e1['mean age [s]']:.2g} s): {e1['RMS > 2 cells from the wall [s]']:.2g} s more than two cells from the "
+        f"wall, where the front between the apex's old blood and the younger blood above it is smeared, and "
+        f"{e1['RMS within 2 cells [s]']:.2g} s within them, where the gridded velocity falls to the wall's while the "
+        f"particles beside it slip.")
+
+
+def lv_beating_status(root: Path = ROOT) -> str:
+    """The main job's figures from validation/lv_beating/ (the beating LV's committed results)."""
+    d = root / "validation" / "lv_beating"
+    led = pd.read_csv(d / "ledger.csv")
+    comps = pd.read_csv(d / "components.csv")
+    vort = pd.read_csv(d / "vortex.csv")
+    ps = d / "periodic_state.csv"
+    if ps.is_file():
+        p = pd.read_csv(ps)
+        hit = p[p["converged"].astype(bool)]
+        per = (f"periodic from cycle {int(hit['cycle'].iloc[0])} of {len(p)} run (field difference "
+               f"{hit['field_diff'].iloc[0]:.2g} against a noise floor of {hit['field_floor'].iloc[0]:.2g})"
+               if len(hit) else
+               f"not periodic after {len(p)} cycles (last field difference {p['field_diff'].iloc[-1]:.2g}, noise floor "
+               f"{p['field_floor'].iloc[-1]:.2g}; kinetic energy change {p['ke_change'].iloc[-1]:.2g})")
+    else:
+        per = "run without the periodic-state criterion"
+    k = int(comps["cycle"].max())
+    ck = comps[comps["cycle"] == k].iloc[0]
+    band = ", ".join(f"{c} {100 * ck[f'{c}_fraction']:.3g} % ({BANDS[c][0]} +- {BANDS[c][1]})" for c in BANDS)
+    vol = led["vf_over_ac_range"] if "vf_over_ac_range" in led else None
+    vol_txt = (f"V_f / A_c ranges {100 * vol.min():.2g}-{100 * vol.max():.2g} % over a cycle (target 0.5 %); "
+               if vol is not None else "")
+    io = led["in_minus_out_over_stroke"].abs() if "in_minus_out_over_stroke" in led else None
+    io_txt = (f"inflow less net outflow {100 * io.min():.2g}-{100 * io.max():.2g} % of the stroke (target 1 %); "
+              if io is not None else "")
+    circ = vort["circulation"].abs() if "circulation" in vort else None
+    circ_txt = (f"the diastolic vortex {circ.min():.2g}-{circ.max():.2g} m^2/s (Bermejo et al. 2014: 0.006 +- "
+                f"0.005); " if circ is not None else "")
+    return (f"The committed copy (`validation/lv_beating/summary.md`): {per}; {vol_txt}{io_txt}E-wave peak "
+            f"{led['e_peak_speed'].iloc[-1]:.3g} m/s, vortex formation time {led['vft'].iloc[-1]:.3g}; {circ_txt}"
+            f"the four components of cycle {k} at the valve planes: {band} % of Stoll et al. 2018's healthy bands.")
+
+
+BLOCKS = {"lv_realistic_periodicity": lv_realistic_periodicity, "lv_realistic_residence": lv_realistic_residence,
+          "lv_beating_status": lv_beating_status}
+_BLOCK = re.compile(r"(<!-- numbers:(?P<name>[a-z_]+) -->\n)(?P<body>.*?)(\n<!-- /numbers -->)", re.S)
+
+
+def _wrap(text: str, width: int = 110) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False, break_long_words=False))
+
+
+def render(readme: str, root: Path = ROOT) -> tuple[str, list[str]]:
+    """(the README with every generated passage rebuilt, the names of those that changed)."""
+    changed: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in BLOCKS:
+            raise KeyError(f"README.md: unknown generated passage {name!r}; known: {sorted(BLOCKS)}")
+        body = _wrap(BLOCKS[name](root))
+        if body != m.group("body"):
+            changed.append(name)
+        return m.group(1) + body + m.group(4)
+
+    return _BLOCK.sub(sub, readme), changed
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true", help="only check; exit 1 when a passage differs")
+    a = ap.parse_args(argv)
+    text = README.read_text(encoding="utf-8")
+    new, changed = render(text)
+    if a.check:
+        for name in changed:
+            print(f"README.md: the passage numbers:{name} differs from the committed results it is built from "
+                  f"(python validation/readme_numbers.py rewrites it)", file=sys.stderr)
+        return 1 if changed else 0
+    if changed:
+        README.write_text(new, encoding="utf-8")
+    print(f"README.md: {len(changed)} passage(s) rewritten: {', '.join(changed) or 'none'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
