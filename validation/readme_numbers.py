@@ -37,10 +37,14 @@ def _space_time(df: pd.DataFrame) -> float:
     return math.sqrt(float((df["rms_diff_m_s"] ** 2).sum()) / den)
 
 
+def _csvs(d: Path, *names: str) -> list[pd.DataFrame]:
+    """The committed tables ``d/NAME.csv``."""
+    return [pd.read_csv(d / f"{n}.csv") for n in names]
+
+
 def lv_realistic_periodicity(root: Path = ROOT) -> str:
-    d = root / "validation" / "lv_realistic"
-    p = pd.read_csv(d / "periodicity.csv")
-    k = int(pd.read_csv(d / "components.csv")["cycle"].max())
+    p, c = _csvs(root / "validation" / "lv_realistic", "periodicity", "components")
+    k = int(c["cycle"].max())
     return (f"The flow is not yet periodic after three cycles (the RMS velocity difference between equal phases of "
             f"cycles {k} and {k - 1}, over the whole cycle, is {_space_time(p):.2g} of the RMS speed: "
             f"{p['rms_diff_m_s'].mean():.2g} m/s on average against "
@@ -50,13 +54,9 @@ def lv_realistic_periodicity(root: Path = ROOT) -> str:
 
 
 def lv_realistic_residence(root: Path = ROOT) -> str:
-    d = root / "validation" / "lv_realistic"
-    w = pd.read_csv(d / "washout.csv")
-    c = pd.read_csv(d / "components.csv")
-    km = pd.read_csv(d / "residence_km_cycles.csv")
-    ep = pd.read_csv(d / "entry_phase.csv").set_index("entry phase")
-    sg = pd.read_csv(d / "stagnant.csv")
-    eu = pd.read_csv(d / "residence_eulerian.csv")
+    w, c, km, ep, sg, eu = _csvs(root / "validation" / "lv_realistic", "washout", "components", "residence_km_cycles",
+                                 "entry_phase", "stagnant", "residence_eulerian")
+    ep = ep.set_index("entry phase")
     n = int(w["n"].max())
     last = w[w["n"] == n].iloc[0]
     ef = float(w["ef_of_cycle"].dropna().mean())
@@ -98,9 +98,7 @@ def lv_realistic_residence(root: Path = ROOT) -> str:
 def lv_beating_status(root: Path = ROOT) -> str:
     """The main job's figures from validation/lv_beating/ (the beating LV's committed results)."""
     d = root / "validation" / "lv_beating"
-    led = pd.read_csv(d / "ledger.csv")
-    comps = pd.read_csv(d / "components.csv")
-    vort = pd.read_csv(d / "vortex.csv")
+    led, comps, vort = _csvs(d, "ledger", "components", "vortex")
     ps = d / "periodic_state.csv"
     if ps.is_file():
         p = pd.read_csv(ps)
