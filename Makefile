@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 
-.PHONY: install run test validate validate-lv validate-fv bench bench-pysph notebooks lint clean
+.PHONY: install run test validate validate-lv validate-fv resolution bench bench-pysph notebooks lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -48,6 +48,11 @@ validate-fv: install
 	fi
 	$(BIN)/python validation/lv_simplified_fv.py --cells 50 100 200 --t-end 0.6
 	$(BIN)/python validation/lv_simplified_sph.py --skip-run --dx 0.001 0.0005 0.00035 --tag shift-pb0-tic-total-adami-
+
+# the main job's metrics at three resolutions with their grid-convergence uncertainty (issue 25): 1, 0.7 and
+# 0.5 mm for four cycles each, several hours on one core; validation/resolution/ holds the committed study
+resolution: install
+	$(BIN)/python validation/resolution_study.py --dx 0.001 0.0007 0.0005 --cycles 4
 
 bench-pysph: install
 	$(BIN)/python benchmarks/pysph_cavity.py --nx 40 60 --tf 30

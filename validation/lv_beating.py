@@ -124,7 +124,7 @@ def analyse(st, scene) -> dict:
         u_e = ge.inlet_speed.to_numpy()
         te = ge.t.to_numpy()
         vft = float(np.sum(0.5 * (u_e[1:] + u_e[:-1]) * np.diff(te))) / mitral_w
-        rows.append(dict(cycle=k + 1, t_start=a, t_end=z, vf_over_ac_min=float(r.min()), vf_over_ac_max=float(r.max()),
+        rows.append(dict(cycle=k, t_start=a, t_end=z, vf_over_ac_min=float(r.min()), vf_over_ac_max=float(r.max()),
                          vf_over_ac_range=float(r.max() - r.min()),
                          mass_ledger_max=float(np.abs(gc.ledger_error).max()), stroke_area=sa, inflow=vin,
                          outflow=vout, backflow=vback, net_outflow=vout - vback,
@@ -144,13 +144,13 @@ def analyse(st, scene) -> dict:
         try:
             cores, _ = vortex.cores_from_store(st, [t], min_frames=1)
         except Exception as exc:  # noqa: BLE001 - reported, not hidden
-            vort.append(dict(cycle=k + 1, t=t, note=f"not available: {exc}"))
+            vort.append(dict(cycle=k, t=t, note=f"not available: {exc}"))
             continue
         if cores.empty:
-            vort.append(dict(cycle=k + 1, t=t, note="no core"))
+            vort.append(dict(cycle=k, t=t, note="no core"))
             continue
         c = cores.iloc[np.argmax(np.abs(cores.circulation.to_numpy()))]
-        vort.append(dict(cycle=k + 1, t=float(c.t), x=float(c.xc), y=float(c.yc), circulation=float(c.circulation),
+        vort.append(dict(cycle=k, t=float(c.t), x=float(c.xc), y=float(c.yc), circulation=float(c.circulation),
                          area=float(c.area)))
     return dict(ledger=ledger, components=comps, vortex=pd.DataFrame(vort), n=n, b=b, mitral_w=mitral_w)
 
