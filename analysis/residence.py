@@ -652,13 +652,8 @@ def washout(store, t0: float, period: float, *, n_cycles: int | None = None, rho
     docstring; ``n`` runs to the last complete cycle before ``t_end`` (or ``n_cycles``).  ``inflow`` /
     ``outflow``: opening indices (default :func:`resolve_openings`).
     """
-    st_tab = stays(store) if stays_table is None else stays_table
-    t_end = store_t_end(store) if t_end is None else float(t_end)
-    rho0 = store_rho0(store, rho0)
-    inflow, outflow = resolve_openings(store, inflow, outflow)
-    bounds = _cycles(float(t0), float(period), t_end, n_cycles)
-    v = visits(stays_table=st_tab)
-    cls = _entry_class(v, inflow, outflow)
+    v, cls, bounds, rho0, inflow, outflow = _cycle_visits(store, t0, period, n_cycles, rho0, t_end, stays_table,
+                                                          inflow, outflow)
     t_in = v["t_in"].to_numpy(np.float64)
     t_out = v["t_out"].to_numpy(np.float64)
     m = v["m"].to_numpy(np.float64)
@@ -722,13 +717,21 @@ def four_components(store, t0: float, period: float, *, n_cycles: int | None = N
     net_outflow, ejection_fraction`` and each component's fraction of ``total = v_start + inflow``
     (``direct_fraction`` ...; the four sum to 1).
     """
+    v, cls, bounds, rho0, _, outflow = _cycle_visits(store, t0, period, n_cycles, rho0, t_end, stays_table, inflow,
+                                                     outflow)
+    return _cycle_volumes(v, cls, bounds, rho0, outflow)
+
+
+def _cycle_visits(store, t0, period, n_cycles, rho0, t_end, stays_table, inflow, outflow):
+    """What :func:`washout` and :func:`four_components` start from: the visits, their entry classes, the cycle
+    bounds, rho0 and the resolved inflow / outflow openings."""
     st_tab = stays(store) if stays_table is None else stays_table
     t_end = store_t_end(store) if t_end is None else float(t_end)
     rho0 = store_rho0(store, rho0)
     inflow, outflow = resolve_openings(store, inflow, outflow)
     bounds = _cycles(float(t0), float(period), t_end, n_cycles)
     v = visits(stays_table=st_tab)
-    return _cycle_volumes(v, _entry_class(v, inflow, outflow), bounds, rho0, outflow)
+    return v, _entry_class(v, inflow, outflow), bounds, rho0, inflow, outflow
 
 
 # ------------------------------------------------------------------------------------------------ maps

@@ -8,6 +8,7 @@ c = c_factor * U_max (Monaghan 1994), which keeps |rho - rho0|/rho0 ~ (U/c)^2 ~ 
 from __future__ import annotations
 
 from hemosph.physics._numba import pjit, prange
+from hemosph.physics.registry import lookup
 
 
 @pjit
@@ -35,7 +36,4 @@ REGISTRY = {"absolute": absolute, "relative": relative}
 
 def pressure(name: str):
     """The compiled EOS registered as ``name``."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown equation of state {name!r}; known: {', '.join(REGISTRY)}") from None
+    return lookup(REGISTRY, name, "equation of state")

@@ -28,6 +28,7 @@ import numba
 
 from hemosph.config import formulations
 from hemosph.physics._numba import jit
+from hemosph.physics.registry import lookup
 
 # the 2-D normalisations, from the kernels' records (module-level floats: numba freezes them as constants)
 _QUARTIC_ALPHA = formulations.kernel("quartic").norm
@@ -213,10 +214,7 @@ assert set(REGISTRY) == set(formulations.choices("numerics.kernel")), "a kernel 
 
 def get(name: str) -> Kernel:
     """Return the kernel registered under ``name`` (ValueError listing the known names otherwise)."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown kernel {name!r}; known: {', '.join(sorted(REGISTRY))}") from None
+    return lookup(REGISTRY, name, "kernel", sorted(REGISTRY))
 
 
 def names() -> list[str]:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hemosph.physics._numba import jit, pjit, prange
+from hemosph.physics.registry import lookup
 
 METHODS = ("cell_list", "all_pairs")
 
@@ -234,10 +235,7 @@ _BUILDERS = {"cell_list": build_cell_list, "all_pairs": build_all_pairs}
 
 def build(method: str, x, y, radius: float, period_x: float = 0.0) -> NeighborList:
     """Neighbour lists by ``method`` (``cell_list`` or ``all_pairs``)."""
-    try:
-        fn = _BUILDERS[method]
-    except KeyError:
-        raise ValueError(f"unknown neighbour search {method!r}; known: {', '.join(METHODS)}") from None
+    fn = lookup(_BUILDERS, method, "neighbour search", METHODS)
     return fn(np.ascontiguousarray(x), np.ascontiguousarray(y), float(radius), float(period_x))
 
 

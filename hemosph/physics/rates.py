@@ -107,6 +107,7 @@ from __future__ import annotations
 from hemosph.physics import kernels, variants, walls
 from hemosph.physics._numba import by_period
 from hemosph.physics.rates_args import RatesArgs
+from hemosph.physics.registry import lookup
 
 _CACHE: dict = {}
 
@@ -150,14 +151,8 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         return _CACHE[key]
     kernels.get(kernel_name)  # ValueError for an unknown kernel
     walls.treatment(wall_name)  # ... or wall treatment
-    try:
-        diff = DIFFUSION[diffusion]
-    except KeyError:
-        raise ValueError(f"unknown density diffusion {diffusion!r}; known: {', '.join(DIFFUSION)}") from None
-    try:
-        tic = TENSILE[tensile]
-    except KeyError:
-        raise ValueError(f"unknown tensile control {tensile!r}; known: {', '.join(TENSILE)}") from None
+    diff = lookup(DIFFUSION, diffusion, "density diffusion")
+    tic = lookup(TENSILE, tensile, "tensile control")
     # the compile-time constants of the variant: numba folds the branches they guard and drops the dead code
     with_diff = diff > 0
     hydrostatic = diff == 2

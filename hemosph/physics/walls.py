@@ -48,6 +48,7 @@ from hemosph.config import formulations
 from hemosph.config.kinds import GHOST, WALL
 from hemosph.physics._numba import by_period, jit
 from hemosph.physics.rates_args import ExtrapolationArgs
+from hemosph.physics.registry import lookup
 
 
 @jit(inline="always")
@@ -90,10 +91,7 @@ REGISTRY = {"morris": morris_velocity, "adami": adami_velocity}
 
 def treatment(name: str):
     """The compiled ``relative_velocity`` of the wall treatment ``name`` (ValueError listing the known ones)."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown wall treatment {name!r}; known: {', '.join(REGISTRY)}") from None
+    return lookup(REGISTRY, name, "wall treatment")
 
 
 def visc_velocity_source(name: str) -> str:
