@@ -95,40 +95,49 @@ def lv_realistic_residence(root: Path = ROOT) -> str:
         f"particles beside it slip.")
 
 
-def lv_beating_status(root: Path = ROOT) -> str:
-    """The main job's figures from validation/lv_beating/ (the beating LV's committed results)."""
+def lv_beating_table(root: Path = ROOT) -> str:
+    """The beating LV's table from validation/lv_beating/ and benchmarks/results/beating_cost.md."""
     d = root / "validation" / "lv_beating"
     led, comps, vort = _csvs(d, "ledger", "components", "vortex")
+    rows = [("mass ledger", f"largest error {led['mass_ledger_max'].max():.1g} kg/m", "exact")]
     ps = d / "periodic_state.csv"
     if ps.is_file():
         p = pd.read_csv(ps)
         hit = p[p["converged"].astype(bool)]
-        per = (f"periodic from cycle {int(hit['cycle'].iloc[0])} of {len(p)} run (field difference "
-               f"{hit['field_diff'].iloc[0]:.2g} against a noise floor of {hit['field_floor'].iloc[0]:.2g})"
-               if len(hit) else
-               f"not periodic after {len(p)} cycles (last field difference {p['field_diff'].iloc[-1]:.2g}, noise floor "
-               f"{p['field_floor'].iloc[-1]:.2g}; kinetic energy change {p['ke_change'].iloc[-1]:.2g})")
-    else:
-        per = "run without the periodic-state criterion"
+        last = hit.iloc[0] if len(hit) else p.iloc[-1]
+        verdict = (f"periodic from cycle {int(last['cycle'])}" if len(hit) else f"not periodic in {len(p)} cycles")
+        rows.append(("periodic state (hemosph.run.periodic)", f"{verdict}: field difference {last['field_diff']:.2g} "
+                     f"(noise floor {last['field_floor']:.2g}), kinetic energy {last['ke_change']:.2g}",
+                     "every metric within max(tolerance, 2 x its noise floor)"))
+    rng = led["vf_over_ac_range"]
+    io = led["in_minus_out_over_stroke"].abs()
+    rows += [("fluid volume / chamber area, range over each cycle", f"{100 * rng.min():.2g}-{100 * rng.max():.2g} %",
+              "0.5 %" + (" (missed)" if rng.max() > 0.005 else "")),
+             ("inflow - net outflow per cycle, of the stroke area", f"{100 * io.min():.2g}-{100 * io.max():.2g} %",
+              "1 %" + (" (missed)" if io.max() > 0.01 else "")),
+             ("E-wave peak / vortex formation time",
+              f"{led['e_peak_speed'].iloc[-1]:.2g} m/s / {led['vft'].iloc[-1]:.3g}", "0.7-0.9 m/s / 3.5-5.5 (3-D)")]
+    if "circulation" in vort:
+        c = vort["circulation"].abs().dropna()
+        rows.append(("diastolic vortex circulation", f"{c.min():.2g}-{c.max():.2g} m^2/s",
+                     "0.006 +- 0.005 (Bermejo et al. 2014, 2-D Doppler)"))
     k = int(comps["cycle"].max())
     ck = comps[comps["cycle"] == k].iloc[0]
-    band = ", ".join(f"{c} {100 * ck[f'{c}_fraction']:.3g} % ({BANDS[c][0]} +- {BANDS[c][1]})" for c in BANDS)
-    vol = led["vf_over_ac_range"] if "vf_over_ac_range" in led else None
-    vol_txt = (f"V_f / A_c ranges {100 * vol.min():.2g}-{100 * vol.max():.2g} % over a cycle (target 0.5 %); "
-               if vol is not None else "")
-    io = led["in_minus_out_over_stroke"].abs() if "in_minus_out_over_stroke" in led else None
-    io_txt = (f"inflow less net outflow {100 * io.min():.2g}-{100 * io.max():.2g} % of the stroke (target 1 %); "
-              if io is not None else "")
-    circ = vort["circulation"].abs() if "circulation" in vort else None
-    circ_txt = (f"the diastolic vortex {circ.min():.2g}-{circ.max():.2g} m^2/s (Bermejo et al. 2014: 0.006 +- "
-                f"0.005); " if circ is not None else "")
-    return (f"The committed copy (`validation/lv_beating/summary.md`): {per}; {vol_txt}{io_txt}E-wave peak "
-            f"{led['e_peak_speed'].iloc[-1]:.3g} m/s, vortex formation time {led['vft'].iloc[-1]:.3g}; {circ_txt}"
-            f"the four components of cycle {k} at the valve planes: {band} % of Stoll et al. 2018's healthy bands.")
+    rows.append((f"four components, beat {k}: direct / retained / delayed / residual",
+                 " / ".join(f"{100 * ck[f'{c}_fraction']:.3g}" for c in BANDS) + " %",
+                 " / ".join(str(v[0]) for v in BANDS.values()) + " % (Stoll et al. 2018)"))
+    cost = re.search(r"\*\*([\d.]+)x\*\*", (root / "benchmarks" / "results" / "beating_cost.md").read_text())
+    if cost:
+        rows.append(("cost of a cycle against the rigid LV, 1 mm", f"{cost.group(1)}x",
+                     "at most 1.3x (`benchmarks/results/beating_cost.md`)"))
+    return "\n".join(["| quantity | lv_beating, 1 mm | target or healthy band |", "|---|---|---|",
+                      *[f"| {a} | {b} | {c} |" for a, b, c in rows]])
 
 
 BLOCKS = {"lv_realistic_periodicity": lv_realistic_periodicity, "lv_realistic_residence": lv_realistic_residence,
-          "lv_beating_status": lv_beating_status}
+          "lv_beating_table": lv_beating_table}
+#: passages that are tables: written as they are, not re-wrapped
+TABLES = {"lv_beating_table"}
 _BLOCK = re.compile(r"(<!-- numbers:(?P<name>[a-z_]+) -->\n)(?P<body>.*?)(\n<!-- /numbers -->)", re.S)
 
 
@@ -146,7 +155,7 @@ def render(readme: str, root: Path = ROOT) -> tuple[str, list[str]]:
         name = m.group("name")
         if name not in BLOCKS:
             raise KeyError(f"README.md: unknown generated passage {name!r}; known: {sorted(BLOCKS)}")
-        body = _wrap(BLOCKS[name](root))
+        body = BLOCKS[name](root) if name in TABLES else _wrap(BLOCKS[name](root))
         if body != m.group("body"):
             changed.append(name)
         return m.group(1) + body + m.group(4)

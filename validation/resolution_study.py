@@ -4,16 +4,17 @@
                                           [--skip-run] [--threads 1]
 
 Runs ``lv_beating`` (every fluid particle tracked every 0.01 s) at each ``--dx`` for the settling and ``--cycles``
-cycles (the same number at every resolution, so that each metric is taken at the same cycle) into
-``--out/dx{mm}``, then measures on the last complete cycle (0-based cycle k = cycles - 1):
+cycles into ``--out/dx{mm}`` (a store there that already runs further is kept: ``--skip-run``), then measures
+at every resolution on the same cycle, the ``--cycles``-th (0-based cycle k = cycles - 1), and at its end
+t = settle + cycles T, whatever the store holds after it:
 
 * the four components of the last complete beat at the valve planes (Eriksson et al. 2010; from the mitral
   opening, as validation/lv_beating.py);
 * the washout: the fraction of the t = settle blood still inside after the cycles;
 * the residence time (age) of the fluid inside at the end: mean and median; the stagnant area, the fraction
   of the chamber's fluid volume older than two cycles;
-* shear: the 99th percentile and the median of tau over the last cycle's samples; the median stress
-  accumulation and the median Giersiepen hemolysis index of the inflow of the run, at the end;
+* shear: the 99th percentile and the median of tau over the cycle's samples; the median stress accumulation
+  and the median Giersiepen hemolysis index of the inflow of the run, at the cycle's end;
 * the main diastolic vortex at the end of the last E wave: circulation and centre (x, y).
 
 For three resolutions h1 < h2 < h3 (fine to coarse) each metric f gets the observed order p, the Richardson
@@ -81,8 +82,8 @@ def metrics(st, cycles: int) -> dict:
     comps = res["components"]
     beat = comps[comps["t_end"] <= t0 + cycles * T + 1e-9].iloc[-1]
     out = {f"{c}_%": 100 * float(beat[f"{c}_fraction"]) for c in ("direct", "retained", "delayed", "residual")}
-    w = residence.washout(st, t0, T)
-    out["washout_remaining_%"] = 100 * float(w.remaining[-1])
+    w = residence.washout(st, t0, T, n_cycles=cycles)
+    out["washout_remaining_%"] = 100 * float(w.remaining[cycles])
     t_end = t0 + cycles * T
     ages = residence.age_snapshot(st, t_end)
     vol = ages["m"].to_numpy(float) / ages["rho"].to_numpy(float)
@@ -93,7 +94,7 @@ def metrics(st, cycles: int) -> dict:
     last = st.samples(columns=["tau"], filters=[("t", ">", t_end - T), ("t", "<=", t_end + 1e-9)])
     out["tau_p99_Pa"] = float(np.percentile(last["tau"], 99))
     out["tau_median_Pa"] = float(np.median(last["tau"]))
-    ex = shear.exposure(st)
+    ex = shear.exposure(st, t=t_end + 1e-9, source="samples")
     inflow = ex[ex["origin"].astype(str) == "inlet"]
     out["sacc_median_Pa_s"] = float(np.median(inflow["sacc"]))
     out["hi_median_%"] = float(np.median(inflow["hi"]))
