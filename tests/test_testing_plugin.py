@@ -2,6 +2,7 @@
 step, on a broken copy; the helpers import without pytest; the plugin hemosph.app.pytest_plugin: its registration,
 the hemosph_store fixture and its ini options (solver replaced by a fake)."""
 
+import re
 import subprocess
 import sys
 import tomllib
@@ -78,7 +79,7 @@ def fluid_row(store, t, k=100):
 def test_good_stores_pass(good, cavity):
     for check in ALL:
         check(good)
-    for check in ALL[:-1]:
+    for check in ALL:
         check(cavity)
     # the good duct store has buffer samples outside the fluid polygon: the fluid mask must exclude them
     s = good.samples(columns=["id", "step", "x", "y"])
@@ -174,8 +175,46 @@ def test_mass_ledger_fails_on_an_error_of_a_particle_mass(good, cavity, tmp_path
     with pytest.raises(AssertionError, match=rf"half a particle mass .* 1 of 40 globals rows: step {step} "):
         assert_mass_ledger(bad)
     assert_mass_ledger(bad, atol=m)
-    with pytest.raises(AssertionError, match="no 'ledger_error' column"):
-        assert_mass_ledger(cavity)
+    # a scene with openings whose globals lack the ledger still fails
+    t = tables(good)
+    t["globals"] = t["globals"].drop(columns=["ledger_error"])
+    with pytest.raises(AssertionError, match=r"no 'ledger_error' column, but the scene has 2 opening\(s\) \(inlet"):
+        assert_mass_ledger(write(tmp_path / "noledger", good, t))
+
+
+def test_mass_ledger_of_a_closed_scene_checks_the_mass_stays(cavity, tmp_path):
+    """Regression (issue 24): assert_mass_ledger failed on every closed scene ('globals have no ledger_error
+    column'), so the README's plugin example failed with hemosph_scene = cavity.  A scene without openings has no
+    ledger; its fluid mass and particle count must stay what they were, and it has no boundary events."""
+    assert cavity.openings() == [] and "ledger_error" not in cavity.globals().columns
+    assert_mass_ledger(cavity)
+    # one globals row counts a particle fewer
+    t = tables(cavity)
+    step = int(t["globals"]["step"].iloc[5])
+    t["globals"].loc[5, "n_fluid"] -= 1
+    with pytest.raises(AssertionError, match=rf"closed scene .*n_fluid changes from 60 .* 1 of 12 globals rows: "
+                                             rf"step {step} .*n_fluid 59"):
+        assert_mass_ledger(write(tmp_path / "count", cavity, t))
+    # a fluid particle lost from the second frame (the globals left as they were)
+    t = tables(cavity)
+    step = sorted(t["frames"])[1]
+    fr = t["frames"][step]
+    t["frames"][step] = fr.drop(index=fr.index[np.flatnonzero(fr["kind"].astype(str) == "fluid")[0]])
+    m = float(fr["m"].iloc[0])
+    bad = write(tmp_path / "lost", cavity, t)
+    with pytest.raises(AssertionError, match=rf"fluid mass of the frames .* 1 of 2 frames: step {step} .*59 fluid "
+                                             rf"particles, mass -{m:.6g} kg/m"):
+        assert_mass_ledger(bad)
+    assert_mass_ledger(bad, atol=1.5 * m)
+    # a particle deleted in a scene that has nowhere to delete it
+    t = tables(cavity)
+    i = int(t["samples"]["id"].iloc[0])
+    t["events"] = pd.DataFrame({"id": np.array([i], np.int64), "step": np.array([20], np.int64),
+                                "t": np.array([0.02]), "event": np.array(["deleted"], dtype=object),
+                                "x": np.array([0.5]), "y": np.array([0.5]), "opening": np.array([-1], np.int16)})
+    with pytest.raises(AssertionError, match=rf"1 boundary event\(s\) in a scene without openings: particle {i} "
+                                             "deleted at step 20"):
+        assert_mass_ledger(write(tmp_path / "deleted", cavity, t))
 
 
 # ---------------------------------------------------------------------------------------- fixtures
@@ -318,3 +357,64 @@ def test_synthetic_stores_record_their_geometry(good, cavity):
                                                                                   [-1.0, 0.0])
     assert inlet["law"]["u_peak"] == 0.1 and inlet["width"] == 0.002
     assert cavity.geometry()["openings"] == [] and cavity.geometry()["source"] == "synthetic"
+
+
+HEAVY = ("numba", "numpy", "pandas", "pyarrow", "scipy", "matplotlib", "hemosph.run", "hemosph.io", "hemosph.setup",
+         "hemosph.physics", "hemosph.config", "hemosph.app.testing", "analysis")
+LOADED = """
+import sys
+import pytest  # a pytest session has it already
+{imports}
+heavy = {heavy!r}
+print(" ".join(sorted(m for m in sys.modules if m in heavy or m.startswith(tuple(h + "." for h in heavy)))))
+"""
+
+
+def loaded_by(imports: str) -> set[str]:
+    res = subprocess.run([sys.executable, "-c", LOADED.format(imports=imports, heavy=HEAVY)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return {m.split(".")[0] if not m.startswith("hemosph.") else ".".join(m.split(".")[:2]) for m in
+            res.stdout.split()}
+
+
+def test_loading_the_plugin_imports_nothing_heavy():
+    """Regression (issue 24): the plugin, which pytest loads in every session of an environment with hemosph
+    installed, imported hemosph.app.testing and the store at load (numpy, pandas, pyarrow: about half a second
+    on every session, used or not).  Loading it now adds nothing but the hemosph package."""
+    assert loaded_by("import hemosph.app.pytest_plugin") == set()
+    # the check can fail: the helpers module loads what the plugin must not
+    assert {"numpy", "pandas", "pyarrow", "hemosph.io"} <= loaded_by("import hemosph.app.testing")
+
+
+def readme_plugin_example() -> tuple[str, str]:
+    """The README's pytest-plugin example: the python block and the ini block after 'Tests on histories'."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.find("Tests on histories")
+    assert start >= 0, "README.md has no 'Tests on histories' paragraph (the plugin example)"
+    blocks = {}
+    for lang in ("python", "ini"):
+        m = re.compile(rf"^```{lang}\n(.*?)^```", re.S | re.M).search(text, start)
+        assert m, f"README.md: no ```{lang} block after 'Tests on histories'"
+        blocks[lang] = m.group(1)
+    assert "def test_" in blocks["python"] and "hemosph_scene" in blocks["ini"], blocks
+    return blocks["python"], blocks["ini"]
+
+
+def test_readme_plugin_example_runs_on_the_duct_and_on_a_closed_cavity(pytester, compiled):
+    """Regression (issue 24): the README's plugin example failed on a closed scene (hemosph_scene = cavity:
+    assert_mass_ledger).  The example as the README prints it, on the real solver: the default scene (the duct,
+    with openings; to t = 0.02 s instead of 0.05 s, a third of the cost, particles already in and out), then with
+    the README's ini (the cavity, closed), beside a test that checks the cavity ran and one that fails."""
+    code, ini = readme_plugin_example()
+    pytester.makepyfile(test_readme=code)
+    pytester.runpytest(*_plugin_args(), "-o", "hemosph_t_end=0.02").assert_outcomes(passed=1)
+    pytester.makeini(ini)
+    pytester.makepyfile(test_scene="def test_cavity(hemosph_store):\n"
+                                   "    assert hemosph_store.scene()['scene']['name'] == 'cavity'\n"
+                                   "    assert hemosph_store.openings() == [] and len(hemosph_store.samples()) > 0\n"
+                                   "def test_not_duct(hemosph_store):\n"
+                                   "    assert hemosph_store.scene()['scene']['name'] == 'duct'\n")
+    res = pytester.runpytest(*_plugin_args(), "-v")
+    res.assert_outcomes(passed=2, failed=1)
+    res.stdout.fnmatch_lines(["*test_readme.py::test_my_store PASSED*", "*test_scene.py::test_not_duct FAILED*"])

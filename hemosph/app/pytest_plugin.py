@@ -9,31 +9,39 @@ Fixtures
   built-in name or a TOML path) and ``hemosph_overrides`` (``KEY=VALUE`` lines) change it.  With
   ``hemosph_scene`` set, only the ini overrides apply; without it, the ini overrides are applied over the
   defaults.  A conftest may also override the fixture itself.
-* ``hemosph_t_end`` (session): simulated end time, ini option ``hemosph_t_end`` (default 0.05 s).
+* ``hemosph_t_end`` (session): simulated end time, ini option ``hemosph_t_end`` (default
+  :data:`hemosph.app.testing.DEFAULT_T_END`, 0.05 s).
 * ``hemosph_store`` (session): runs the scene once per session with
   ``hemosph.simulate(scene, out=..., t_end=..., progress=False)`` into a session temp folder and returns
   its :class:`hemosph.io.store.Store`.
 
-The solver is imported only when ``hemosph_store`` runs.
+Import cost: pytest loads this module in every session of an environment where hemosph is installed, used or
+not, so at import it loads pytest (already loaded) and nothing else -- no numpy, pandas, pyarrow, numba nor
+any hemosph layer (the ``hemosph`` package itself only, which loads its names on first use).  The scene, the
+defaults (:mod:`hemosph.app.testing`), the store and the solver are imported by the fixtures, when a test asks
+for one.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pytest
 
-from hemosph.app.testing import DEFAULT_OVERRIDES, DEFAULT_SCENE, DEFAULT_T_END
-from hemosph.io.store import Store
+if TYPE_CHECKING:
+    from hemosph.io.store import Store
 
 __all__ = ["pytest_addoption", "hemosph_scene", "hemosph_t_end", "hemosph_store"]
 
 
 def pytest_addoption(parser):
+    # the help texts name the defaults without importing hemosph.app.testing (numpy, pandas, pyarrow)
     parser.addini("hemosph_scene", "scene (built-in name or TOML path) run by the hemosph_store fixture; "
-                  f"default {DEFAULT_SCENE} with {DEFAULT_OVERRIDES}", default="")
+                  "default hemosph.app.testing.DEFAULT_SCENE with DEFAULT_OVERRIDES", default="")
     parser.addini("hemosph_overrides", "dotted KEY=VALUE scene overrides for the hemosph_store fixture, one a line",
                   type="linelist", default=[])
-    parser.addini("hemosph_t_end", f"simulated end time (s) of the hemosph_store run, default {DEFAULT_T_END}",
-                  default=str(DEFAULT_T_END))
+    parser.addini("hemosph_t_end", "simulated end time (s) of the hemosph_store run; default "
+                  "hemosph.app.testing.DEFAULT_T_END", default="")
 
 
 def _ini_overrides(lines) -> dict:
@@ -50,6 +58,7 @@ def _ini_overrides(lines) -> dict:
 def hemosph_scene(pytestconfig):
     """The scene hemosph_store runs (see the module docstring); override it in a conftest to change it."""
     import hemosph
+    from hemosph.app.testing import DEFAULT_OVERRIDES, DEFAULT_SCENE
 
     name = pytestconfig.getini("hemosph_scene").strip()
     ov = _ini_overrides(pytestconfig.getini("hemosph_overrides"))
@@ -60,7 +69,15 @@ def hemosph_scene(pytestconfig):
 
 @pytest.fixture(scope="session")
 def hemosph_t_end(pytestconfig) -> float:
-    return float(pytestconfig.getini("hemosph_t_end"))
+    from hemosph.app.testing import DEFAULT_T_END
+
+    text = pytestconfig.getini("hemosph_t_end").strip()
+    if not text:
+        return DEFAULT_T_END
+    try:
+        return float(text)
+    except ValueError:
+        raise pytest.UsageError(f"hemosph_t_end expects a time in s, got {text!r}") from None
 
 
 @pytest.fixture(scope="session")

@@ -15,7 +15,8 @@ Assertion helpers (each takes a Store and raises AssertionError naming the parti
 * :func:`assert_exits_have_origins` -- every ``exited``/``deleted`` id was ``created`` or present initially.
 * :func:`assert_ids_unique` -- ids unique within each frame and in the particles table, (id, step) unique
   in the samples.
-* :func:`assert_mass_ledger` -- ``|ledger_error|`` of every globals row within half a particle mass.
+* :func:`assert_mass_ledger` -- ``|ledger_error|`` of every globals row within half a particle mass; for a
+  closed scene (no openings, no ledger recorded) a constant ``n_fluid`` and frame fluid mass, no boundary events.
 
 Which samples are fluid: where the samples carry a ``kind`` column, ``kind == "fluid"``.  Otherwise a
 particle's state starts as its kind in the first frame; for a particle not in it, not fluid if it has a
@@ -284,11 +285,24 @@ def _particle_mass(store: Store) -> float:
 
 
 def assert_mass_ledger(store: Store, atol: float | None = None) -> None:
-    """``|ledger_error|`` of every globals row <= ``atol`` (default half the smallest particle mass)."""
+    """The fluid mass is accounted for, within ``atol`` (default half the smallest particle mass), kg/m.
+
+    A scene with openings (the geometry record lists some): ``|ledger_error|`` of every globals row <= ``atol``
+    (``ledger_error = M_fluid(t) - M_fluid(0) - (mass_in - mass_out)``, recorded by the run).  A closed scene
+    (no openings: a cavity, a periodic channel), whose run records no ledger since nothing can come in or go
+    out: the fluid mass must stay what it was -- ``n_fluid`` of every globals row equal to the first row's,
+    the fluid mass (sum of ``m``) of every frame within ``atol`` of the first frame's, and no ``created``,
+    ``entered``, ``exited`` or ``deleted`` event.  A store with neither globals nor frames fails.
+    """
     g = store.globals()
     if g.empty or "ledger_error" not in g.columns:
-        raise AssertionError(f"store {store.path}: globals have no 'ledger_error' column (the mass ledger is "
-                             "recorded for scenes with openings)")
+        openings = store.openings()
+        if openings:
+            names = ", ".join(f"{op['kind']} {op.get('name') or op['index']}" for op in openings)
+            raise AssertionError(f"store {store.path}: globals have no 'ledger_error' column, but the scene has "
+                                 f"{len(openings)} opening(s) ({names}), whose runs record the mass ledger")
+        _assert_closed_mass(store, g, atol)
+        return
     if atol is None:
         m = _particle_mass(store)
         atol, why = 0.5 * m, f"half a particle mass ({m:.6g} kg/m)"
@@ -301,6 +315,51 @@ def assert_mass_ledger(store: Store, atol: float | None = None) -> None:
                 for k in bad[:_SHOW]]
         raise AssertionError(f"mass ledger of {store.path} off by more than {atol:.6g} kg/m ({why}) in "
                              f"{bad.size} of {err.size} globals rows: " + "; ".join(rows))
+
+
+def _assert_closed_mass(store: Store, g: pd.DataFrame, atol: float | None) -> None:
+    """The closed-scene half of :func:`assert_mass_ledger`: constant n_fluid, frame fluid mass and no
+    boundary events."""
+    have_frames = bool(store.part_paths("frames"))
+    if g.empty and not have_frames:
+        raise AssertionError(f"store {store.path}: a closed scene with neither globals rows nor frames: "
+                             "no fluid mass to check")
+    problems = []
+    if not g.empty and "n_fluid" in g.columns:
+        n = g["n_fluid"].to_numpy(np.int64)
+        bad = np.flatnonzero(n != n[0])
+        if bad.size:
+            rows = [f"step {int(g['step'].iloc[k])} (t = {g['t'].iloc[k]:.6g} s): n_fluid {int(n[k])}"
+                    for k in bad[:_SHOW]]
+            problems.append(f"n_fluid changes from {int(n[0])} (step {int(g['step'].iloc[0])}) in {bad.size} of "
+                            f"{n.size} globals rows: " + "; ".join(rows))
+    if have_frames:
+        fr = store.dataset("frames").to_table(columns=["step", "t", "kind", "m"]).to_pandas()
+        fr = fr[fr["kind"].astype(str) == "fluid"]
+        mass = fr.groupby("step", sort=True).agg(t=("t", "first"), m=("m", "sum"), n=("m", "size"))
+        if atol is None:
+            m = _particle_mass(store)
+            atol, why = 0.5 * m, f"half a particle mass ({m:.6g} kg/m)"
+        else:
+            why = "atol"
+        if len(mass):
+            d = mass["m"].to_numpy(np.float64) - float(mass["m"].iloc[0])
+            bad = np.flatnonzero(~(np.abs(d) <= atol))
+            if bad.size:
+                rows = [f"step {int(mass.index[k])} (t = {mass['t'].iloc[k]:.6g} s): {int(mass['n'].iloc[k])} "
+                        f"fluid particles, mass {d[k]:+.6g} kg/m" for k in bad[:_SHOW]]
+                problems.append(f"the fluid mass of the frames departs from the first frame's "
+                                f"({float(mass['m'].iloc[0]):.6g} kg/m, step {int(mass.index[0])}) by more than "
+                                f"{atol:.6g} kg/m ({why}) in {bad.size} of {len(mass)} frames: " + "; ".join(rows))
+    ev = store.events()
+    if not ev.empty and {"id", "step", "event"} <= set(ev.columns):
+        ev = ev[ev["event"].isin(["created", "entered", "exited", "deleted"])]
+        if len(ev):
+            rows = [f"particle {int(r.id)} {r.event} at step {int(r.step)}" for r in ev.head(_SHOW).itertuples()]
+            problems.append(f"{len(ev)} boundary event(s) in a scene without openings: " + "; ".join(rows))
+    if problems:
+        raise AssertionError(f"mass of the closed scene {store.path} (no openings) not conserved: "
+                             + " | ".join(problems))
 
 
 # -------------------------------------------------------------------------------- synthetic stores
