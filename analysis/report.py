@@ -14,6 +14,8 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
                             u, v interpolated (analysis.fields.to_grid) onto a grid masked to the fluid
                             (Shepard sum >= 0.5 and inside the outline), arrows coloured by speed on one
                             colour scale, over the outline; from the frame nearest each instant
+    animation.gif           the particles moving over the analysed cycle, coloured by speed
+                            (analysis.animation.short_gif: at most 60 frames and 2 MB)
     pathlines_t.png         pathlines of particles released at several locations at the start of the
     pathlines_tau.png       analysed cycle, followed until they leave (the paper's Fig. 8), coloured by
     pathlines.csv           time since release and by shear stress
@@ -1408,9 +1410,31 @@ def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
     return rows, notes
 
 
+# ---------------------------------------------------------------------------------------- animation
+def _piece_animation(ctx: _Context, piece: Piece) -> None:
+    """One short GIF of the analysed cycle (else the whole run), coloured by speed (analysis.animation)."""
+    from . import animation
+
+    a, b, words = ctx.span()
+    if ctx.frames_in(a, b).empty:
+        raise Skip(f"no frames in {words}")
+    res = animation.short_gif(ctx.store, ctx.out / "animation.gif", t0=a, t1=b)
+    piece.files.append("animation.gif")
+    piece.markdown = _animation_words(res, words) + f"\n\n{_img('animation.gif', 'animation')}"
+
+
+def _animation_words(res: dict, words: str) -> str:
+    """The animation piece's sentence from :func:`analysis.animation.short_gif`'s result."""
+    return (f"The fluid particles moving over {words}, coloured by speed on one scale ({res['vmin']:.3g}-"
+            f"{res['vmax']:.3g} m/s, the 1st and 99th percentiles): {res['frames']} frames from t = "
+            f"{res['t0']:.4g} to {res['t1']:.4g} s ({res['bytes'] / 1e6:.2f} MB).  `hemosph animate RUN` makes "
+            "longer ones, of other fields (age, tau, ...).")
+
+
 # ------------------------------------------------------------------------------------------- driver
 _PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
     ("velocity", "Velocity vector maps (Fig. 7)", _piece_velocity),
+    ("animation", "Animation of the cycle (speed)", _piece_animation),
     ("pathlines", "Pathlines (Fig. 8)", _piece_pathlines),
     ("residence_map", "Residence-time map", _piece_residence_map),
     ("residence_distribution", "Residence-time distribution", _piece_residence_km),
@@ -1446,7 +1470,7 @@ def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int 
     ``cycle_period`` [s] (default the scene's ``inlet.period``), ``cycle`` (the cycle k analysed, default
     the last complete one), ``times`` (instants of the velocity maps [s into the cycle]), ``release_points``
     ((N, 2) [m], default a 3 x 3 grid over the outline's bounding box kept inside it, plus a point 4 dx
-    inside the inlet), ``pieces`` (names to make, default all: velocity, pathlines, residence_map,
+    inside the inlet), ``pieces`` (names to make, default all: velocity, animation, pathlines, residence_map,
     residence_distribution, washout, components, residence_cycles, residence_phase, stagnant, entry_phase,
     region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity), ``first_cycle`` (the
     periodic-state criterion of the per-cycle residence pieces: cycles before it are the start-up, left out;

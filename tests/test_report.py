@@ -49,8 +49,8 @@ def test_report_writes_summary_and_every_file_it_lists(full, duct):
                  "shear_sacc.png", "shear_hi.png", "shear_joint.png"):
         assert name in images, f"{name} not embedded"
     done = {p.name for p in full.pieces if p.status == "done"}
-    assert done == {"velocity", "pathlines", "residence_map", "residence_distribution", "washout", "components",
-                    "shear", "stagnant", "eulerian_residence", "ftle"}
+    assert done == {"velocity", "animation", "pathlines", "residence_map", "residence_distribution", "washout",
+                    "components", "shear", "stagnant", "eulerian_residence", "ftle"}
     for f in full.files:
         assert f.is_file() and f.stat().st_size > 0
     # the run's parameters
