@@ -58,9 +58,11 @@ bench: install
 	$(BIN)/python benchmarks/throughput.py --dx 80 --steps 600 --formulation scene
 	$(BIN)/python benchmarks/neighbor_search.py --threads 1
 
-# every notebook in full mode (the two studies read the main job's store, running `make run`'s job if missing)
+# every notebook in full mode, rendered into notebooks/gallery/NAME.md (prose, code, printed output, figures);
+# the two studies read the main job's store (running `make run`'s job if missing), or NOTEBOOK_STORE=RUN
 notebooks: install
-	for nb in notebooks/*.py; do echo "== $$nb"; HEMOSPH_NOTEBOOK_SMALL=0 MPLBACKEND=Agg $(BIN)/python $$nb || exit 1; done
+	$(BIN)/python notebooks/render.py 01_quickstart 03_store_at_scale
+	$(BIN)/python notebooks/render.py residence_time_study shear_history_study $(if $(NOTEBOOK_STORE),--store $(NOTEBOOK_STORE))
 
 lint: install
 	$(BIN)/ruff check .

@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 import hemosph
+from analysis import plots
 from hemosph.app.testing import write_synthetic_store
 from hemosph.io.store import compact
 
@@ -156,3 +157,31 @@ cstore = hemosph.open_store(compact(run_dir, cdir, part_rows=2000))
 hc = cstore.history(pid)
 print(f"compacted: read {cstore.last_read['row_groups_read']} of {cstore.last_read['row_groups']} row groups")
 pd.testing.assert_frame_equal(h, hc)
+rg = {"before compact": (store.last_read["row_groups_read"], store.last_read["row_groups"]),
+      "after compact": (cstore.last_read["row_groups_read"], cstore.last_read["row_groups"])}
+
+# %% [markdown]
+# ## In pictures
+#
+# Left: what DuckDB's query over every sample gave per sample time (mean speed and the 95th percentile of the
+# shear stress).  Right: the row groups `store.history` read for one particle against all of them, before and
+# after `compact`.
+
+# %%
+fig, axes = plots.new_figure(2, 1, size=(4.2, 3.2))
+ax = axes[0, 0]
+ax.plot(by_time["t"], by_time["speed"], "-", label="mean speed [m/s]")
+ax.plot(by_time["t"], by_time["tau_p95"], "--", label="95th percentile tau [Pa]")
+plots.apply_style(ax, xlabel="t [s]", ylabel="value [m/s], [Pa]", title="DuckDB: per sample time")
+ax.legend(fontsize=plots.STYLE["legend.fontsize"])
+ax = axes[0, 1]
+labels = list(rg)
+ax.bar(labels, [rg[k][1] for k in labels], color="0.8", label="row groups in the samples")
+ax.bar(labels, [rg[k][0] for k in labels], color="C0", label=f"read for particle {pid}")
+for i, k in enumerate(labels):
+    ax.text(i, rg[k][1], f"{rg[k][0]} of {rg[k][1]}", ha="center", va="bottom")
+ax.set_yscale("log")
+plots.apply_style(ax, ylabel="row groups [-] (log)", title="one history: row groups read")
+ax.legend(fontsize=plots.STYLE["legend.fontsize"], loc="center right")
+fig.savefig(OUT / "store_at_scale.png", dpi=plots.DPI)
+print(OUT / "store_at_scale.png")

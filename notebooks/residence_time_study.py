@@ -35,12 +35,14 @@
 # * `HEMOSPH_NOTEBOOK_SMALL=1`: the synthetic duct store of `hemosph.app.testing` (plug flow through a
 #   10 mm x 2 mm duct, written in a second without the solver) instead: the same analysis, numbers of
 #   no physiological meaning (what `tests/test_notebooks.py` runs);
-# * `HEMOSPH_NOTEBOOK_STORE=RUN`: analyse any other run directory;
+# * `HEMOSPH_NOTEBOOK_STORE=RUN`: analyse any other run directory (the committed gallery page,
+#   `notebooks/gallery/`, analyses the beating LV's `runs/lv_beating`; its header names the store);
 # * `HEMOSPH_NOTEBOOK_OUT=DIR`: figures and tables go below `DIR/residence_time_study/` (default
 #   `runs/notebooks`).
 
 # %%
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -48,6 +50,7 @@ import pandas as pd
 import hemosph
 from analysis import plots, residence
 from hemosph.app.mainjob import notebook_setup, study_store
+from hemosph.config import cardiac
 
 NB = notebook_setup("residence_time_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -75,24 +78,33 @@ print(f"dx = {dx:g} m, t_end = {t_end:.4g} s, {int(g['n_fluid'].iloc[0])} fluid 
       f"{int(g['n_fluid'].iloc[-1])} at the end; max |mass-ledger error| {g['ledger_error'].abs().max():.3g} kg/m")
 
 # %% [markdown]
-# The cycle: the scene's `inlet.period` (0.8 s for the LV: E wave 0-0.30 s, A wave 0.44-0.58 s, systole
-# 0.58-0.8 s, no inflow).  The synthetic duct has no cycle; there the flow-through time L / U stands in for
-# it.  The inflow waves, read from the scene's waveform table, give the entry-time cohorts below.
+# The cycle: the scene's `inlet.period` for the rigid LV (0.8 s: E wave 0-0.30 s, A wave 0.44-0.58 s, systole
+# 0.58-0.8 s, no inflow), from t0 = 0; for a beating chamber (`lv_beating`) its `motion.period` from the end
+# of its settling, t0 = `motion.settle`, each cycle starting at end-diastole (isovolumic contraction,
+# ejection, isovolumic relaxation, E filling, diastasis, A filling).  The synthetic duct has no cycle; there
+# the flow-through time L / U stands in for it.  The inflow waves (the waveform table's runs of u > 0, or the
+# beating chamber's E and A filling phases) give the entry-time cohorts below.
 
 # %%
-inlet = sc.get("inlet", {})
-if float(inlet.get("period", 0.0) or 0.0) > 0:
-    T, T_source = float(inlet["period"]), "inlet.period"
+inlet, motion = sc.get("inlet", {}), sc.get("motion", {})
+END_DIASTOLE = None  # where the classical EF is defined, when it is not the cycle start
+if str(motion.get("law", "none")) != "none":  # a beating chamber: hemosph.config.cardiac's phases
+    T, T0, T_source = float(motion["period"]), float(motion.get("settle", 0.0)), "motion.period after motion.settle"
+    PHASES = {ph: (a, b) for ph, a, b in cardiac.phase_bounds(SimpleNamespace(**motion))}
+    WAVES = [("E wave", *PHASES["e_wave"]), ("A wave", *PHASES["a_wave"])]
 else:
-    T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
-n_cycles = int(np.floor(t_end / T * (1 + 1e-9) + 1e-9))
-assert n_cycles >= 1, f"the store ends at t = {t_end:g} s, before one cycle of {T:g} s"
-
-
-WAVES = residence.inflow_waves(inlet, T)
-END_DIASTOLE = WAVES[-1][2] if inlet.get("waveform") == "table" else None  # end of the last inflow wave
-print(f"cycle T = {T:.4g} s ({T_source}), {n_cycles} complete cycle(s) in the store")
-print("entry-time windows:", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
+    T0 = 0.0
+    if float(inlet.get("period", 0.0) or 0.0) > 0:
+        T, T_source = float(inlet["period"]), "inlet.period"
+    else:
+        T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
+    WAVES = residence.inflow_waves(inlet, T)
+    if inlet.get("waveform") == "table":
+        END_DIASTOLE = WAVES[-1][2]  # end of the last inflow wave
+n_cycles = int(np.floor((t_end - T0) / T * (1 + 1e-9) + 1e-9))
+assert n_cycles >= 1, f"the store ends at t = {t_end:g} s, before one cycle of {T:g} s from t0 = {T0:g} s"
+print(f"cycle T = {T:.4g} s ({T_source}) from t0 = {T0:.4g} s, {n_cycles} complete cycle(s) in the store")
+print("entry-time windows (s into the cycle):", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
 
 # %% [markdown]
 # ## Stays and visits
@@ -178,7 +190,7 @@ print(residence.km_figure(curves, OUT / "residence_km.png", title=f"{name}: resi
 
 # %%
 inl = res["inflow"].copy()
-phase = np.mod(inl["t_in"].to_numpy(), T)
+phase = np.mod(inl["t_in"].to_numpy() - T0, T)
 inl["window"] = "other"
 for lab, a, b in WAVES:
     inl.loc[(phase >= a) & (phase < b), "window"] = lab
@@ -202,11 +214,13 @@ print(residence.km_figure(curves_w, OUT / "residence_km_entry.png",
 # (volume at the cycle start): the outflow through the aortic outlet less the backflow through it, the
 # classical SV / EDV of a chamber whose volume does not change (rigid walls).
 #
-# From t0 = 0 (the start of the E wave, as in the report) and, for the LV, from end-diastole (the end of
-# the A wave, where the classical EF is defined).
+# From t0 (the rigid LV: t = 0, the start of the E wave, as in the report; a beating chamber: the end of its
+# settling, end-diastole) and, for the rigid LV, also from its end-diastole (the end of the A wave, where the
+# classical EF is defined).
 
 # %%
-washouts = {"from t = 0": residence.washout(store, 0.0, T, stays_table=stays, t_end=t_end)}
+W0 = f"from t0 = {T0:.3g} s" + (" (end-diastole)" if T0 > 0 else "")
+washouts = {W0: residence.washout(store, T0, T, stays_table=stays, t_end=t_end)}
 if END_DIASTOLE is not None and END_DIASTOLE + T <= t_end * (1 + 1e-9):
     washouts[f"from end-diastole, t = {END_DIASTOLE:.3g} s"] = residence.washout(store, END_DIASTOLE, T,
                                                                                  stays_table=stays, t_end=t_end)
@@ -225,7 +239,8 @@ print(residence.washout_figure(washouts, OUT / "washout.png", title=f"{name}: wa
 # %% [markdown]
 # ## How much per cycle: the four components
 #
-# Each cycle [kT, (k+1)T] splits the blood of the ventricle (Eriksson et al. 2010) by the mitral inflow and
+# Each cycle [t0 + kT, t0 + (k+1)T] (for a beating chamber each beat, from the mitral opening to the end of
+# the following ejection, as Eriksson et al. define it) splits the blood of the ventricle by the mitral inflow and
 # the aortic outflow: direct flow (entered through the inlet and left during the cycle), retained inflow
 # (entered, still inside at its end), delayed ejection (inside at its start, left during it) and residual
 # volume (inside at its start and at its end).  The backflow through the outlet is apart: ejected again in
@@ -235,7 +250,10 @@ print(residence.washout_figure(washouts, OUT / "washout.png", title=f"{name}: wa
 # end, and the four add up to the volume at the start plus the inflow.
 
 # %%
-comp = residence.four_components(store, 0.0, T, stays_table=stays, t_end=t_end)
+# a beating chamber's beat from the mitral opening (the end of the isovolumic relaxation), as in the report
+BEAT0 = T0 + PHASES["e_wave"][0] if str(motion.get("law", "none")) != "none" else T0
+comp = residence.four_components(store, BEAT0, T, stays_table=stays, t_end=t_end)
+print(f"beats of T = {T:.3g} s from t = {BEAT0:.3g} s")
 vq = 1e-9 * comp["v_start"].max()  # round-off of sums of particle volumes
 assert np.allclose(comp["direct"] + comp["retained"], comp["inflow"], atol=vq)
 assert np.allclose(comp["delayed"] + comp["residual"], comp["v_start"], atol=vq)
@@ -295,7 +313,7 @@ print(OUT / "components.png")
 
 # %%
 nx = 50 if SMALL else 100
-times = [T * (k + 1) for k in range(n_cycles)]
+times = [T0 + T * (k + 1) for k in range(n_cycles)]
 maps = [residence.residence_map(store, t, nx=nx) for t in times]
 rows_m = []
 for X, Y, Tm, ts in maps:
@@ -321,29 +339,32 @@ for ax, (X, Y, Tm, ts) in zip(axes[0], maps):
                        vmax=vmax)
     ax.plot(np.r_[outline[:, 0], outline[0, 0]], np.r_[outline[:, 1], outline[0, 1]], "k-", linewidth=1.0)
     ax.set_aspect("equal", adjustable="box")
-    plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", title=f"t = {ts:.3g} s (end of cycle {round(ts / T) - 1})",
-                      grid=False)
+    plots.apply_style(ax, xlabel="x [m]", ylabel="y [m]", grid=False,
+                      title=f"t = {ts:.3g} s (end of cycle {round((ts - T0) / T) - 1})")
 fig.colorbar(pm, ax=axes[0, -1]).set_label("residence time [s]", fontsize=plots.STYLE["axes.labelsize"])
 fig.savefig(OUT / "residence_maps_cycles.png", dpi=plots.DPI)
 print(OUT / "residence_maps_cycles.png")
 
 # %% [markdown]
 # A check across two independent records: the blood present at t = 0 that has never left (from the
-# events) is the blood whose age (integrated by the solver) still equals t.
+# events: its first visit still open, an excursion into an opening's buffer and back joined, as the solver
+# keeps the age of a particle that comes back) is the blood whose age (integrated by the solver) still
+# equals t.
 
 # %%
 snap = residence.age_snapshot(store, ts, stays_table=stays)
-never_left_events = int((stays["initial"] & ~(stays["t_out"] <= ts)).sum())  # first stay still open at ts
+never_left_stays = int((stays["initial"] & ~(stays["t_out"] <= ts)).sum())  # first stay still open at ts
+never_left_events = int((visits["initial"] & ~(visits["t_out"] <= ts)).sum())  # first visit still open at ts
 never_left_age = int((snap["age"] >= ts * (1 - 1e-9)).sum())
-print(f"t = {ts:.4g} s: {never_left_events} particles of the first fill never left (events), {never_left_age} "
-      f"with age = t (samples)")
+print(f"t = {ts:.4g} s: {never_left_events} particles of the first fill never left (events; {never_left_stays} "
+      f"counting stays, excursions not joined), {never_left_age} with age = t (samples)")
 assert abs(never_left_events - never_left_age) <= max(2, 1e-3 * len(snap))
 
 # %% [markdown]
 # ## The numbers
 
 # %%
-w0 = washouts["from t = 0"]
+w0 = washouts[W0]
 summary = {
     "store": str(run_dir), "cycle T [s]": T, "complete cycles": n_cycles,
     "median residence time, inlet inflow [s]": curves[COHORTS["inflow"]].median(),
@@ -368,26 +389,61 @@ numbers.to_csv(OUT / "numbers.csv")
 print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 
 # %% [markdown]
-# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm, c = 20 u_max).
+# ## Reading the numbers
 #
-# * *How long.* The blood that enters through the mitral orifice stays a median 0.75 s (Kaplan-Meier):
-#   almost none leaves before the systole that follows its entry, a third is still inside one cycle after
-#   entry, and a tail of about 7 % is still inside after 2 s.  Blood of the A wave leaves sooner (median
-#   0.50 s against 0.75 s for the E wave): it arrives just before systole.  Blood that flows back in
-#   through the open aortic outlet leaves again within a median 0.06 s.
-# * *How much per cycle.* 42 % of the first fill is still inside after one cycle and 27 % after three,
-#   where a well-mixed chamber with the same net stroke volume (EF = SV / V = 0.68 from t = 0, 0.69 from
-#   end-diastole) would keep 32 % and 3 %: the ventricle washes out far less than a mixed chamber.  The
-#   inflow through the mitral orifice, 0.0041 m^2 per cycle, is the prescribed one (within 0.4 %); the
-#   blood that flows back in through the open aortic outlet (0.0006-0.0010 m^2 per cycle, three quarters of
-#   it ejected again within the beat) is counted apart, not as inflow or ejection.  Of each cycle's blood
-#   (volume at its start plus inflow) 8 % goes from the mitral inlet to the aortic outlet within one beat
-#   (direct flow), 33 % enters and stays (retained inflow), 35 % was inside and leaves (delayed ejection)
-#   and 24 % stays throughout (residual volume).
-# * *Where.* The apex (below y = -0.04 m or so) never sees fresh blood in these three cycles: at the end
-#   of cycles 1 and 2 its age equals t (first-fill blood that never left), 32 % of the area is older than
-#   two cycles at t = 2.4 s, and the centroid of the blood older than one cycle sits at y = -0.045 m.
-#
-# The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.25 of the RMS speed over the cycle, 0.62 frame by frame on average), so these are the
-# numbers of a developing flow.
+# The paragraph below is written by the cell from this run's numbers (rendered as text by
+# `notebooks/render.py`; in Jupyter the cell prints it), so it always describes the store analysed above.
+
+# %% tags=["prose"]
+def s_(v, fmt=".2f", unit=" s"):
+    """A number for the prose; 'not reached' for a Kaplan-Meier median that more than half never reach."""
+    return f"{v:{fmt}}{unit}" if np.isfinite(v) else "not reached (more than half still inside)"
+
+
+km_rows = km_table.set_index("cohort")
+k_in = km_rows.loc[COHORTS["inflow"]]
+prose = [f"**Reading the numbers** (this run: `{name}`, dx = {dx * 1e3:g} mm, {n_cycles} complete cycle(s) of "
+         f"T = {T:.3g} s from t0 = {T0:.3g} s, t_end = {t_end:.3g} s"
+         + ("; the synthetic duct of the small mode: numbers of no physiological meaning" if SMALL else "") + ").", ""]
+how_long = (f"* *How long.* The blood that enters through the {OPENING[INFLOW[0]]} stays a median "
+            f"{s_(k_in['median [s]'])} (Kaplan-Meier, {int(k_in['censored'])} of {int(k_in['particles'])} censored); "
+            f"{100 * k_in['S(T) [-]']:.0f} % of it is still inside one cycle after entry")
+if np.isfinite(k_in["S(2T) [-]"]):
+    how_long += f", {100 * k_in['S(2T) [-]']:.0f} % two cycles after"
+how_long += "."
+win = pd.DataFrame(rows_w).set_index("entered in") if rows_w else pd.DataFrame()
+if {"E wave", "A wave"} <= set(win.index):
+    e_med, a_med = win.loc["E wave", "median [s]"], win.loc["A wave", "median [s]"]
+    if np.isfinite(e_med) and np.isfinite(a_med):
+        how_long += (f"  Blood of the A wave leaves {'sooner' if a_med < e_med else 'later'} than blood of the E "
+                     f"wave (medians {a_med:.2f} and {e_med:.2f} s).")
+if COHORTS["backflow"] in km_rows.index:
+    k_b = km_rows.loc[COHORTS["backflow"]]
+    how_long += (f"  The {int(k_b['particles'])} particles that flow back in through the {OPENING[OUTFLOW[0]]} "
+                 f"leave again within a median {s_(k_b['median [s]'], '.3f')}.")
+prose.append(how_long)
+rem, mix = w0.remaining, w0.well_mixed
+much = (f"* *How much per cycle.* Of the blood inside at t0 = {T0:.3g} s, {100 * rem[1]:.0f} % is still inside "
+        f"after one cycle and {100 * rem[-1]:.0f} % after {w0.n[-1]} cycles, where a well-mixed chamber with the "
+        f"same net stroke volume (EF = SV / V = {w0.ejection_fraction:.2f}) would keep {100 * mix[1]:.0f} % and "
+        f"{100 * mix[-1]:.0f} %: the chamber washes out "
+        + ("about as much as" if abs(rem[-1] - mix[-1]) < 0.01 else "less than" if rem[-1] > mix[-1] else "more than")
+        + " a mixed one.")
+much += (f"  The inflow through the {OPENING[INFLOW[0]]} is {comp['inflow'].mean():.2g} m^2 per cycle; "
+         f"the backflow through the {OPENING[OUTFLOW[0]] if OUTFLOW else 'outlet'} "
+         f"({comp['backflow'].min():.2g}-{comp['backflow'].max():.2g} m^2 per cycle) is counted apart.")
+last = pct.iloc[-1]
+much += (f"  Of the blood of the last cycle (cycle {int(last['cycle'])}: volume at its start plus inflow) "
+         f"{last['direct']:.1f} % is direct flow, {last['retained']:.1f} % retained inflow, {last['delayed']:.1f} % "
+         f"delayed ejection and {last['residual']:.1f} % residual volume.")
+prose.append(much)
+mt = map_table.iloc[-1]
+where = (f"* *Where.* At t = {mt['t [s]']:.3g} s, {mt['area older than T [%]']:.0f} % of the chamber holds blood "
+         f"older than one cycle and {mt['area older than 2T [%]']:.0f} % older than two")
+if "old blood centroid y [m]" in map_table.columns and np.isfinite(mt.get("old blood centroid y [m]", np.nan)):
+    where += (f"; the centroid of the blood older than one cycle sits at (x, y) = "
+              f"({mt['old blood centroid x [m]']:.3f}, {mt['old blood centroid y [m]']:.3f}) m")
+where += (f".  {never_left_events} particles of the first fill ({100 * never_left_events / len(snap):.0f} % of "
+          "the particles inside) never left.")
+prose.append(where)
+print("\n".join(prose))

@@ -38,12 +38,14 @@
 # * `HEMOSPH_NOTEBOOK_SMALL=1`: the synthetic duct store of `hemosph.app.testing` (plug flow through a
 #   10 mm x 2 mm duct with a constant stress per lane, written in a second without the solver): the same
 #   analysis, with closed forms to check it against (what `tests/test_notebooks.py` runs);
-# * `HEMOSPH_NOTEBOOK_STORE=RUN`: analyse any other run directory;
+# * `HEMOSPH_NOTEBOOK_STORE=RUN`: analyse any other run directory (the committed gallery page,
+#   `notebooks/gallery/`, analyses the beating LV's `runs/lv_beating`; its header names the store);
 # * `HEMOSPH_NOTEBOOK_OUT=DIR`: figures and tables go below `DIR/shear_history_study/` (default
 #   `runs/notebooks`).
 
 # %%
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -51,6 +53,7 @@ import pandas as pd
 import hemosph
 from analysis import pathlines, residence, shear
 from hemosph.app.mainjob import notebook_setup, study_store
+from hemosph.config import cardiac
 
 NB = notebook_setup("shear_history_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -74,19 +77,26 @@ print(f"dx = {sc.get('numerics', {}).get('dx')} m, t_end = {t_end:.4g} s, mu = {
       f"thresholds {thr1:g} / {thr2:g} Pa")
 
 # %% [markdown]
-# The cycle (the scene's `inlet.period`; for the synthetic duct its flow-through time L / U) and the inflow
-# windows of the scene's waveform table (the E and A waves of the LV) define the entry-time cohorts.
+# The cycle (the scene's `inlet.period` from t0 = 0 for the rigid LV; a beating chamber's `motion.period` from
+# t0 = `motion.settle`; for the synthetic duct its flow-through time L / U) and the inflow windows (the E and
+# A waves: the runs of u > 0 of the rigid LV's waveform table, the beating LV's filling phases) define the
+# entry-time cohorts.
 
 # %%
-inlet = sc.get("inlet", {})
-if float(inlet.get("period", 0.0) or 0.0) > 0:
-    T, T_source = float(inlet["period"]), "inlet.period"
+inlet, motion = sc.get("inlet", {}), sc.get("motion", {})
+if str(motion.get("law", "none")) != "none":  # a beating chamber: hemosph.config.cardiac's phases
+    T, T0, T_source = float(motion["period"]), float(motion.get("settle", 0.0)), "motion.period after motion.settle"
+    PHASES = {ph: (a, b) for ph, a, b in cardiac.phase_bounds(SimpleNamespace(**motion))}
+    WAVES = [("E wave", *PHASES["e_wave"]), ("A wave", *PHASES["a_wave"])]
 else:
-    T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
-
-
-WAVES = residence.inflow_waves(inlet, T)
-print(f"cycle T = {T:.4g} s ({T_source}); entry windows:", ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
+    T0 = 0.0
+    if float(inlet.get("period", 0.0) or 0.0) > 0:
+        T, T_source = float(inlet["period"]), "inlet.period"
+    else:
+        T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
+    WAVES = residence.inflow_waves(inlet, T)
+print(f"cycle T = {T:.4g} s ({T_source}) from t0 = {T0:.4g} s; entry windows (s into the cycle):",
+      ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
 
 # %% [markdown]
 # ## One row per particle
@@ -109,7 +119,7 @@ ex["opening_in"] = ex["opening_in"].astype(int)
 ex["cohort"] = np.where(ex["initial"], "present at t = 0",
                         ex["opening_in"].map(OPENING).fillna("?").radd("entered through "))
 ex["mean_tau"] = np.where(ex["age"] > 0, ex["sacc"] / ex["age"].where(ex["age"] > 0), np.nan)
-phase = np.mod(ex["t_in"].to_numpy(), T)
+phase = np.mod(ex["t_in"].to_numpy() - T0, T)
 ex["window"] = ""
 for lab, a, b in WAVES:
     ex.loc[~ex["initial"] & (phase >= a) & (phase < b), "window"] = lab
@@ -289,24 +299,39 @@ numbers.to_csv(OUT / "numbers.csv")
 print(f"notebook time {time.perf_counter() - T_START:.1f} s")
 
 # %% [markdown]
-# **Reading the numbers** (the main job's store of 2026-12-16: three cycles at dx = 1 mm, c = 20 u_max).
+# ## Reading the numbers
 #
-# * The stresses are low: the median sampled tau is 0.06 Pa, 99.9 % of the samples are below 1.6 Pa and
-#   the peak is 7.8 Pa; 1 of 20,514 particles spent any time above 10 Pa (0.26 ms), none above
-#   150 Pa.  The hemolysis index stays below 1e-4 % (median 3e-7 %): nothing near damaging levels, as
-#   expected in a ventricle without valves or devices (a 2-D section with rigid walls at dx = 1 mm, where
-#   thin shear layers are resolved by a few particles at most).
-# * Stress accumulation is mostly a residence-time quantity: age and sacc correlate with a Spearman
-#   coefficient of 0.83 around a mean stress of about 0.11 Pa.  The dose-based HI is a median 2.8 times
-#   Giersiepen's law for the mean stress: with the exponent alpha / beta = 3.08 the short peaks dominate.
-# * By origin, the blood that flows back in through the open aortic outlet sees the highest mean stress
-#   (median 0.34 Pa, the jets at the outlet) but leaves so soon that it collects the least.  E- and A-wave
-#   inflow collect about the same.
-# * The most exposed particles are not the ones that wander longest in the ventricle: they enter at the
-#   edge of the mitral orifice next to the aortic tract, run down the wall of the inflow tract, turn
-#   around the junction of the two tracts straight into the aortic tract and recirculate there for about
-#   a second before they leave; their peak stress is at that junction (x, y = 0.017, 0.009 m).
-#
-# The flow is not yet periodic after three cycles (the report's RMS difference between equal phases of
-# cycles 2 and 1 is 0.25 of the RMS speed over the cycle, 0.62 frame by frame on average), so these are the
-# numbers of a developing flow.
+# The paragraph below is written by the cell from this run's numbers (rendered as text by
+# `notebooks/render.py`; in Jupyter the cell prints it), so it always describes the store analysed above.
+
+# %% tags=["prose"]
+n_cycles = int(np.floor((t_end - T0) / T * (1 + 1e-9) + 1e-9))
+prose = [f"**Reading the numbers** (this run: `{name}`, {len(ex):,} particles, {n_cycles} complete cycle(s) of "
+         f"T = {T:.3g} s from t0 = {T0:.3g} s, t_end = {t_end:.3g} s"
+         + ("; the synthetic duct of the small mode: numbers of no physiological meaning" if SMALL else "") + ").", ""]
+th = thresholds.set_index("threshold [Pa]")
+n1, n2 = int(th.loc[thr1, "particles with time above"]), int(th.loc[thr2, "particles with time above"])
+high = (f"* *How high.* The median sampled stress is {q[0]:.2g} Pa, 99.9 % of the samples are below {q[3]:.2g} Pa "
+        f"and the peak is {q[4]:.2g} Pa; {n1:,} of {len(ex):,} particles spent any time above {thr1:g} Pa"
+        + (f" (at most {th.loc[thr1, 'longest time above [s]'] * 1e3:.2g} ms)" if n1 else "")
+        + f", {n2:,} above {thr2:g} Pa.  The hemolysis index reaches at most {ex['hi'].max():.2g} % "
+        f"(median {ex['hi'].median():.2g} %).")
+prose.append(high)
+prose.append(f"* *Stress accumulation and residence time.* Age and sacc correlate with a Spearman coefficient of "
+             f"{rho_s:.2f} around a median mean stress of {tau_m:.2g} Pa.  The dose-based HI is a median "
+             f"{np.nanmedian(ratio):.2g} times Giersiepen's law for the mean stress (1 for a constant stress; "
+             f"alpha / beta = {shear.DOSE_EXPONENT:.2f} weighs the short peaks).")
+ct = cohort_table[(cohort_table["by"] == "origin") & (cohort_table["quantity"] == "mean_tau")].set_index("cohort")
+cs = cohort_table[(cohort_table["by"] == "origin") & (cohort_table["quantity"] == "sacc")].set_index("cohort")
+if len(ct) > 1:
+    hi_c, lo_c = ct["median"].idxmax(), cs["median"].idxmin()
+    prose.append(f"* *By origin.* The highest median mean stress: {hi_c} ({ct.loc[hi_c, 'median']:.2g} Pa); the "
+                 f"least stress accumulated: {lo_c} (median {cs.loc[lo_c, 'median']:.2g} Pa s).")
+if len(top_table):
+    t1_ = top_table.iloc[0]
+    prose.append(f"* *The most exposed.* The six highest HI of a complete passage through the inlet, "
+                 f"{top['hi'].min():.2g}-{top['hi'].max():.2g} % against a median {done['hi'].median():.2g} %, stay "
+                 f"{top['duration'].min():.2g}-{top['duration'].max():.2g} s; the highest peaks at "
+                 f"{t1_['peak tau [Pa]']:.2g} Pa at (x, y) = ({t1_['peak at x [m]']:.3f}, "
+                 f"{t1_['peak at y [m]']:.3f}) m (the pathline figures show where they go).")
+print("\n".join(prose))
