@@ -97,3 +97,20 @@ def test_render_stops_at_a_failing_cell_and_says_so(tmp_path):
     assert "# Broken" in md and "first" in md and "ValueError: cell two" in md and "never" not in md
     assert "This cell failed" in md
 
+
+GALLERY = NOTEBOOKS / "gallery"
+
+
+def test_the_committed_gallery_has_every_notebook_with_its_figures():
+    """Every notebook has a committed page whose figures exist and are small, and the READMEs point at it."""
+    for name in EXPECTED:
+        page = GALLERY / name.replace(".py", ".md")
+        assert page.is_file(), f"no gallery page for {name}: python notebooks/render.py"
+        images = _images(page)
+        assert images, f"{page.name} shows no figure"
+        for rel in images:
+            f = GALLERY / rel
+            assert f.is_file() and f.stat().st_size < 300_000, rel
+        assert "(small mode)" not in page.read_text(encoding="utf-8"), f"{page.name} is a small-mode render"
+    assert "gallery/" in (NOTEBOOKS / "README.md").read_text(encoding="utf-8")
+    assert "notebooks/gallery" in (NOTEBOOKS.parent / "README.md").read_text(encoding="utf-8")
