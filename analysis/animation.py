@@ -96,7 +96,8 @@ def animate(run, out: str | Path | None = None, *, field: str = "speed", t0: flo
             dpi: int = 100, width: float = 6.4, colors: int = 255, progress: bool = True) -> dict:
     """Render the store at ``run`` (a run directory or a Store; see the module docstring); returns what was
     written: ``{"frames": n, "out": path or None, "frames_dir": path or None, "vmin": .., "vmax": .., "t0": ..,
-    "t1": ..}`` (t0, t1: the first and last rendered frame's time)."""
+    "t1": .., "field": .., "walls": "outline" | "particles" | None}`` (t0, t1: the first and last rendered frame's
+    time; walls: what was drawn as the walls)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -220,7 +221,8 @@ def animate(run, out: str | Path | None = None, *, field: str = "speed", t0: flo
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return {"frames": n, "out": Path(out) if out is not None else None, "frames_dir": fdir, "vmin": vmin,
-            "vmax": vmax, "t0": float(sel["t"].iloc[0]), "t1": float(sel["t"].iloc[-1]), "field": field}
+            "vmax": vmax, "t0": float(sel["t"].iloc[0]), "t1": float(sel["t"].iloc[-1]), "field": field,
+            "walls": "outline" if outline is not None else "particles" if moving else None}
 
 
 def short_gif(run, out: str | Path, *, t0: float | None = None, t1: float | None = None,

@@ -100,3 +100,17 @@ def test_animate_cli_short(cavity_store, tmp_path):
     assert "wrote 4 frames" in r.stdout
     with Image.open(out) as im:
         assert im.n_frames == 4
+
+
+def test_moving_walls_are_drawn_from_each_frame_not_the_static_outline(cavity_store, tmp_path):
+    """A beating chamber's outline (its geometry record) is the chamber at rest: over a moving wall it would be
+    wrong at every other instant, so a scene with motion draws each frame's wall particles instead."""
+    import shutil
+
+    assert animate(cavity_store, tmp_path / "still.gif", max_frames=2, progress=False)["walls"] == "outline"
+    moving = tmp_path / "moving"
+    shutil.copytree(cavity_store, moving)
+    scene = moving / "scene.toml"
+    scene.write_text(scene.read_text() + '\n[motion]\nlaw = "lv"\nperiod = 0.8\n')
+    res = animate(moving, tmp_path / "moving.gif", max_frames=2, progress=False)
+    assert res["walls"] == "particles" and res["frames"] == 2
