@@ -128,3 +128,87 @@ def test_cli_sweep_rejects_a_bad_file(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "grid.numerics.dx" in r.stderr and "list" in r.stderr
+
+
+# --- the sweep's own cluster (issue 26) -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def sweep_cluster():
+    """The cluster run_sweep starts when no --scheduler is given (one worker), with a client that holds
+    its credentials, and the pids of the processes it runs in (this one: scheduler and nanny; the worker)."""
+    from distributed import Client
+
+    from hemosph.app.sweep_cluster import local_cluster
+
+    cluster = local_cluster(1)
+    client = Client(cluster)
+    pids = [os.getpid(), *client.run(os.getpid).values()]
+    yield cluster, client, pids
+    client.close()
+    cluster.close()
+
+
+def _listening_ports(pids):
+    import psutil
+
+    return {c.laddr.port for pid in pids for c in psutil.Process(pid).net_connections("tcp") if c.status == "LISTEN"}
+
+
+def _comm_ports(cluster, client):
+    info = client.scheduler_info()
+    addrs = [cluster.scheduler_address, *info["workers"], *(w["nanny"] for w in info["workers"].values())]
+    assert all(a.startswith("tls://127.0.0.1:") for a in addrs), addrs
+    return {int(a.rsplit(":", 1)[1]) for a in addrs}
+
+
+def test_unauthenticated_client_refused_by_the_sweep_cluster(sweep_cluster):
+    """Issue 26: an outside Client(...).run(...) ran code on the sweep's workers.  Now a plain tcp:// client and
+    a tls:// client with other credentials are refused, while the sweep's own client runs code there."""
+    from distributed import Client
+    from distributed.security import Security
+
+    cluster, client, pids = sweep_cluster
+    assert client.run(os.getpid)  # the sweep's client: allowed
+    port = cluster.scheduler_address.rsplit(":", 1)[1]
+    for addr, security in ((f"tcp://127.0.0.1:{port}", None), (f"tls://127.0.0.1:{port}", Security.temporary())):
+        with pytest.raises((OSError, TimeoutError)):
+            outsider = Client(addr, security=security, timeout=5)
+            outsider.run(os.getpid)  # reached only if the connection was accepted: the defect
+    # every comm that listens (scheduler, nanny, worker) refuses a plain tcp:// peer, not only the scheduler
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def plain(port):
+        comm = await connect(f"tcp://127.0.0.1:{port}", timeout=5)
+        await comm.write({"op": "identity"})
+        return await comm.read()
+
+    for p in _comm_ports(cluster, client):
+        with pytest.raises(OSError):  # CommClosedError is an OSError
+            asyncio.run(plain(p))
+
+
+def test_no_http_port_open_by_the_sweep_cluster(sweep_cluster):
+    """Issue 26: with the dashboard off the scheduler still served HTTP on 127.0.0.1:8787 (and each worker on a
+    port of its own).  Now the processes of the cluster listen only on their TLS comm ports."""
+    cluster, client, pids = sweep_cluster
+    assert _listening_ports(pids) == _comm_ports(cluster, client)
+    assert "dashboard" not in client.scheduler_info()["services"] and cluster.dashboard_link == ""
+
+
+def test_unreachable_scheduler_is_a_clean_error(tmp_path):
+    """Issue 26: an unreachable --scheduler gave a traceback after 30 s.  Now: exit 2 and one line naming
+    --scheduler and the address, within the connect timeout (the bound here is only a generous safety net)."""
+    import socket
+
+    with socket.socket() as s:  # a loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    addr = f"tcp://127.0.0.1:{port}"
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    r = subprocess.run([sys.executable, "-m", "hemosph.app.cli", "sweep", str(f), "--out", str(tmp_path / "o"),
+                        "--scheduler", addr], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "--scheduler" in r.stderr and addr in r.stderr and "Traceback" not in r.stderr
+    assert f"within {S.CONNECT_TIMEOUT_S:g} s" in r.stderr

@@ -1,6 +1,6 @@
 """Parameter sweeps: a grid or list of scene overrides run as independent tasks on Dask.
 
-    hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
+    hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list] [--dashboard]
 
 Contract
 --------
@@ -44,12 +44,17 @@ Contract
   ``ghia_frames``; ``steadiness`` (any scene): ``ke_rel_change``, the relative change of the fluid's
   kinetic energy over the last second of simulated time.  A figure that cannot be computed leaves
   its columns empty and says why in ``message``; the task still counts as finished.
-* :func:`run_sweep` submits the tasks to a Dask cluster: with ``scheduler=None`` a LocalCluster on this
-  machine (``workers`` processes, ``threads_per_worker=1``), otherwise the cluster at that address,
-  used unchanged (its workers must be able to import hemosph and see OUT, and should run one task at a
-  time, ``dask worker ADDRESS --nthreads 1``: numba's parallel loops must not be launched from two
-  threads of one process at once).  It prints a line as each
-  task finishes and writes ``OUT/results.parquet`` and ``OUT/results.csv`` (rewritten, atomically,
+* :func:`run_sweep` submits the tasks to a Dask cluster: with ``scheduler=None`` the sweep's own cluster
+  on this machine (``workers`` processes of one thread, :func:`hemosph.app.sweep_cluster.local_cluster`:
+  loopback only, mutual TLS with one-off credentials, so no other client can connect, and no HTTP
+  server unless ``dashboard``, ``--dashboard``: then the scheduler's on 127.0.0.1:8787), otherwise the
+  cluster at that address, used unchanged (TLS there from dask's ``distributed.comm.tls`` config).  A
+  scheduler that does not answer within ``connect_timeout`` (default :data:`CONNECT_TIMEOUT_S`) raises
+  :class:`SchedulerUnreachable` naming ``--scheduler`` and the address; the CLI exits 2 with that
+  line, no traceback.  A given cluster's workers must be able to import hemosph and see OUT, and
+  should run one task at a time, ``dask worker ADDRESS --nthreads 1``: numba's parallel loops must not
+  be launched from two threads of one process at once.  It prints a line as each task finishes and
+  writes ``OUT/results.parquet`` and ``OUT/results.csv`` (rewritten, atomically,
   after every finished task, so a killed sweep keeps the rows it has): one row per task, sorted by
   task number, with the task's varying keys as columns, ``overrides`` (JSON of all of them), the
   error figures, ``wall_s`` (simulate's wall time, compile excluded: each worker process compiles
@@ -57,7 +62,7 @@ Contract
   process's CPU time over the same call: steadier than the wall time on a shared machine), ``steps``, ``t``,
   ``n_particles``, ``n_fluid``, ``particle_steps_per_s``, ``status`` and ``message``.
 * CLI exit codes: 0 every task finished, 1 the table was written but some task did not finish,
-  2 a bad sweep file or arguments.
+  2 a bad sweep file or arguments, or an unreachable ``--scheduler``.
 """
 
 from __future__ import annotations
@@ -80,10 +85,15 @@ SWEEP_KEYS = {"name", "scene", "t_end", "errors", "average", "workers", "threads
 TOP_KEYS = {"sweep", "base", "grid", "tasks"}
 STATUSES = ("finished", "unstable", "bad_scene", "error", "lost")
 RESULT_FILE = "result.json"
+CONNECT_TIMEOUT_S = 10.0  # seconds to wait for a --scheduler before giving up (distributed's default: 30)
 
 
 class SweepError(ValueError):
     """A sweep file that cannot be run; the message names the offending key."""
+
+
+class SchedulerUnreachable(SweepError):
+    """``--scheduler ADDRESS`` did not answer (or is not an address); the message names both."""
 
 
 @dataclass
@@ -471,14 +481,27 @@ def _progress_line(k: int, n: int, row: dict, task: dict) -> str:
     return s
 
 
+def connect(scheduler: str, timeout: float = CONNECT_TIMEOUT_S):
+    """A ``distributed.Client`` for the scheduler at ``scheduler``, or :class:`SchedulerUnreachable`."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        why = " ".join(str(e).split())[:300] or type(e).__name__
+        raise SchedulerUnreachable(f"--scheduler {scheduler}: no Dask scheduler answered there within {timeout:g} s "
+                                   f"({type(e).__name__}: {why})") from None
+
+
 def run_sweep(sweep: Sweep, out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
-              rerun: bool = False, client=None, echo=print):
+              rerun: bool = False, client=None, echo=print, dashboard: bool = False,
+              connect_timeout: float = CONNECT_TIMEOUT_S):
     """Run every task of ``sweep`` on Dask and return the results table (pandas DataFrame).
 
     ``client``: an existing ``distributed.Client`` to submit to (left open); otherwise one is made for
-    ``scheduler`` or for a new LocalCluster, and closed at the end.
+    ``scheduler`` (:func:`connect`) or for the sweep's own cluster, and closed at the end.
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -489,14 +512,15 @@ def run_sweep(sweep: Sweep, out: str | Path, *, scheduler: str | None = None, wo
     if client is not None:
         where = f"the cluster of the given client ({getattr(client.scheduler, 'address', '?')})"
     elif scheduler is None:
-        import logging
+        from hemosph.app.sweep_cluster import DASHBOARD_ADDRESS, local_cluster
 
-        cluster = LocalCluster(n_workers=workers or sweep.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
-        client = Client(cluster)
-        where = f"a LocalCluster of {workers or sweep.workers} worker processes"
+        cluster = local_cluster(workers or sweep.workers, dashboard=dashboard)
+        client = Client(cluster)  # takes cluster.security
+        where = (f"a local cluster of {workers or sweep.workers} worker processes (TLS on 127.0.0.1, "
+                 + (f"dashboard on http://{DASHBOARD_ADDRESS} or the next free port)" if dashboard
+                    else "no HTTP server)"))
     else:
-        client = Client(scheduler)
+        client = connect(scheduler, connect_timeout)
         where = f"the cluster at {scheduler}"
     rows: list[dict] = []
     try:
@@ -539,7 +563,10 @@ def cmd_sweep(a) -> int:
             print(f"{spec['run_dir']}  {json.dumps(spec['overrides'], default=str)}")
         return 0
     try:
-        df = run_sweep(sweep, out, scheduler=a.scheduler, workers=a.workers, rerun=a.rerun)
+        df = run_sweep(sweep, out, scheduler=a.scheduler, workers=a.workers, rerun=a.rerun, dashboard=a.dashboard)
+    except SchedulerUnreachable as e:
+        print(f"hemosph: error: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"hemosph: interrupted; {out}/results.* hold the rows finished so far.", file=sys.stderr)
         return 130
@@ -556,11 +583,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
                    "LocalCluster on this machine)")
     p.add_argument("--out", help="directory for the run directories and results (default: runs/sweeps/NAME)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: sweep.workers)")
+    p.add_argument("--dashboard", action="store_true", help="serve the local cluster's Dask dashboard on "
+                   "127.0.0.1:8787 (default: the local cluster runs no HTTP server)")
     p.add_argument("--rerun", action="store_true", help="rerun tasks that finished in an earlier sweep")
     p.add_argument("--list", action="store_true", help="print each task's run directory and overrides, run nothing")
     p.set_defaults(func=cmd_sweep)
     return p
 
 
-__all__ = ["Sweep", "SweepError", "FIGURES", "STATUSES", "load_sweep", "parse_sweep", "run_sweep", "run_task",
-           "task_specs", "results_frame", "write_results", "add_cli"]
+__all__ = ["Sweep", "SweepError", "SchedulerUnreachable", "CONNECT_TIMEOUT_S", "connect", "FIGURES", "STATUSES",
+           "load_sweep", "parse_sweep", "run_sweep", "run_task", "task_specs", "results_frame", "write_results",
+           "add_cli"]
