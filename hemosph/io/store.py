@@ -42,7 +42,9 @@ A run directory ``RUN`` holds::
 * Only what the manifest lists exists.  A part is written to a hidden temp file in its table folder,
   fsync'd and renamed to its final name; the manifest is then replaced atomically (hidden temp file,
   fsync, ``os.replace``, fsync of the directory).  A crash therefore leaves at worst orphan parts or
-  hidden temp files, which readers never look at.
+  hidden temp files, which readers never look at.  An exception inside a flush (the SystemExit of the
+  CLI's SIGTERM handler, a KeyboardInterrupt) leaves its rows either listed or still buffered for
+  :meth:`Recorder.close` to commit, never both (tests/test_kill_resume.py).
 * Parts are Parquet with zstd compression.  A part's name carries the first and last step of its rows
   (tables without a ``step`` column use ``part-seq{n:06d}.parquet``).  Parts of one table may differ
   in columns; readers fill missing ones with nulls.
@@ -145,6 +147,10 @@ def _write_text_atomic(path: Path, text: str) -> None:
         f.flush()
         os.fsync(f.fileno())
     _commit_tmp(tmp, path)
+
+
+def _manifest_text(manifest: dict) -> str:
+    return json.dumps(manifest, indent=1) + "\n"
 
 
 def _hemosph_version() -> str:
@@ -712,16 +718,36 @@ class Recorder:
             if name == "frames":
                 row_group = max(1024, max(f.num_rows for f in self._frames))
             written[name] = self._write_part(name, tbl, row_group)
-        # all parts renamed and their folders fsync'd: now list them
+        # all parts renamed and their folders fsync'd: now list them, in a copy of the manifest that becomes
+        # this recorder's only once it is on disk.  An exception in between (the SystemExit of a SIGTERM, a
+        # KeyboardInterrupt) then leaves the rows buffered and unlisted, or listed and forgotten, never both:
+        # close()'s flush used to commit them a second time (an interrupted store with duplicate rows).
+        new = copy.deepcopy(self.manifest)
         for name, (part, rng) in written.items():
-            self.manifest["parts"].setdefault(name, []).append(part)
+            new["parts"].setdefault(name, []).append(part)
             if rng is not None:
-                last = self.manifest["last_committed_step"]
-                self.manifest["last_committed_step"] = rng[1] if last is None else max(last, rng[1])
-        self.manifest["frames"].extend(self._frame_index)
-        self._write_manifest()
+                last = new["last_committed_step"]
+                new["last_committed_step"] = rng[1] if last is None else max(last, rng[1])
+        new["frames"].extend(self._frame_index)
+        try:
+            self._write_manifest(new)
+        except BaseException:
+            if self._manifest_on_disk(new):  # interrupted after the rename: the rows are committed
+                self._flushed(new)
+            raise
+        self._flushed(new)
+
+    def _flushed(self, manifest: dict) -> None:
+        """``manifest`` (on disk) lists every buffered row: adopt it and empty the buffers."""
+        self.manifest = manifest
         self._frames, self._frame_index, self._globals, self._rows = [], [], [], {}
         self._buffered = 0
+
+    def _manifest_on_disk(self, manifest: dict) -> bool:
+        try:
+            return (self.path / _MANIFEST).read_text(encoding="utf-8") == _manifest_text(manifest)
+        except OSError:
+            return False
 
     def _globals_table(self) -> pa.Table:
         names: dict[str, None] = {}
@@ -752,8 +778,8 @@ class Recorder:
         self.manifest.setdefault("digests", {})[_digest_key(table, name)] = digest
         return name, rng
 
-    def _write_manifest(self) -> None:
-        _write_text_atomic(self.path / _MANIFEST, json.dumps(self.manifest, indent=1) + "\n")
+    def _write_manifest(self, manifest: dict | None = None) -> None:
+        _write_text_atomic(self.path / _MANIFEST, _manifest_text(self.manifest if manifest is None else manifest))
 
     def write_geometry(self, record: dict) -> Path:
         """Write the geometry record (:mod:`hemosph.io.geometry`) as ``geometry.json`` (temp file, fsync,
