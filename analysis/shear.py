@@ -18,6 +18,15 @@ Contract
   one column, per cohort; :func:`joint_distribution`: 2-D histogram of two columns (default residence time
   ``age`` against ``sacc``).
 * Figure functions save a PNG (style of :mod:`analysis.plots`, SI units on every axis) and return its path.
+* The particle-noise floor (:func:`noise_floor`, :func:`floor_values`): what a run's tau reads where the exact
+  tau is 0, ``NOISE_FLOOR`` times the run's scale ``mu U / h`` (U: the velocity scale that sets the sound speed,
+  ``scene.u_max``, c = c_factor U; h: the smoothing length).  NOISE_FLOOR was measured by
+  tests/test_shear_noise.py (validation/shear_noise/summary.md): the engine's tau on disordered, shifted
+  particles in rigid rotation (a disc in a rotating ring) and at rest (the cavity's particle set after 0.5 s
+  at Re = 100), the larger of the two, rounded up; its test fails if a measured floor exceeds it.  Why this
+  scaling: the floor is the gradient of the velocity noise (the test bounds each particle's tau by it), and
+  WCSPH's velocity noise comes from the pressure noise of the disorder, which scales with rho c^2 delta_rho/rho,
+  i.e. with the velocity scale that sets c; the gradient takes 1/h.
 * float64 throughout; HI in percent, tau in Pa, t in s (Giersiepen's units).
 """
 
@@ -50,6 +59,9 @@ __all__ = [
     "joint_distribution",
     "distribution_figure",
     "joint_figure",
+    "NOISE_FLOOR",
+    "noise_floor",
+    "floor_values",
 ]
 
 GIERSIEPEN_C = 3.62e-5  # Giersiepen et al. (1990): HI [%] = C tau[Pa]^alpha t[s]^beta
@@ -58,6 +70,10 @@ GIERSIEPEN_BETA = 0.785
 DOSE_EXPONENT = GIERSIEPEN_ALPHA / GIERSIEPEN_BETA  # the solver's dose = int tau^(alpha/beta) dt
 
 _INTEGRALS = ("age", "sacc", "dose", "t_above_1", "t_above_2")
+
+#: tau / (mu U / h) where the exact tau is 0 (tests/test_shear_noise.py; validation/shear_noise/summary.md):
+#: median, mean and 99th percentile of the samples, and the mean of (tau / (mu U / h))^(alpha/beta)
+NOISE_FLOOR = {"median": 0.0049, "mean": 0.0054, "p99": 0.014, "dose_moment": 2.3e-7}
 
 LABELS = {
     "age": "residence time (age) [s]",
@@ -102,6 +118,51 @@ def store_thresholds(store) -> tuple[float, float]:
     """The scene's ``tracking.thresholds`` [Pa] behind ``t_above_1`` / ``t_above_2`` (default 10, 150)."""
     thr = residence.scene_dict(store).get("tracking", {}).get("thresholds", (10.0, 150.0))
     return float(thr[0]), float(thr[1])
+
+
+def noise_floor(store) -> dict:
+    """The run's particle-noise floor of tau (see the module docstring), in Pa: ``scale = mu U / h``,
+    ``tau_median``, ``tau_mean``, ``tau_p99`` = NOISE_FLOOR times the scale, and ``dose_rate`` [Pa^(alpha/beta)]
+    = NOISE_FLOOR["dose_moment"] scale^(alpha/beta), the noise's rate of dose accumulation; with ``U``, ``h``,
+    ``mu``.  U, h and mu come from the store's scene (``scene.u_max``, ``scene.h``, rho0 nu); a scene that does
+    not load takes c and h from the manifest's meta and U = c / numerics.c_factor."""
+    st = residence.as_store(store)
+    try:
+        from hemosph.config.scene import load_scene
+
+        sc = load_scene(st.path / "scene.toml")
+        U, h, mu = float(sc.u_max), float(sc.h), float(sc.fluid.rho0 * sc.fluid.nu)
+    except Exception:  # noqa: BLE001 - an old or foreign scene file: the manifest's record of c and h
+        meta = st.manifest.get("meta", {})
+        sd = residence.scene_dict(st)
+        if "c" not in meta or "h" not in meta:
+            raise ValueError("the scene does not load and the manifest records no c and h: the run's velocity "
+                             "scale is unknown") from None
+        U = float(meta["c"]) / float(sd.get("numerics", {}).get("c_factor", 10.0))
+        h = float(meta["h"])
+        fl = sd.get("fluid", {})
+        mu = float(fl.get("rho0", 1000.0)) * float(fl.get("nu", 1e-6))
+    scale = mu * U / h
+    return {"scale": scale, "U": U, "h": h, "mu": mu, "tau_median": NOISE_FLOOR["median"] * scale,
+            "tau_mean": NOISE_FLOOR["mean"] * scale, "tau_p99": NOISE_FLOOR["p99"] * scale,
+            "dose_rate": NOISE_FLOOR["dose_moment"] * scale**DOSE_EXPONENT}
+
+
+def floor_values(quantity: str, floor: Mapping[str, float], duration) -> np.ndarray:
+    """Each particle's noise floor of an exposure figure, from :func:`noise_floor` and its exposure time
+    ``duration`` [s]: ``sacc`` tau_mean duration (the noise's mean accumulates), ``dose`` dose_rate duration,
+    ``hi`` C (dose_rate duration)^beta, ``tau_max`` tau_p99 (a peak over many samples reaches the noise's tail);
+    NaN for other quantities (``age``: no floor)."""
+    d = np.asarray(duration, dtype=np.float64)
+    if quantity == "sacc":
+        return floor["tau_mean"] * d
+    if quantity == "dose":
+        return floor["dose_rate"] * d
+    if quantity == "hi":
+        return hemolysis_index(floor["dose_rate"] * d)
+    if quantity == "tau_max":
+        return np.full(d.shape, floor["tau_p99"])
+    return np.full(d.shape, np.nan)
 
 
 # ---------------------------------------------------------------------------------------- summaries
