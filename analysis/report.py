@@ -779,17 +779,22 @@ def _piece_shear(ctx: _Context, piece: Piece) -> None:
                      ("initial", init)):
         if m.any():
             cohorts[label] = m
+    floor, floor_note = _shear_floor(ctx)
     rows = []
     for q in ("sacc", "hi", "tau_max", "age"):
         if q not in ex.columns:
             continue
         for label, m in cohorts.items():
             v = ex.loc[m, q].to_numpy(float)
-            v = v[np.isfinite(v)]
+            ok = np.isfinite(v)
+            v = v[ok]
             if v.size:
-                rows.append({"quantity": shear.LABELS.get(q, q), "cohort": label, "particles": v.size,
-                             "median": float(np.median(v)), "95th percentile": float(np.percentile(v, 95)),
-                             "max": float(v.max())})
+                row = {"quantity": shear.LABELS.get(q, q), "cohort": label, "particles": v.size,
+                       "median": float(np.median(v)), "95th percentile": float(np.percentile(v, 95)),
+                       "max": float(v.max())}
+                if floor is not None and "age" in ex.columns:
+                    row.update(_floor_columns(v, shear.floor_values(q, floor, ex.loc[m, "age"].to_numpy(float)[ok])))
+                rows.append(row)
     pd.DataFrame(rows).to_csv(ctx.out / "shear_stats.csv", index=False)
     for q, name, words in (("sacc", "shear_sacc.png", "stress accumulation"), ("hi", "shear_hi.png",
                                                                             "hemolysis index")):
@@ -813,8 +818,41 @@ def _piece_shear(ctx: _Context, piece: Piece) -> None:
                       f"(C = 3.62e-5, alpha = 2.416, beta = 0.785), peak sampled tau [Pa]; thresholds "
                       f"{thr[0]:g} / {thr[1]:g} Pa. Cohorts: inflow (entered through the inlet), backflow (entered "
                       f"through the outlet), initial (present at t = 0). Data: [shear_stats.csv](shear_stats.csv)."
-                      f"\n\n{figs}\n\n"
+                      f"\n\n{floor_note}\n\n{figs}\n\n"
                       f"{_md_table(pd.DataFrame(rows))}")
+
+
+def _shear_floor(ctx: _Context):
+    """(the run's noise floor of tau, :func:`analysis.shear.noise_floor`, or None; the sentence that says it)."""
+    try:
+        floor = shear.noise_floor(ctx.store)
+    except (KeyError, ValueError, TypeError, OSError) as e:
+        return None, f"Noise floor: not available ({type(e).__name__}: {e}); no figure is compared with it."
+    nf = shear.NOISE_FLOOR
+    return floor, (
+        f"Noise floor (particle noise, where the exact tau is 0): tau_noise = k mu U / h with mu U / h = "
+        f"{floor['scale']:.3g} Pa (mu = {floor['mu']:.3g} Pa s, U = {floor['U']:.3g} m/s the velocity that sets c, "
+        f"h = {floor['h']:.3g} m) and k = {nf['median']:g} (median), {nf['mean']:g} (mean), {nf['p99']:g} (99th "
+        f"percentile), measured on disordered, shifted particles in rigid rotation and at rest "
+        f"(validation/shear_noise/summary.md): tau_noise = {floor['tau_median']:.3g} / {floor['tau_mean']:.3g} / "
+        f"{floor['tau_p99']:.3g} Pa. Each particle's floor: int tau dt >= tau_mean age, HI from the noise's dose "
+        f"rate times age, peak tau >= the 99th percentile; the floor columns give the same statistic of the "
+        f"cohort's floors, and 'below noise floor' names each figure at or below its floor (not "
+        f"distinguishable from noise).")
+
+
+def _floor_columns(v: np.ndarray, fv: np.ndarray) -> dict:
+    """The noise-floor columns of one row of the shear statistics: the floors' median, 95th percentile and max
+    beside the figures', and which figures are at or below their floor."""
+    if not np.isfinite(fv).any():
+        return {"floor median": math.nan, "floor 95th percentile": math.nan, "floor max": math.nan,
+                "below noise floor": ""}
+    fv = fv[np.isfinite(fv)]
+    stats = {"median": (np.median(v), np.median(fv)), "95th percentile": (np.percentile(v, 95), np.percentile(fv, 95)),
+             "max": (v.max(), fv.max())}
+    below = [k for k, (a, b) in stats.items() if a <= b]
+    return {**{f"floor {k}": float(b) for k, (_, b) in stats.items()},
+            "below noise floor": ", ".join(below) if below else "none"}
 
 
 # ----------------------------------------------------------------------- residence, cycle by cycle (issue 22)
