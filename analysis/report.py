@@ -828,12 +828,13 @@ def _shear_floor(ctx: _Context):
         floor = shear.noise_floor(ctx.store)
     except (KeyError, ValueError, TypeError, OSError) as e:
         return None, f"Noise floor: not available ({type(e).__name__}: {e}); no figure is compared with it."
-    nf = shear.NOISE_FLOOR
+    nf = floor["k"]
     return floor, (
         f"Noise floor (particle noise, where the exact tau is 0): tau_noise = k mu U / h with mu U / h = "
         f"{floor['scale']:.3g} Pa (mu = {floor['mu']:.3g} Pa s, U = {floor['U']:.3g} m/s the velocity that sets c, "
-        f"h = {floor['h']:.3g} m) and k = {nf['median']:g} (median), {nf['mean']:g} (mean), {nf['p99']:g} (99th "
-        f"percentile), measured on disordered, shifted particles in rigid rotation and at rest "
+        f"h = {floor['h']:.3g} m) and, for the {floor['kernel']} kernel, k = {nf['median']:g} (median), "
+        f"{nf['mean']:g} (mean), {nf['p99']:g} (99th percentile), measured on disordered, shifted particles in "
+        f"rigid rotation and at rest "
         f"(validation/shear_noise/summary.md): tau_noise = {floor['tau_median']:.3g} / {floor['tau_mean']:.3g} / "
         f"{floor['tau_p99']:.3g} Pa. Each particle's floor: int tau dt >= tau_mean age, HI from the noise's dose "
         f"rate times age, peak tau >= the 99th percentile; the floor columns give the same statistic of the "

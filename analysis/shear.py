@@ -21,9 +21,10 @@ Contract
 * The particle-noise floor (:func:`noise_floor`, :func:`floor_values`): what a run's tau reads where the exact
   tau is 0, ``NOISE_FLOOR`` times the run's scale ``mu U / h`` (U: the velocity scale that sets the sound speed,
   ``scene.u_max``, c = c_factor U; h: the smoothing length).  NOISE_FLOOR was measured by
-  tests/test_shear_noise.py (validation/shear_noise/summary.md): the engine's tau on disordered, shifted
-  particles in rigid rotation (a disc in a rotating ring) and at rest (the cavity's particle set after 0.5 s
-  at Re = 100), the larger of the two, rounded up; its test fails if a measured floor exceeds it.  Why this
+  tests/test_shear_noise.py (validation/shear_noise/summary.md), per kernel with the numerics of the scenes
+  that use it: the engine's tau on disordered, shifted particles in rigid rotation (a disc in a rotating ring)
+  and, for the quartic, at rest (the cavity's particle set after 0.5 s at Re = 100), the larger, rounded up;
+  its test fails if a measured floor exceeds it.  Why this
   scaling: the floor is the gradient of the velocity noise (the test bounds each particle's tau by it), and
   WCSPH's velocity noise comes from the pressure noise of the disorder, which scales with rho c^2 delta_rho/rho,
   i.e. with the velocity scale that sets c; the gradient takes 1/h.
@@ -71,9 +72,10 @@ DOSE_EXPONENT = GIERSIEPEN_ALPHA / GIERSIEPEN_BETA  # the solver's dose = int ta
 
 _INTEGRALS = ("age", "sacc", "dose", "t_above_1", "t_above_2")
 
-#: tau / (mu U / h) where the exact tau is 0 (tests/test_shear_noise.py; validation/shear_noise/summary.md):
-#: median, mean and 99th percentile of the samples, and the mean of (tau / (mu U / h))^(alpha/beta)
-NOISE_FLOOR = {"median": 0.0049, "mean": 0.0054, "p99": 0.014, "dose_moment": 2.3e-7}
+#: tau / (mu U / h) where the exact tau is 0, per kernel (tests/test_shear_noise.py; validation/shear_noise/
+#: summary.md): median, mean and 99th percentile of the samples, and the mean of (tau / (mu U / h))^(alpha/beta)
+NOISE_FLOOR = {"quartic": {"median": 0.0049, "mean": 0.0054, "p99": 0.014, "dose_moment": 2.3e-7},
+               "wendland_c2": {"median": 0.0073, "mean": 0.0076, "p99": 0.018, "dose_moment": 5.2e-7}}
 
 LABELS = {
     "age": "residence time (age) [s]",
@@ -124,14 +126,17 @@ def noise_floor(store) -> dict:
     """The run's particle-noise floor of tau (see the module docstring), in Pa: ``scale = mu U / h``,
     ``tau_median``, ``tau_mean``, ``tau_p99`` = NOISE_FLOOR times the scale, and ``dose_rate`` [Pa^(alpha/beta)]
     = NOISE_FLOOR["dose_moment"] scale^(alpha/beta), the noise's rate of dose accumulation; with ``U``, ``h``,
-    ``mu``.  U, h and mu come from the store's scene (``scene.u_max``, ``scene.h``, rho0 nu); a scene that does
-    not load takes c and h from the manifest's meta and U = c / numerics.c_factor."""
+    ``mu``, ``kernel`` and its NOISE_FLOOR entry ``k``.  U, h, mu and the kernel come from the store's scene
+    (``scene.u_max``, ``scene.h``, rho0 nu, numerics.kernel); a scene that does not load takes c and h from the
+    manifest's meta and U = c / numerics.c_factor.  ValueError when neither tells, or for a kernel without a
+    measured floor."""
     st = residence.as_store(store)
     try:
         from hemosph.config.scene import load_scene
 
         sc = load_scene(st.path / "scene.toml")
         U, h, mu = float(sc.u_max), float(sc.h), float(sc.fluid.rho0 * sc.fluid.nu)
+        kernel = sc.numerics.kernel
     except Exception:  # noqa: BLE001 - an old or foreign scene file: the manifest's record of c and h
         meta = st.manifest.get("meta", {})
         sd = residence.scene_dict(st)
@@ -142,10 +147,15 @@ def noise_floor(store) -> dict:
         h = float(meta["h"])
         fl = sd.get("fluid", {})
         mu = float(fl.get("rho0", 1000.0)) * float(fl.get("nu", 1e-6))
+        kernel = str(sd.get("numerics", {}).get("kernel", "quartic"))
+    if kernel not in NOISE_FLOOR:
+        raise ValueError(f"no noise floor measured for the kernel {kernel!r} (tests/test_shear_noise.py measures "
+                         f"{sorted(NOISE_FLOOR)})")
+    nf = NOISE_FLOOR[kernel]
     scale = mu * U / h
-    return {"scale": scale, "U": U, "h": h, "mu": mu, "tau_median": NOISE_FLOOR["median"] * scale,
-            "tau_mean": NOISE_FLOOR["mean"] * scale, "tau_p99": NOISE_FLOOR["p99"] * scale,
-            "dose_rate": NOISE_FLOOR["dose_moment"] * scale**DOSE_EXPONENT}
+    return {"scale": scale, "U": U, "h": h, "mu": mu, "kernel": kernel, "k": dict(nf),
+            "tau_median": nf["median"] * scale, "tau_mean": nf["mean"] * scale, "tau_p99": nf["p99"] * scale,
+            "dose_rate": nf["dose_moment"] * scale**DOSE_EXPONENT}
 
 
 def floor_values(quantity: str, floor: Mapping[str, float], duration) -> np.ndarray:

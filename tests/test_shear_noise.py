@@ -37,6 +37,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 from test_moving_walls import _rings, _stokes  # noqa: E402
 
 CAVITY = {"numerics.dx": 0.025, "fluid.nu": 0.01, "tracking.select": "all", "numerics.threads": 1}
+# the floors are per kernel, each with the numerics of the scenes that use it: the cavity's own (quartic) and the
+# LV scenes' (geometries/lv_simplified.toml: Wendland C2, no background pressure, Sun's tensile control, the walls
+# at the fluid's pressure, cfl 0.375; density diffusion, Fickian shifting, Adami walls and c = 20 U as the cavity)
+NUMERICS = {"quartic": {"numerics.kernel": "quartic"},
+            "wendland_c2": {"numerics.kernel": "wendland_c2", "numerics.background_pressure": 0.0,
+                            "numerics.tensile_control": "sun2017", "numerics.wall_pressure": "extrapolated",
+                            "numerics.cfl": 0.375}}
+KERNELS = tuple(NUMERICS)
 T_DISORDER = 0.5  # s of the lid-driven cavity (Re = 100, ~850 steps) before the particle set is used
 
 
@@ -91,17 +99,22 @@ def tau_bound(sim, sel, du, dv):
 
 @pytest.fixture(scope="module")
 def disordered(compiled):
-    """The cavity's default run (shifting, Adami walls) at Re = 100 for T_DISORDER: the particle set as a
-    real run leaves it; (arrays, state) of its checkpoint."""
-    sim = hemosph.Simulation(hemosph.load_scene("cavity", CAVITY))
+    """The cavity's default run (shifting, Adami walls, quartic kernel) at Re = 100 for T_DISORDER: the particle
+    set as a real run leaves it; (arrays, state) of its checkpoint, and the kernel."""
+    return _disorder()
+
+
+def _disorder(kernel="quartic"):
+    sim = hemosph.Simulation(hemosph.load_scene("cavity", {**CAVITY, **NUMERICS[kernel]}))
     sim.advance(T_DISORDER)
     arrays, state = sim.checkpoint_state()
-    return {k: np.array(v) for k, v in arrays.items()}, state
+    return {k: np.array(v) for k, v in arrays.items()}, state, kernel
 
 
 def _restored(disordered, overrides=None):
-    sim = hemosph.Simulation(hemosph.load_scene("cavity", {**CAVITY, **(overrides or {})}))
-    sim.restore(*disordered)
+    kernel = disordered[2]
+    sim = hemosph.Simulation(hemosph.load_scene("cavity", {**CAVITY, **NUMERICS[kernel], **(overrides or {})}))
+    sim.restore(*disordered[:2])
     return sim
 
 
@@ -138,13 +151,13 @@ def _traceless_tau(sim, sel):
     return sim.rho0 * sim.nu * np.sqrt((a - d) ** 2 + (b + c) ** 2)
 
 
-def _floor(samples, scale):
+def _floor(samples, scale, kernel):
     """Statistics of tau / scale: median, mean, p99, max and the mean of (tau / scale)^(alpha/beta) (the dose's)."""
     from hemosph.run.diagnostics import GIERSIEPEN_EXPONENT
 
     t = np.concatenate(samples) / scale
     return {"median": float(np.median(t)), "mean": float(t.mean()), "p99": float(np.percentile(t, 99)),
-            "max": float(t.max()), "dose_moment": float(np.mean(t**GIERSIEPEN_EXPONENT)), "n": t.size}
+            "max": float(t.max()), "dose_moment": float(np.mean(t**GIERSIEPEN_EXPONENT)), "n": t.size, "kernel": kernel}
 
 
 def measure_at_rest(disordered):
@@ -169,12 +182,19 @@ def measure_at_rest(disordered):
         if k % 3 == 2:
             ratios.append(tau[bulk] / tau_bound(sim, bulk, sim.P.u, sim.P.v))
     mu, U = sim.rho0 * sim.nu, 1.0
-    return _floor(taus, mu * U / sim.h), np.concatenate(ratios), _floor(traceless, mu * U / sim.h)
+    kernel = sim.scene.numerics.kernel
+    return (_floor(taus, mu * U / sim.h, kernel), np.concatenate(ratios), _floor(traceless, mu * U / sim.h, kernel))
 
 
-@pytest.fixture(scope="module")
-def at_rest(disordered):
-    return measure_at_rest(disordered)
+#: at rest, only the cavity's numerics: with the LV scenes' (no background pressure) fluid at rho0 has p = 0
+#: everywhere, so nothing moves and tau stays exactly 0 (no floor to measure; the rotating disc has its
+#: centrifugal pressure field)
+REST_KERNELS = ("quartic",)
+
+
+@pytest.fixture(scope="module", params=REST_KERNELS)
+def at_rest(request, disordered):
+    return measure_at_rest(disordered if request.param == "quartic" else _disorder(request.param))
 
 
 def test_noise_floor_of_fluid_at_rest_is_what_its_velocity_noise_implies(at_rest):
@@ -183,7 +203,7 @@ def test_noise_floor_of_fluid_at_rest_is_what_its_velocity_noise_implies(at_rest
     assert floor["p99"] > 0  # the run does move: the floor is measured, not assumed
 
 
-def _rotating_disc(R=1.0, n=16, nu=0.01, Om=1.0):
+def _rotating_disc(R=1.0, n=16, nu=0.01, Om=1.0, kernel="quartic"):
     """A disc of n rings of fluid in rigid rotation (density at the centrifugal equilibrium p = rho0 Om^2 r^2/2)
     inside Adami dummy rings rotating with it (Rotation, no ramp)."""
     from hemosph.physics.motion import Rotation
@@ -193,7 +213,8 @@ def _rotating_disc(R=1.0, n=16, nu=0.01, Om=1.0):
     dx = R / n
     scene = hemosph.load_scene("cavity", {"numerics.dx": dx, "fluid.nu": nu, "numerics.u_max": Om * R,
                                           "numerics.threads": 1, "geometry.length": 2 * R, "lid.u": 0.0,
-                                          "guards.penetration": False, "tracking.select": "all"})
+                                          "guards.penetration": False, "tracking.select": "all",
+                                          **NUMERICS[kernel]})
     rho0, layers = scene.fluid.rho0, scene.numerics.wall_layers
     parts = []
     for (x, y, m), kind in ((_rings((np.arange(n) + 0.5) * dx, dx, rho0), Kind.fluid),
@@ -210,9 +231,9 @@ def _rotating_disc(R=1.0, n=16, nu=0.01, Om=1.0):
     return hemosph.Simulation(scene, lay), R, Om
 
 
-def measure_rotation():
+def measure_rotation(kernel="quartic"):
     """The rotating disc over its first period, the engine's tau sampled at 12 instants of [T/4, T]."""
-    sim, R, Om = _rotating_disc()
+    sim, R, Om = _rotating_disc(kernel=kernel)
     T = 2 * np.pi / Om
 
     def inside(x, y, m):
@@ -231,12 +252,13 @@ def measure_rotation():
         if k % 4 == 3:
             ratios.append(tau[bulk] / tau_bound(sim, bulk, du, dv))
     scale = sim.rho0 * sim.nu * Om * R / sim.h
-    return _floor(taus, scale), np.concatenate(ratios), verr, _floor(traceless, scale)
+    kernel = sim.scene.numerics.kernel
+    return _floor(taus, scale, kernel), np.concatenate(ratios), verr, _floor(traceless, scale, kernel)
 
 
-@pytest.fixture(scope="module")
-def rotating(compiled):
-    return measure_rotation()
+@pytest.fixture(scope="module", params=KERNELS)
+def rotating(request, compiled):
+    return measure_rotation(request.param)
 
 
 def test_noise_floor_of_rigid_rotation_is_what_its_velocity_noise_implies(rotating):
@@ -246,11 +268,14 @@ def test_noise_floor_of_rigid_rotation_is_what_its_velocity_noise_implies(rotati
 
 
 def test_report_noise_floor_is_not_below_the_measured_floors(at_rest, rotating):
-    """analysis.shear.NOISE_FLOOR (the reports' floor, in mu U / h) must not understate the measured ones."""
+    """analysis.shear.NOISE_FLOOR (the reports' floor per kernel, in mu U / h) must not understate the measured
+    ones (pytest pairs the two fixtures' kernels: every combination is checked against both)."""
     from analysis.shear import NOISE_FLOOR
 
-    for floor in (at_rest[0], rotating[0]):
-        assert NOISE_FLOOR["median"] >= floor["median"] and NOISE_FLOOR["p99"] >= floor["p99"], (NOISE_FLOOR, floor)
+    for floor, kernel in ((at_rest[0], at_rest[0]["kernel"]), (rotating[0], rotating[0]["kernel"])):
+        nf = NOISE_FLOOR[kernel]
+        for k in ("median", "mean", "p99", "dose_moment"):
+            assert nf[k] >= floor[k], (kernel, k, nf, floor)
 
 
 # --- Stokes' oscillating layer -----------------------------------------------------------------------------
@@ -320,7 +345,7 @@ def test_report_shear_statistics_stand_beside_the_noise_floor(tmp_path):
     fl = shear.noise_floor(run)
     sc = hemosph.load_scene(run / "scene.toml")
     assert fl["scale"] == pytest.approx(sc.fluid.rho0 * sc.fluid.nu * sc.u_max / sc.h, rel=1e-12)
-    assert fl["tau_p99"] == pytest.approx(shear.NOISE_FLOOR["p99"] * fl["scale"], rel=1e-12)
+    assert fl["tau_p99"] == pytest.approx(shear.NOISE_FLOOR[sc.numerics.kernel]["p99"] * fl["scale"], rel=1e-12)
     rep = R.make_report(run, tmp_path / "rep", progress=False, pieces=["shear"])
     st = pd.read_csv(rep.out / "shear_stats.csv", keep_default_na=False)
     assert {"floor median", "floor 95th percentile", "floor max", "below noise floor"} <= set(st.columns)
@@ -358,21 +383,21 @@ def main():
     import time
 
     t0 = time.time()
-    sim = hemosph.Simulation(hemosph.load_scene("cavity", CAVITY))
-    sim.advance(T_DISORDER)
-    arrays, state = sim.checkpoint_state()
-    dis = ({k: np.array(v) for k, v in arrays.items()}, state)
-    for name, fx in (("at rest (disordered cavity set)", lambda: measure_at_rest(dis)),
-                     ("rigid rotation (disc)", measure_rotation)):
-        res = fx()
-        print(f"{name}: tau / (mu U / h): median {res[0]['median']:.3g}, mean {res[0]['mean']:.3g}, p99 "
-              f"{res[0]['p99']:.3g}, max {res[0]['max']:.3g}, mean of its power alpha/beta {res[0]['dose_moment']:.3g} "
-              f"over {res[0]['n']} samples; tau / bound max {res[1].max():.3g}, median "
-              f"{np.median(res[1]):.3g}" + (f"; max |u - Omega x r| / (Omega R) {res[2]:.3g}" if len(res) > 3 else ""))
-        tl = res[-1]
-        print(f"  traceless D': median {tl['median']:.3g}, mean {tl['mean']:.3g}, p99 {tl['p99']:.3g}, "
-              f"max {tl['max']:.3g}")
-        print(f"  {time.time() - t0:.0f} s")
+    for kernel in KERNELS:
+        cases = [(f"{kernel}, rigid rotation (disc)", measure_rotation, lambda k=kernel: k)]
+        if kernel in REST_KERNELS:
+            cases.insert(0, (f"{kernel}, at rest (disordered cavity set)", measure_at_rest,
+                             lambda k=kernel: _disorder(k)))
+        for name, fx, arg in cases:
+            res = fx(arg())
+            print(f"{name}: tau / (mu U / h): median {res[0]['median']:.3g}, mean {res[0]['mean']:.3g}, p99 "
+                  f"{res[0]['p99']:.3g}, max {res[0]['max']:.3g}, mean of its power alpha/beta "
+                  f"{res[0]['dose_moment']:.4g} over {res[0]['n']} samples; tau / bound max {res[1].max():.3g}, "
+                  f"median {np.median(res[1]):.3g}"
+                  + (f"; max |u - Omega x r| / (Omega R) {res[2]:.3g}" if len(res) > 3 else ""))
+            tl = res[-1]
+            print(f"  traceless D': median {tl['median']:.3g}, mean {tl['mean']:.3g}, p99 {tl['p99']:.3g}, "
+                  f"max {tl['max']:.3g}; {time.time() - t0:.0f} s")
     rows, tau_w, dx = measure_stokes()
     err = max(float(np.max(np.abs(t - w))) for _, t, w in rows) / tau_w
     first = max(float(np.max(np.abs(t - w)[y < dx])) for y, t, w in rows) / tau_w
