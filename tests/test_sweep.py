@@ -212,3 +212,16 @@ def test_unreachable_scheduler_is_a_clean_error(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "--scheduler" in r.stderr and addr in r.stderr and "Traceback" not in r.stderr
     assert f"within {S.CONNECT_TIMEOUT_S:g} s" in r.stderr
+
+
+def test_sweep_without_cryptography_names_the_extra(tmp_path):
+    """The local cluster's TLS credentials need cryptography (Security.temporary()); without it the sweep is a
+    clean error naming the extra, not distributed's ImportError traceback."""
+    f = tmp_path / "s.toml"
+    f.write_text('[sweep]\nscene = "cavity"\nt_end = 0.01\n[base]\n"numerics.dx" = 0.1\n[[tasks]]\n"fluid.nu" = 0.01\n')
+    code = ("import sys; sys.modules['cryptography'] = None\n"
+            "from hemosph.app.cli import main\n"
+            f"sys.exit(main(['sweep', {str(f)!r}, '--out', {str(tmp_path / 'o')!r}]))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "cryptography" in r.stderr and "hemosph[sweep]" in r.stderr

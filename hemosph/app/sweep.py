@@ -12,7 +12,7 @@ Contract
       t_end = 30.0              # simulated end time of every task, s (default: the scene's run.t_end)
       errors = ["ghia"]         # error figures per task (see FIGURES; default: none)
       average = 5.0             # figures from the frames of the last `average` s (0: last frame only)
-      workers = 2               # LocalCluster workers when no scheduler is given
+      workers = 2               # local worker processes when no scheduler is given
       threads = 1               # numerics.threads of every task (1: one numba thread per worker process;
                                 # 0: leave the scene's value)
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 
+import cryptography  # noqa: F401  - Security.temporary() needs it; missing, the CLI names the extra (cli.EXTRAS)
 from distributed import Nanny, Scheduler, SpecCluster, Worker
 from distributed.http.routing import RoutingApplication
 from distributed.security import Security
