@@ -74,14 +74,18 @@ def test_synthetic_store_columns_and_units_are_the_schema(duct):
 
 def test_xarray_attributes_are_the_schema(duct):
     pytest.importorskip("xarray")
+    pytest.importorskip("netCDF4")
     ds = export.to_xarray(duct)
     for name, var in ds.variables.items():
-        col = "t" if name == "time" else name
+        col = {"time": "t", "trajectory": "id"}.get(name, name)
         if col in F.BY_NAME:
             f = F.BY_NAME[col]
             assert var.attrs["long_name"] == f.long_name
-            assert var.attrs.get("units", "") == f.units
+            if col == "t":  # a CF time coordinate: seconds since the run's start
+                assert var.attrs["units"].startswith("seconds since ")
+            else:
+                assert var.attrs.get("units", "") == f.units
             for k, v in f.cf:
                 assert var.attrs[k] == v
-    assert set(ds.coords) == {"id", "time", "x", "y"}
-    assert ds["row_size"].attrs["long_name"] == "number of observations of this trajectory"
+    assert {"trajectory", "time", "x", "y"} <= set(ds.coords)
+    assert ds["rowSize"].attrs["long_name"] == "number of observations for this trajectory"

@@ -174,50 +174,48 @@ def test_compact_round_trip(duct, compacted, tmp_path):
 
 # ------------------------------------------------------------------------------------------- xarray
 def test_to_xarray(duct):
-    pytest.importorskip("xarray", reason="to_xarray needs xarray (pip install xarray)")
+    pytest.importorskip("xarray", reason="to_xarray needs xarray (pip install 'hemosph[xarray]')")
+    pytest.importorskip("netCDF4", reason="to_xarray writes through netCDF4 (pip install 'hemosph[xarray]')")
     ds = to_xarray(duct)
     ref = full_samples(duct)
     ids = np.unique(ref["id"])
     counts = ref.groupby("id").size()
-    assert dict(ds.sizes) == {"trajectory": ids.size, "obs": int(counts.max())}
-    assert ds.attrs["featureType"] == "trajectory" and ds.attrs["Conventions"].startswith("CF")
-    assert ds["id"].dims == ("trajectory",) and ds["id"].attrs["cf_role"] == "trajectory_id"
-    np.testing.assert_array_equal(ds["id"].values, ids)
+    assert dict(ds.sizes) == {"trajectory": ids.size, "obs": len(ref)}  # contiguous ragged: obs = every sample
+    assert ds.attrs["featureType"] == "trajectory" and ds.attrs["Conventions"] == "CF-1.11"
+    assert ds["trajectory"].dims == ("trajectory",) and ds["trajectory"].attrs["cf_role"] == "trajectory_id"
+    np.testing.assert_array_equal(ds["trajectory"].values, ids)
     for name in ("time", "x", "y", "tau", "age", "sacc", "dose", "t_above_1", "t_above_2", "omega", "p", "step"):
-        assert ds[name].dims == ("trajectory", "obs"), name
-    assert {"time", "x", "y"} <= set(ds.coords)
+        assert ds[name].dims == ("obs",), name
     units = duct.manifest["units"]
-    assert ds["x"].attrs["units"] == "m" and ds["time"].attrs["units"] == "s"
+    assert ds["x"].attrs["units"] == "m" and ds["time"].attrs["units"].startswith("seconds since ")
     assert ds["tau"].attrs["units"] == units["tau"] == "Pa" and ds["sacc"].attrs["units"] == "Pa s"
     assert ds["time"].attrs["standard_name"] == "time"
-    np.testing.assert_array_equal(ds["row_size"].values, counts.to_numpy())
-    k = int(np.argmax(counts.to_numpy() < counts.max()))  # a trajectory shorter than obs: padded
+    np.testing.assert_array_equal(ds["rowSize"].values, counts.to_numpy())
+    assert ds["rowSize"].attrs["sample_dimension"] == "obs"
+    k = int(np.argmax(counts.to_numpy() < counts.max()))  # a trajectory shorter than the longest
     i = int(ids[k])
     h = duct.history(i).reset_index()
-    n = len(h)
-    np.testing.assert_array_equal(ds["x"].values[k, :n], h["x"])
-    np.testing.assert_array_equal(ds["time"].values[k, :n], h["t"])
-    np.testing.assert_array_equal(ds["age"].values[k, :n], h["age"])
-    assert np.isnan(ds["tau"].values[k, n:]).all() and n < ds.sizes["obs"]
+    start = int(counts.to_numpy()[:k].sum())
+    one = slice(start, start + len(h))
+    np.testing.assert_array_equal(ds["x"].values[one], h["x"])
+    np.testing.assert_array_equal(ds["time"].values[one], h["t"])
+    np.testing.assert_array_equal(ds["age"].values[one], h["age"])
     parts = duct.particles().set_index("id")
     assert ds["origin"].values[k] == parts.loc[i, "origin"]
     np.testing.assert_array_equal(ds["final_age"].values, parts.loc[ids, "final_age"].to_numpy())
     sub = to_xarray(duct, ids=[int(ids[3]), int(ids[1])])
-    assert sub.sizes["trajectory"] == 2 and sub["id"].values.tolist() == [int(ids[1]), int(ids[3])]
+    assert sub.sizes["trajectory"] == 2 and sub["trajectory"].values.tolist() == [int(ids[1]), int(ids[3])]
 
 
 def test_to_xarray_netcdf_round_trip(duct, tmp_path):
-    xr = pytest.importorskip("xarray", reason="to_xarray needs xarray (pip install xarray)")
-    from hemosph.io.export import _netcdf_engine
-
-    if _netcdf_engine() is None:
-        pytest.skip("no netCDF engine (netCDF4, h5netcdf or scipy) installed")
+    xr = pytest.importorskip("xarray", reason="to_xarray needs xarray (pip install 'hemosph[xarray]')")
+    pytest.importorskip("netCDF4", reason="to_xarray writes through netCDF4 (pip install 'hemosph[xarray]')")
     ids = np.unique(full_samples(duct)["id"])[:30]
     ds = to_xarray(duct, ids=ids)
     path = write_netcdf(ds, tmp_path / "t.nc")
-    with xr.open_dataset(path) as back:
-        assert back.attrs["featureType"] == "trajectory" and back["id"].attrs["cf_role"] == "trajectory_id"
-        np.testing.assert_array_equal(back["id"].values, ids)
+    with xr.open_dataset(path, decode_times=False) as back:
+        assert back.attrs["featureType"] == "trajectory" and back["trajectory"].attrs["cf_role"] == "trajectory_id"
+        np.testing.assert_array_equal(back["trajectory"].values, ids)
         np.testing.assert_array_equal(back["tau"].values, ds["tau"].values)
         assert back["tau"].attrs["units"] == "Pa"
 

@@ -9,7 +9,9 @@
     hemosph scenes                  the built-in scenes
     hemosph show SCENE [--set ...]  the resolved scene as TOML
     hemosph store compact RUN | store info RUN | store verify RUN   (verify: exit 1 if a part or checkpoint is bad)
-    hemosph export vtk RUN [--out DIR] | export xarray RUN [--out FILE.nc]
+    hemosph export vtk RUN [--out DIR] [--t0 T] [--t1 T] [--ids 1,2] [--cohort ORIGIN] [--kinds K,..]
+                [--fields F,..] [--no-progress]    ParaView files, streamed from the parts
+    hemosph export xarray RUN [--out FILE.nc] [same filters but --kinds]   (alias: export cf) CF-1.11 trajectories
     hemosph sweep SWEEP.toml [--scheduler ADDRESS] [--out DIR] [--workers N] [--rerun] [--list]
     hemosph report RUN [--out DIR] [--cycle-period T] [--cycle K] [--first-cycle K]   the analysis report
     hemosph --version               also: python -m hemosph ...
