@@ -36,7 +36,7 @@ import tempfile
 from pathlib import Path
 
 from hemosph.io.export_cf import NETCDF_HINT, MissingPackage, TrajectoryFile, write_trajectories
-from hemosph.io.export_ragged import ExportError
+from hemosph.io.export_ragged import BUCKET_ROWS, ExportError
 from hemosph.io.export_vtk import VtkFiles, write_vtk
 from hemosph.io.store import Store
 
@@ -111,7 +111,8 @@ def _default_out(run: str, suffix: str) -> Path:
 
 
 def _selection(a) -> dict:
-    return {"t0": a.t0, "t1": a.t1, "ids": a.ids, "cohort": a.cohort, "fields": a.fields}
+    return {"t0": a.t0, "t1": a.t1, "ids": a.ids, "cohort": a.cohort, "fields": a.fields,
+            "bucket_rows": a.bucket_rows}
 
 
 def _cmd_vtk(a) -> int:
@@ -156,6 +157,8 @@ def _add_filters(p, *, kinds: bool) -> None:
                                        "outlet; samples carry no kind, so pathlines are not filtered by kind)")
     p.add_argument("--fields", help="comma-separated columns to write (default: all; positions, id and, in the "
                                     "CF file, time and step always)")
+    p.add_argument("--bucket-rows", type=int, default=BUCKET_ROWS, metavar="N",
+                   help=f"samples grouped in memory at a time (default {BUCKET_ROWS}): bounds the memory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 

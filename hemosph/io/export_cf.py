@@ -22,7 +22,7 @@ Contract
 * ``fields`` keeps only the named samples and particles columns (``time``, ``x``, ``y``, ``step`` always);
   integer columns a part lacks read as -1;
 * zlib compression (``complevel``, shuffle) and chunks of at most :data:`CHUNK_OBS` obs; each variable's HDF5
-  chunk cache is set to a few chunks, so the library's own caches stay small too.
+  chunk cache is set to two chunks, so the library's own caches stay small too.
 
 Memory is bounded independent of the store's size: the samples are counted per id in a first pass and then
 grouped by trajectory bucket by bucket (:mod:`hemosph.io.export_ragged`: a first pass counting samples per id
@@ -234,7 +234,7 @@ def write_trajectories(store, path, *, ids=None, t0=None, t1=None, cohort=None, 
         for col, name, typ in columns:
             dtype = _np_type(typ)
             var = ds.createVariable(name, dtype, ("obs",), **comp, chunksizes=(chunk,))
-            var.set_var_chunk_cache(size=4 * chunk * 8, nelems=61, preemption=0.75)
+            var.set_var_chunk_cache(size=2 * chunk * 8, nelems=61, preemption=0.75)
             attrs = _attrs(col, units)
             if col == "t":
                 attrs.update(units=f"seconds since {epoch}", calendar="standard",

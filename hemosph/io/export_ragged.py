@@ -56,7 +56,7 @@ __all__ = ["ExportError", "Selection", "select", "Plan", "Bucket", "plan", "buck
            "progress_bar", "BATCH_ROWS", "BUCKET_ROWS", "MAX_BUCKETS", "SAFE_NAME", "COHORTS"]
 
 BATCH_ROWS = 131_072  # rows per batch read from a part
-BUCKET_ROWS = 500_000  # samples per bucket: one contiguous slice of the output held in memory at a time
+BUCKET_ROWS = 250_000  # samples per bucket: one contiguous slice of the output held in memory at a time
 MAX_BUCKETS = 256  # temporary bucket files open at once (more selected samples: larger buckets)
 SAFE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")  # store column names an export writes as variables
 
