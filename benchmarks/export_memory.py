@@ -81,6 +81,11 @@ def main(argv=None) -> int:
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M")
     machine = {"date": date, "commit": commit(), "cpu": cpu_name(), "cores": os.cpu_count()}
 
+    if a.baseline:
+        base_commit = subprocess.run(["git", "-C", a.baseline, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                     text=True).stdout.strip() or "unknown"
+        notes.append(f"baseline: the exports of {a.baseline} at commit {base_commit} (before this change), on the "
+                     "smallest store only (they hold every sample in memory)")
     rc, floor, _ = measure([py, "-m", "hemosph", "--version"], env)
     notes.append(f"`python -m hemosph --version` (interpreter and the CLI's imports): {floor:.0f} MiB peak RSS")
     for n in sizes:

@@ -351,3 +351,15 @@ def test_numpy_memory_of_the_cf_export_stays_a_bucket_not_the_store(tmp_path):
         tracemalloc.stop()
     assert n == 60_000
     assert peak < whole / 5, (peak, whole)
+
+
+def test_buckets_grow_rather_than_open_more_files_than_the_cap(cavity, tmp_path, monkeypatch):
+    xr = pytest.importorskip("xarray")
+    monkeypatch.setattr(rg, "max_buckets", lambda: 3)
+    sizes = []
+    emit = rg._emit
+    monkeypatch.setattr(rg, "_emit", lambda k, bound, p, tbl: sizes.append(tbl.num_rows) or emit(k, bound, p, tbl))
+    f = write_trajectories(cavity, tmp_path / "t.nc", bucket_rows=100, batch_rows=64)
+    assert len(sizes) == 3 and sum(sizes) == 3000 and max(sizes) <= 1000  # 60 x 50 samples in 3 buckets
+    with xr.open_dataset(f.path, decode_times=False) as ds:
+        np.testing.assert_array_equal(ds["tau"].values, reference(cavity)["tau"])

@@ -24,10 +24,10 @@ there without ever holding more than a fixed number of rows, whatever the size o
 When everything selected fits in one bucket, step 2 keeps the rows in memory instead (they are at most
 ``bucket_rows``).  Memory is therefore O(``bucket_rows`` x columns + ``batch_rows`` x columns + the number of
 trajectories), independent of the number of samples; the temporary files take about the selected samples'
-size on disk (at most :data:`MAX_BUCKETS` of them are open at once: beyond ``MAX_BUCKETS x bucket_rows``
-selected samples the buckets grow).  Each part is checked against its digest
-(:meth:`~hemosph.io.store.Store.part_paths`) and read through :func:`part_batches` alone, never through a
-whole-table reader.
+size on disk (at most :func:`max_buckets` of them are open at once, :data:`MAX_BUCKETS` or a quarter of the
+open-files limit: beyond that many times ``bucket_rows`` selected samples the buckets grow).  Each part is
+checked against its digest (:meth:`~hemosph.io.store.Store.part_paths`) and read through :func:`part_batches`
+alone, never through a whole-table reader.
 
 :class:`Selection` is what an export is asked for: a time window ``[t0, t1]`` (inclusive), particle ids
 (already resolved from ``--ids`` / ``--cohort``), kinds (frames only: samples carry no kind) and fields
@@ -57,7 +57,7 @@ __all__ = ["ExportError", "Selection", "select", "Plan", "Bucket", "plan", "buck
 
 BATCH_ROWS = 131_072  # rows per batch read from a part
 BUCKET_ROWS = 250_000  # samples per bucket: one contiguous slice of the output held in memory at a time
-MAX_BUCKETS = 256  # temporary bucket files open at once (more selected samples: larger buckets)
+MAX_BUCKETS = 1024  # temporary bucket files open at once, at most (more selected samples: larger buckets)
 SAFE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")  # store column names an export writes as variables
 
 
@@ -203,6 +203,20 @@ class Bucket:
     table: pa.Table
 
 
+def max_buckets() -> int:
+    """How many bucket files may be open at once: :data:`MAX_BUCKETS`, or a quarter of the process's limit
+    on open files where that is lower (at least 16)."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    except (ImportError, OSError, ValueError):
+        return 256
+    if soft == resource.RLIM_INFINITY or soft <= 0:
+        return MAX_BUCKETS
+    return max(16, min(MAX_BUCKETS, soft // 4))
+
+
 def _bounds(counts: np.ndarray, bucket_rows: int) -> list[tuple[int, int]]:
     cum = np.cumsum(counts)
     out, start = [], 0
@@ -235,7 +249,7 @@ def buckets(store: Store, p: Plan, *, bucket_rows: int = BUCKET_ROWS, batch_rows
     """Passes 2 and 3 (see the module docstring): the selected samples bucket by bucket, in id order."""
     if p.ids.size == 0:
         return
-    bucket_rows = max(1, int(bucket_rows), -(-p.n_obs // MAX_BUCKETS))
+    bucket_rows = max(1, int(bucket_rows), -(-p.n_obs // max_buckets()))
     bounds = _bounds(p.counts, bucket_rows)
     first_ids = p.ids[[a for a, _ in bounds]]
     if len(bounds) == 1:  # everything fits in one bucket: keep it in memory
