@@ -363,3 +363,13 @@ def test_buckets_grow_rather_than_open_more_files_than_the_cap(cavity, tmp_path,
     assert len(sizes) == 3 and sum(sizes) == 3000 and max(sizes) <= 1000  # 60 x 50 samples in 3 buckets
     with xr.open_dataset(f.path, decode_times=False) as ds:
         np.testing.assert_array_equal(ds["tau"].values, reference(cavity)["tau"])
+
+
+def test_complevel_zero_writes_uncompressed_and_the_same_values(cavity, tmp_path):
+    assert export("xarray", str(cavity.path), "--out", str(tmp_path / "z.nc"), "--complevel", "0",
+                  "--no-progress") == 0
+    assert export("xarray", str(cavity.path), "--out", str(tmp_path / "c.nc"), "--no-progress") == 0
+    with netCDF4.Dataset(tmp_path / "z.nc") as z, netCDF4.Dataset(tmp_path / "c.nc") as c:
+        assert not z["tau"].filters()["zlib"] and c["tau"].filters()["zlib"]
+        np.testing.assert_array_equal(z["tau"][:], c["tau"][:])
+    assert (tmp_path / "z.nc").stat().st_size > (tmp_path / "c.nc").stat().st_size

@@ -221,7 +221,7 @@ def write_trajectories(store, path, *, ids=None, t0=None, t1=None, cohort=None, 
     try:
         ds.createDimension("trajectory", n_traj)
         ds.createDimension("obs", n_obs)
-        comp = {"zlib": True, "complevel": int(complevel), "shuffle": True}
+        comp = {"zlib": True, "complevel": int(complevel), "shuffle": True} if complevel > 0 else {"zlib": False}
         traj = ds.createVariable("trajectory", np.int64, ("trajectory",), **comp,
                                  chunksizes=(max(1, min(CHUNK_OBS, n_traj)),))
         traj.setncatts({"cf_role": "trajectory_id", "long_name": particle_fields.BY_NAME["id"].long_name})
@@ -253,16 +253,19 @@ def write_trajectories(store, path, *, ids=None, t0=None, t1=None, cohort=None, 
                                         chunksizes=(max(1, min(CHUNK_OBS, n_traj)),))
                 var[:] = arr
             var.setncatts(_attrs(col, units))
-        bar = rg.progress_bar(progress, n_obs, "write")
+        bar = None  # opened with the first bucket, once the distributing pass's bar is done
         try:
             for b in rg.buckets(st, p, bucket_rows=bucket_rows, batch_rows=batch_rows,
                                 tmp_dir=path.parent if tmp_dir is None else tmp_dir, progress=progress):
+                if bar is None:
+                    bar = rg.progress_bar(progress, n_obs, "write")
                 lo, hi = b.start, b.start + b.table.num_rows
                 for col, (var, dtype) in obs_vars.items():
                     var[lo:hi] = _column_values(b.table.column(col), dtype)
                 bar.update(hi - lo)
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
         scene = _scene_name(st)
         ds.setncatts({
             "featureType": "trajectory", "Conventions": CONVENTIONS,

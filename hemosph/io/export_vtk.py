@@ -245,12 +245,14 @@ def write_vtk(store, out_dir, *, t0=None, t1=None, ids=None, cohort=None, kinds=
     pathlines, pieces = None, []
     if p is not None and p.n_obs:
         cells = _particle_cells(st, p.ids, sel)
-        bar = rg.progress_bar(progress, p.n_obs, "pathlines")
+        bar = None  # opened with the first bucket, once the distributing pass's bar is done
         first = 0
         try:
             out.mkdir(parents=True, exist_ok=True)
             for b in rg.buckets(st, p, bucket_rows=bucket_rows, batch_rows=batch_rows,
                                 tmp_dir=out if tmp_dir is None else tmp_dir, progress=progress):
+                if bar is None:
+                    bar = rg.progress_bar(progress, p.n_obs, "pathlines")
                 mesh = _pathline_mesh(pv, b, sel, cells, first)
                 first += b.ids.size
                 if b.index == 0 and b.table.num_rows == p.n_obs:
@@ -264,7 +266,8 @@ def write_vtk(store, out_dir, *, t0=None, t1=None, ids=None, cohort=None, kinds=
                 del mesh
                 bar.update(b.table.num_rows)
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
         if pieces:
             pathlines = out / "pathlines.vtm"
             _write_vtm(pathlines, pieces)
