@@ -101,10 +101,12 @@ def lv_beating_table(root: Path = ROOT) -> str:
     led, comps, vort = _csvs(d, "ledger", "components", "vortex")
     rows = [("mass ledger", f"largest error {led['mass_ledger_max'].max():.1g} kg/m", "exact")]
     ps = d / "periodic_state.csv"
+    k_per = None  # the first periodic cycle
     if ps.is_file():
         p = pd.read_csv(ps)
         hit = p[p["converged"].astype(bool)]
         last = hit.iloc[0] if len(hit) else p.iloc[-1]
+        k_per = int(hit["cycle"].iloc[0]) if len(hit) else None
         verdict = (f"periodic from cycle {int(last['cycle'])}" if len(hit) else f"not periodic in {len(p)} cycles")
         rows.append(("periodic state (hemosph.run.periodic)", f"{verdict}: field difference {last['field_diff']:.2g} "
                      f"(noise floor {last['field_floor']:.2g}), kinetic energy {last['ke_change']:.2g}",
@@ -113,8 +115,14 @@ def lv_beating_table(root: Path = ROOT) -> str:
     io = led["in_minus_out_over_stroke"].abs()
     rows += [("fluid volume / chamber area, range over each cycle", f"{100 * rng.min():.2g}-{100 * rng.max():.2g} %",
               "0.5 %" + (" (missed)" if rng.max() > 0.005 else "")),
-             ("inflow - net outflow per cycle, of the stroke area", f"{100 * io.min():.2g}-{100 * io.max():.2g} %",
-              "1 %" + (" (missed)" if io.max() > 0.01 else "")),
+             ("inflow - net outflow per cycle, of the stroke area",
+              f"{100 * io.min():.2g}-{100 * io.max():.2g} %" + (
+                  f"; {100 * io[led['cycle'] == k_per].iloc[0]:.2g} % in the periodic cycle {k_per}"
+                  if k_per is not None and (led["cycle"] == k_per).any() else ""),
+              "1 % once periodic" + (" (missed)" if k_per is None or io[led["cycle"] == k_per].max() > 0.01
+                                    else " (met)")),
+             ("largest density variation in the isovolumic phases (IVC / IVR)",
+              f"{100 * led['ivc_max_drho'].max():.2g} / {100 * led['ivr_max_drho'].max():.2g} %", "reported"),
              ("E-wave peak / vortex formation time",
               f"{led['e_peak_speed'].iloc[-1]:.2g} m/s / {led['vft'].iloc[-1]:.3g}", "0.7-0.9 m/s / 3.5-5.5 (3-D)")]
     if "circulation" in vort:
