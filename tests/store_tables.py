@@ -2,6 +2,17 @@
 store with an uninterrupted run (tests/test_resume.py, tests/test_store_integrity.py)."""
 
 import pandas as pd
+import pytest
+
+from hemosph.physics._numba import get_threads, set_threads
+
+
+@pytest.fixture(autouse=True, scope="module")
+def keep_threads():
+    """The worker-thread count as it was before the module's tests (imported by a test module, it applies to it)."""
+    n = get_threads()
+    yield
+    set_threads(n)
 
 
 def sorted_rows(df, keys):
@@ -17,3 +28,14 @@ def store_tables(st):
             "frames": pd.concat([st.frame(s) for s in st.frames().step], ignore_index=True),
             "globals": st.globals().drop(columns=["wall_s"]),
             "particles": sorted_rows(st.particles(), ["id"])}
+
+
+def assert_finished_like(st, reference: dict, what: str) -> None:
+    """A finished store whose tables equal ``reference`` (from :func:`store_tables` of an uninterrupted run) row
+    for row and bit for bit, with no sample twice; ``what`` names the trial in a failure."""
+    assert st.status == "finished", what
+    got = store_tables(st)
+    assert not got["samples"].duplicated(["id", "step"]).any(), what
+    for name, want in reference.items():
+        pd.testing.assert_frame_equal(got[name], want, check_exact=True, check_categorical=False,
+                                      obj=f"{name} {what}")

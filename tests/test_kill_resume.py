@@ -17,13 +17,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from store_tables import store_tables
+from store_tables import assert_finished_like, keep_threads, store_tables  # noqa: F401 (keep_threads: autouse)
 from test_resume import SET
 
 import hemosph
 import hemosph.io.store as store_mod
 from hemosph.app import cli
-from hemosph.physics._numba import get_threads, set_threads
 
 T_END = 0.01  # 160 steps of dt = 6.25e-5 s, a checkpoint every 32 steps: about 36 commits
 ARGS = ["duct", *[a for k, v in SET.items() for a in ("--set", f"{k}={v}")], "--t-end", str(T_END), "--no-progress"]
@@ -31,13 +30,6 @@ CHILD = Path(__file__).with_name("kill_child.py")
 N_STEPS = round(T_END / 6.25e-5)
 pytestmark = pytest.mark.filterwarnings("ignore:.*taking over a stale writer lock")  # after each SIGKILL
 RC = {"KILL": -signal.SIGKILL, "TERM": 143, "INT": 130}  # the CLI's exit codes for SIGTERM and SIGINT
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _keep_threads():
-    n = get_threads()
-    yield
-    set_threads(n)
 
 
 def _kind(path: Path) -> str:
@@ -104,13 +96,7 @@ def _trial(tmp_path, ref, sig, where, n, capsys):
     _check_stopped(run, ref)
     capsys.readouterr()
     assert cli.main(["run", *ARGS, "--out", str(run), "--resume", "--start-if-missing"]) == 0, capsys.readouterr()
-    st = hemosph.open_store(run)
-    assert st.status == "finished"
-    got = store_tables(st)
-    assert not got["samples"].duplicated(["id", "step"]).any()
-    for name, want in ref.items():
-        pd.testing.assert_frame_equal(got[name], want, check_exact=True, check_categorical=False,
-                                      obj=f"{name} resumed after SIG{sig} at {where} {n}")
+    assert_finished_like(hemosph.open_store(run), ref, f"resumed after SIG{sig} at {where} {n}")
 
 
 # (signal, commit or precommit, kind, k, the kind committed just before): each a distinct state of the store

@@ -14,12 +14,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from store_tables import store_tables
+from store_tables import assert_finished_like, keep_threads, store_tables  # noqa: F401 (keep_threads: autouse)
 
 import hemosph
 from hemosph.app import cli
 from hemosph.io.store import StoreError, read_checkpoint
-from hemosph.physics._numba import get_threads, set_threads
 
 # the duct of the hemosph_store fixture, all fluid tracked, a checkpoint every 32 steps (dt = 6.25e-5 s)
 SET = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.select": "all", "tracking.interval": 0.0005,
@@ -27,13 +26,6 @@ SET = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.select": "all", "
        "tracking.regions": "{mid = [0.004, 0.005, 0.0, 0.002]}"}
 T_END = 0.04
 ARGS = ["duct", *[a for k, v in SET.items() for a in ("--set", f"{k}={v}")], "--t-end", str(T_END), "--no-progress"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _keep_threads():
-    n = get_threads()
-    yield
-    set_threads(n)
 
 
 @pytest.fixture(scope="module")
@@ -115,13 +107,7 @@ def test_resume_gives_the_rows_of_an_uninterrupted_run(killed, reference, capsys
     run, _, delay = killed
     assert cli.main(["run", *ARGS, "--out", str(run), "--resume"]) == 0
     assert "resumed from" in capsys.readouterr().out
-    st = hemosph.open_store(run)
-    assert st.status == "finished"
-    got = store_tables(st)
-    assert not got["samples"].duplicated(["id", "step"]).any()
-    for name, ref in reference.items():
-        pd.testing.assert_frame_equal(got[name], ref, check_exact=True, check_categorical=False,
-                                      obj=f"{name} (killed {delay:.2f} s after the first checkpoint)")
+    assert_finished_like(hemosph.open_store(run), reference, f"(killed {delay:.2f} s after the first checkpoint)")
 
 
 def test_resume_refuses_another_scene(killed, capsys):

@@ -13,7 +13,7 @@ import sys
 
 import pandas as pd
 import pytest
-from store_tables import store_tables
+from store_tables import keep_threads, store_tables  # noqa: F401 (keep_threads: autouse)
 
 import hemosph
 from hemosph import testing
@@ -29,7 +29,6 @@ from hemosph.io.store import (
     read_checkpoint,
     verify_store,
 )
-from hemosph.physics._numba import get_threads, set_threads
 
 RUN = ["run", "cavity", "--set", "numerics.dx=0.1", "--set", "fluid.nu=0.01", "--set",
        "output.checkpoint_interval=0.05", "--no-progress"]
@@ -160,13 +159,6 @@ DUCT_ARGS = ["duct", *[a for k, v in DUCT.items() for a in ("--set", f"{k}={v}")
 TARGETS = ("frames", "samples", "particles", "events", "globals", "checkpoint")
 DAMAGES = ("flipped", "truncated", "deleted")
 PROBLEM = {"flipped": "digest mismatch", "truncated": "truncated", "deleted": "missing"}
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _keep_threads():
-    n = get_threads()
-    yield
-    set_threads(n)
 
 
 @pytest.fixture(scope="module")
