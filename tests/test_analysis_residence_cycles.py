@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from test_analysis_residence import _SCENE as DESIGNED_SCENE
 
 from analysis import report as REP
 from analysis import residence as R
@@ -17,17 +18,7 @@ from hemosph.io.store import SAMPLE_UNITS, Recorder, open_store
 RHO0 = 1000.0
 MASS = 1e-3
 
-_SCENE = """[scene]
-name = "designed"
-type = "vessel"
-
-[geometry]
-outline = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
-
-[fluid]
-rho0 = 1000.0
-nu = 1e-6
-"""
+_SCENE = DESIGNED_SCENE.format(rho0=RHO0)  # the designed square of tests/test_analysis_residence.py
 
 
 def _write_store(path, n0: int, events: pd.DataFrame, n_all: int, t_end: float, *, origins=None):

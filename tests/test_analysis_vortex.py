@@ -238,6 +238,13 @@ def test_lamb_oseen_core_from_sph_interpolated_particles(kernel):
 
 
 # ------------------------------------------------------------------------------------------- tracking
+def _in_frame(cores, f: int):
+    """The cores of frame f (t = 0.1 f), with their frame and time columns first."""
+    cores.insert(0, "t", 0.1 * f)
+    cores.insert(0, "frame", f)
+    return cores
+
+
 def translating_cores(n_frames=6, step=(0.02, 0.01), with_partner=True):
     """Cores of a vortex moving by ``step`` per frame (and a fixed clockwise partner)."""
     X, Y = grid()
@@ -246,10 +253,7 @@ def translating_cores(n_frames=6, step=(0.02, 0.01), with_partner=True):
         x0, y0 = -0.15 + X0 + f * step[0], -0.05 + Y0 + f * step[1]
         vort = [(x0, y0, GAMMA)] + ([(0.25, 0.25, -GAMMA)] if with_partner else [])
         U, V = superpose(X, Y, vort, rc=0.05)
-        c = vortex.find_cores(X, Y, U, V, 2)
-        c.insert(0, "t", 0.1 * f)
-        c.insert(0, "frame", f)
-        rows.append(c)
+        rows.append(_in_frame(vortex.find_cores(X, Y, U, V, 2), f))
         truth.append((x0, y0))
     return pd.concat(rows, ignore_index=True), np.array(truth)
 
@@ -352,10 +356,7 @@ def noisy_lamb_oseen_cores(n_frames=5, noise=0.05, seed=3):
         for A in (U, V):
             w = ndimage.gaussian_filter(rng.standard_normal(A.shape), 1.0)
             A += noise * w / w.std()
-        c = vortex.find_cores(X, Y, U, V)
-        c.insert(0, "t", 0.1 * f)
-        c.insert(0, "frame", f)
-        rows.append(c)
+        rows.append(_in_frame(vortex.find_cores(X, Y, U, V), f))
         truth.append((x0, Y0))
     return pd.concat(rows, ignore_index=True), np.array(truth)
 

@@ -145,6 +145,7 @@ def main() -> None:
     ap.add_argument("--out", default="runs/resolution")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--skip-run", action="store_true")
+    ap.add_argument("--note", action="append", default=[], help="a line for the summary (e.g. how the runs were made)")
     a = ap.parse_args()
     dxs = sorted(a.dx)  # fine to coarse
     walls, vals = {}, {}
@@ -160,10 +161,14 @@ def main() -> None:
     tab = pd.DataFrame(rows)
     OUT.mkdir(exist_ok=True)
     tab.to_csv(OUT / "resolution.csv", index=False)
-    cmd = "python validation/resolution_study.py " + " ".join(sys.argv[1:])
+    import shlex
+
+    cmd = "python validation/resolution_study.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
     lines = [f"# Resolution study of the main job's metrics (lv_beating, cycle {a.cycles - 1})", "",
              f"Command: `{cmd}`  ", f"Date: {datetime.date.today()}, commit {commit()}; machine: {cpu_name()}; "
-             f"run wall times: " + ", ".join(f"{dx * 1e3:g} mm {walls[dx]:.0f} s" for dx in dxs) + ".", "",
+             + ("run wall times: " + ", ".join(f"{dx * 1e3:g} mm {walls[dx]:.0f} s" for dx in dxs) + "."
+                if not a.skip_run else "stores analysed as found (--skip-run)."), "", *[f"- {n}" for n in a.note],
+             "",
              "Each metric at each resolution, the observed order p, the Richardson-extrapolated value and the "
              "uncertainty of the finest value (Roache's GCI with Fs = 1.25 in Celik et al. 2008's procedure, "
              "or, where the changes are not monotone or p is outside [0.5, 4], the larger of the bounded GCI and "
