@@ -54,6 +54,8 @@ directory or a :class:`hemosph.io.store.Store`; read only, never the solver) and
     periodicity.csv         the velocity field of the analysed cycle against the cycle before, phase by phase
     periodic_state.png/.csv the run's periodic-state criterion per cycle (analysis.periodic_state), with each
                             metric's threshold and noise floor and the verdict
+    uncertainty.csv         with ``uncertainty=`` a committed resolution study: each metric as value +- its
+                            grid-convergence uncertainty (analysis.uncertainty)
 
 * Cycles: cycle k is ``[k T, (k + 1) T]`` (``k = 0, 1, ...``, as in :mod:`analysis.residence`) with
   ``T = cycle_period`` or the scene's ``inlet.period``.  The analysed cycle is ``cycle`` or the last
@@ -176,6 +178,7 @@ class _Context:
     """What the pieces share: the store, its scene, geometry, numerics, the cycle and cached tables."""
 
     def __init__(self, store: Store, out: Path, cycle_period, cycle, times, release_points, log, first_cycle=1):
+        self.uncertainty: Path | None = None  # a resolution study's table (the uncertainty piece)
         self.store = store
         self.first_cycle = int(first_cycle)
         self._inflow_times = None
@@ -679,6 +682,24 @@ def _piece_periodic_state(ctx: _Context, piece: Piece) -> None:
                       f"velocity field: see the per-cycle Kaplan-Meier piece. Data: "
                       f"[periodic_state.csv](periodic_state.csv).\n\n{_img('periodic_state.png', 'periodic state')}"
                       f"\n\n{_md_table(df[cols])}")
+
+
+def _piece_uncertainty(ctx: _Context, piece: Piece) -> None:
+    from analysis import uncertainty as U
+
+    if ctx.uncertainty is None:
+        raise Skip("no resolution study given (make_report(uncertainty=...), hemosph report --uncertainty FILE; the "
+                   "main job passes validation/resolution/resolution.csv)")
+    df = U.load_study(ctx.uncertainty)
+    tab = U.value_table(df)
+    tab.to_csv(ctx.out / "uncertainty.csv", index=False)
+    piece.files.append("uncertainty.csv")
+    h = ", ".join(f"{x:g}" for x in U.spacings(df))
+    piece.markdown = (f"The main job's metrics with their grid-convergence uncertainty, from the committed resolution "
+                      f"study `{Path(ctx.uncertainty).name}` (spacings {h} mm; validation/resolution_study.py: "
+                      f"Roache's GCI where the values converge monotonically, else the larger of the bounded GCI and "
+                      f"their spread).  They are the study's runs, not recomputed from this store; this run's dx is "
+                      f"{ctx.dx * 1e3:g} mm.\n\n{_md_table(tab)}")
 
 
 def cycle_rel_rms(df: pd.DataFrame) -> float:
@@ -1521,6 +1542,7 @@ _PIECES: list[tuple[str, str, Callable[[_Context, Piece], None]]] = [
     ("shear", "Shear exposure", _piece_shear),
     ("periodicity", "Cycle-to-cycle periodicity", _piece_periodicity),
     ("periodic_state", "Periodic state (the run's criterion per cycle)", _piece_periodic_state),
+    ("uncertainty", "Uncertainty of the metrics (resolution study)", _piece_uncertainty),
 ]
 
 
@@ -1534,7 +1556,7 @@ def _log_fn(progress: bool):
 
 def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int | None = None,
                 times: Sequence[float] = DEFAULT_TIMES, release_points=None, progress: bool = True,
-                pieces: Sequence[str] | None = None, first_cycle: int = 1) -> Report:
+                pieces: Sequence[str] | None = None, first_cycle: int = 1, uncertainty=None) -> Report:
     """Write the report of the store ``run`` into ``out`` (default ``RUN/report``); see the module docstring.
 
     ``cycle_period`` [s] (default the scene's ``inlet.period``), ``cycle`` (the cycle k analysed, default
@@ -1542,10 +1564,12 @@ def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int 
     ((N, 2) [m], default a 3 x 3 grid over the outline's bounding box kept inside it, plus a point 4 dx
     inside the inlet), ``pieces`` (names to make, default all: velocity, animation, pathlines, residence_map,
     residence_distribution, washout, components, residence_cycles, residence_phase, stagnant, entry_phase,
-    region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity, periodic_state),
+    region_exposure, eulerian_residence, ftle, wall_shear, vortex, shear, periodicity, periodic_state,
+    uncertainty),
     ``first_cycle`` (the
     periodic-state criterion of the per-cycle residence pieces: cycles before it are the start-up, left out;
-    default 1, i.e. without cycle 0).  Raises only when ``run`` holds no readable store or for a bad
+    default 1, i.e. without cycle 0), ``uncertainty`` (a resolution study's table, validation/resolution/
+    resolution.csv, for the uncertainty piece).  Raises only when ``run`` holds no readable store or for a bad
     argument; returns a :class:`Report`.
     """
     store = run if isinstance(run, Store) else open_store(run)
@@ -1564,6 +1588,7 @@ def make_report(run, out=None, *, cycle_period: float | None = None, cycle: int 
     t_start = time.perf_counter()
     log(f"{store.path} -> {out}")
     ctx = _Context(store, out, cycle_period, cycle, times, release_points, log, first_cycle=first_cycle)
+    ctx.uncertainty = Path(uncertainty) if uncertainty is not None else None
     todo = [p for p in _PIECES if pieces is None or p[0] in pieces]
     done: list[Piece] = []
     for i, (name, title, fn) in enumerate(todo, start=1):
@@ -1635,6 +1660,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", help="report directory (default: RUN/report)")
     p.add_argument("--cycle-period", type=float, help="cycle length T, s (default: the scene's inlet.period)")
     p.add_argument("--cycle", type=int, help="cycle k analysed, [k T, (k+1) T] (default: the last complete one)")
+    p.add_argument("--uncertainty", help="a resolution study's table (validation/resolution/resolution.csv): its "
+                   "values +- uncertainty in the report")
     p.add_argument("--first-cycle", type=int, default=1,
                    help="first cycle of the periodic state for the per-cycle residence pieces (default 1: "
                         "the start-up cycle 0 left out)")
@@ -1646,7 +1673,8 @@ def cli_main(a) -> int:
     try:
         first = getattr(a, "first_cycle", None)
         rep = make_report(a.run, getattr(a, "out", None), cycle_period=getattr(a, "cycle_period", None),
-                          cycle=getattr(a, "cycle", None), first_cycle=1 if first is None else first)
+                          cycle=getattr(a, "cycle", None), first_cycle=1 if first is None else first,
+                          uncertainty=getattr(a, "uncertainty", None))
     except (FileNotFoundError, ValueError) as e:
         print(f"hemosph: error: {e}", file=sys.stderr)
         return 2

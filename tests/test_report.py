@@ -65,7 +65,7 @@ def test_plug_flow_has_no_vortex_and_says_so(full):
     # one complete cycle: nothing to compare it with, no cycle after the start-up; no regions; the 2 mm duct is
     # narrower than the wall-shear probes (5 h)
     assert set(full.skipped) == {"vortex", "periodicity", "residence_cycles", "residence_phase", "entry_phase",
-                                 "region_exposure", "wall_shear", "periodic_state"}
+                                 "region_exposure", "wall_shear", "periodic_state", "uncertainty"}
     assert "periodic.max_cycles = 0" in full.skipped["periodic_state"]
     assert "no vortex core" in full.skipped["vortex"]
     assert "no complete cycle" in full.skipped["residence_cycles"]

@@ -33,3 +33,23 @@ def test_oscillatory_values_are_flagged_and_bounded_by_their_spread():
 def test_two_resolutions_give_the_spread_only():
     g = rs.gci([1.0, 2.0], [1.0, 1.3])
     assert math.isnan(g["p"]) and g["uncertainty"] == pytest.approx(0.3)
+
+
+def test_the_report_prints_the_committed_study_as_value_plus_minus_uncertainty(tmp_path):
+    from analysis import uncertainty as U
+    from analysis.report import make_report
+    from hemosph.app.testing import write_synthetic_store
+
+    study = ROOT / "validation" / "resolution" / "resolution.csv"
+    store = write_synthetic_store(tmp_path / "duct", "duct", n_samples=20)
+    rep = make_report(store, tmp_path / "rep", pieces=["uncertainty"], progress=False, uncertainty=study)
+    assert rep.pieces[0].status == "done", rep.pieces[0].reason
+    tab = U.value_table(U.load_study(study))
+    got = (tmp_path / "rep" / "uncertainty.csv").read_text()
+    assert all(v in got for v in tab.iloc[:, 1]) and " +- " in rep.pieces[0].markdown
+    none = make_report(store, tmp_path / "none", pieces=["uncertainty"], progress=False)
+    assert "no resolution study given" in none.skipped["uncertainty"]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="bad.csv: not a resolution-study table"):
+        U.load_study(bad)

@@ -249,6 +249,8 @@ def _main(argv: list[str] | None) -> int:
                      "or motion.period for a beating chamber)")
     rep.add_argument("--cycle", type=int, help="cycle k analysed, [t0 + k T, t0 + (k+1) T], t0 = 0 or a beating "
                      "chamber's motion.settle (default: the last complete one)")
+    rep.add_argument("--uncertainty", help="a resolution study's table (validation/resolution/resolution.csv): its "
+                     "values +- uncertainty in the report")
     rep.add_argument("--first-cycle", type=int, help="the first cycle the per-cycle residence pieces pool (the "
                      "periodic-state criterion; default 1: the start-up cycle 0 left out)")
 

@@ -166,7 +166,9 @@ def lv_job(out: Path, cycles: int | None, dx: float | None, name: str = "lv_real
                                     else f"not reached in {max_cycles} cycles"))
     print(f"run: {res.steps} steps, {n_cycles} cycles, {res.n_fluid} fluid of {res.n_particles} particles, "
           f"{res.wall_s:.0f} s wall ({res.particle_steps_per_s / 1e6:.2f} M particle-steps/s)")
-    rep = make_report(run_dir, out / "report", cycle=n_cycles - 1)
+    study = Path(__file__).resolve().parents[2] / "validation" / "resolution" / "resolution.csv"  # a checkout's
+    rep = make_report(run_dir, out / "report", cycle=n_cycles - 1,
+                      uncertainty=study if name == "lv_beating" and study.is_file() else None)
     print(f"report: {rep.summary} ({time.time() - t0:.0f} s in all)")
     return 0
 
