@@ -3,7 +3,8 @@
 Contract
 --------
 * Input is a :class:`hemosph.io.store.Store` (or its path).  The solver accumulates along every path, at
-  every time step (see :mod:`hemosph.run.diagnostics`): ``tau = mu sqrt(2 D:D)`` [Pa], the stress accumulation
+  every time step (see :mod:`hemosph.run.diagnostics`): ``tau = mu sqrt(2 D':D')`` (D' the traceless strain
+  rate) [Pa], the stress accumulation
   ``sacc = int tau dt`` [Pa s], the Giersiepen dose ``dose = int tau^(alpha/beta) dt`` and the times above
   the two ``tracking.thresholds`` ``t_above_1`` / ``t_above_2`` [s].  This module reads those integrals; it
   never integrates samples in time, and never imports the solver.

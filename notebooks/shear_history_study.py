@@ -26,7 +26,8 @@
 # * their distributions per cohort (by where the blood came from, by when it entered), the joint
 #   distribution of residence time and stress accumulation, and the paths of the most exposed particles.
 #
-# tau = mu sqrt(2 D:D) is computed by the solver from the corrected SPH velocity gradient, and sacc, dose
+# tau = mu sqrt(2 D':D') (D' the traceless strain rate)
+# is computed by the solver from the corrected SPH velocity gradient, and sacc, dose
 # and the times above the thresholds are integrated at every solver step (not from the samples).
 #
 # **Run.** The main job's store: the realistic LV (`geometries/lv_realistic.toml`, dx = 1 mm, mitral E/A

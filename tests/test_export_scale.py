@@ -74,7 +74,8 @@ def test_cf_file_is_a_contiguous_ragged_trajectory_file(cavity, tmp_path):
         assert time.units == f"seconds since {f.epoch}" and time.standard_name == "time" and time.axis == "T"
         assert time.calendar == "standard" and f.epoch in ds.time_epoch
         assert ds["x"].units == "m" and ds["x"].axis == "X" and ds["tau"].units == "Pa"
-        assert ds["tau"].long_name == "scalar shear stress mu sqrt(2 D:D)" and ds["tau"].coordinates == "time x y"
+        assert ds["tau"].long_name == "scalar shear stress mu sqrt(2 D':D') (D' the traceless strain rate)"
+        assert ds["tau"].coordinates == "time x y"
         assert ds["step"].dtype == np.int64
         for name in ("time", "x", "tau", "trajectory"):
             assert ds[name].filters()["zlib"] and ds[name].chunking() != "contiguous", name

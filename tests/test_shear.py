@@ -1,4 +1,4 @@
-"""Shear history: the corrected velocity gradient is exact for linear fields, tau = mu sqrt(2 D:D)
+"""Shear history: the corrected velocity gradient is exact for linear fields, tau = mu sqrt(2 D':D')
 in Couette flow, and the along-path integrals are accumulated with the solver's time step."""
 
 import numpy as np
@@ -88,3 +88,19 @@ def test_integrals_do_not_depend_on_the_output_interval(tmp_path, compiled):
     for col in ("sacc", "dose", "age", "tau"):
         assert np.array_equal(ends[0][col].to_numpy(), ends[1][col].to_numpy()), col
     assert (ends[0].sacc > 0).all()
+
+
+def test_pure_dilatation_is_not_shear_stress():
+    """Regression (issue 25): tau took the full strain rate, so a particle set breathing uniformly (the weakly
+    compressible solver's density noise) read as shear.  tau = mu sqrt(2 D':D') of the traceless part: zero for
+    u = a (x, y), 2 mu a for the extension u = a (x, -y) and mu g for the simple shear u = (g y, 0)."""
+    from hemosph.run.diagnostics import accumulate_shear
+
+    mu, a, g = 3.5e-3, 40.0, 100.0
+    cases = {"dilatation": (a, 0.0, 0.0, a, 0.0), "extension": (a, 0.0, 0.0, -a, 2 * mu * a),
+             "shear": (0.0, g, 0.0, 0.0, mu * g), "shear+dilatation": (a, g, 0.0, a, mu * g)}
+    for name, (ux, uy, vx, vy, want) in cases.items():
+        arr = [np.full(3, v) for v in (ux, uy, vx, vy)]
+        out = [np.zeros(3) for _ in range(6)]
+        accumulate_shear(np.zeros(3, np.int8), *arr, mu, 1e-3, 2.416 / 0.785, 10.0, 150.0, *out)
+        assert np.allclose(out[0], want, rtol=1e-14, atol=1e-18), name

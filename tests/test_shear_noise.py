@@ -1,4 +1,4 @@
-"""The particle-noise floor and the accuracy of the engine's shear stress tau = mu sqrt(2 D:D) (issue 25, part 3).
+"""The particle-noise floor and the accuracy of the engine's shear stress tau = mu sqrt(2 D':D') (issue 25, part 3).
 
 Every tau here is the engine's own: the corrector's rates pass writes the Bonet-Lok corrected velocity gradient
 and :func:`hemosph.run.diagnostics.accumulate_shear` turns it into tau (:func:`engine_tau` on a prescribed or

@@ -130,8 +130,13 @@ def outside_region(x, y, kind, mask, x0, y0, cell):
 
 def accumulate_shear(kind, dudx, dudy, dvdx, dvdy, mu, dt, exponent, thr1, thr2,
                      tau, omega, sacc, dose, above1, above2, work=None):
-    """tau = mu sqrt(2 D:D) (2-D incompressible: the maximum shear stress, = Bludszuweit's scalar
-    stress; von Mises is sqrt(3) tau), omega = dv/dx - du/dy, and the along-path integrals with the
+    """tau = mu sqrt(2 D':D') with D' = D - (tr D / 2) I the traceless (deviatoric) part of the strain rate
+    D = (grad u + grad u^T) / 2, in 2-D tau = mu sqrt((du/dx - dv/dy)^2 + (du/dy + dv/dx)^2): the maximum shear
+    stress of the Newtonian viscous stress 2 mu D' (Batchelor 1967, sec. 3.3), = Bludszuweit's scalar stress;
+    von Mises is sqrt(3) tau.  The trace (the dilatation of the weakly compressible solver, zero in the
+    incompressible fluid it models) carries no shear and is left out: with it, the density noise of the
+    particles read as stress (issue 25; validation/shear_noise).  omega = dv/dx - du/dy, and the along-path
+    integrals with the
     solver's step: sacc += tau dt, dose += tau^(alpha/beta) dt (Grigioni et al. 2005 accumulation of
     Giersiepen et al. 1990), above_k += dt where tau > threshold_k; fluid particles (kind 0) only.
 
@@ -149,9 +154,9 @@ def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, 
     for i in prange(kind.shape[0]):
         if kind[i] != FLUID:
             continue
-        exy = 0.5 * (dudy[i] + dvdx[i])
-        dd = dudx[i] * dudx[i] + dvdy[i] * dvdy[i] + 2.0 * exy * exy
-        t = mu * np.sqrt(2.0 * dd)
+        a = dudx[i] - dvdy[i]  # 2 D'_xx of the traceless strain rate; D'_yy = -D'_xx
+        b = dudy[i] + dvdx[i]  # 2 D'_xy
+        t = mu * np.sqrt(a * a + b * b)  # mu sqrt(2 D':D')
         tau[i] = t
         omega[i] = dvdx[i] - dudy[i]
         sacc[i] += t * dt

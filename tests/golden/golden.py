@@ -6,6 +6,10 @@ same digests, so a refactor that moves one bit of any stored number fails.  A co
 change adds is allowed (it is not in the file); a column that is in the file must match exactly.
 Columns that hold wall-clock time (``wall_s``) are not results and are left out.
 
+The one deliberate update since: tau took the traceless strain rate (issue 25), which changed the digests of
+the shear columns (tau, sacc, dose, final_sacc, final_dose) and of nothing else; those five were rewritten, every
+other digest is the original.
+
 Run it as a script to print (or, with ``--write``, replace) the digests.
 """
 
