@@ -11,6 +11,12 @@ import math
 from hemosph.physics import kernels
 
 
+def _separation(P, i, j):
+    """(x_i - x_j, y_i - y_j, |r_i - r_j|)."""
+    rx = P["x"][i] - P["x"][j]
+    ry = P["y"][i] - P["y"][j]
+    return rx, ry, math.hypot(rx, ry)
+
 def neighbour_sets(x, y, radius, period_x=0.0):
     """{i: set of j != i with |r_i - r_j| < radius} by brute force (minimum image in x)."""
     n = len(x)
@@ -64,9 +70,7 @@ def rates(P, h, nu, kernel="quartic", beta_max=1.5, g=(0.0, 0.0), wall="morris",
         for j in range(n):
             if i == j:
                 continue
-            rx = P["x"][i] - P["x"][j]
-            ry = P["y"][i] - P["y"][j]
-            r = math.hypot(rx, ry)
+            rx, ry, r = _separation(P, i, j)
             if r >= k.q_max * h:
                 continue
             gwx = dw(r, h) * rx / r
@@ -128,9 +132,7 @@ def wall_extrapolation(P, h, kernel="quartic", g=(0.0, 0.0), aw=None, rho0=1.0, 
         for j in range(len(P["x"])):
             if P["kind"][j] in (1, 2):  # fluid and open-boundary buffers contribute
                 continue
-            rx = P["x"][i] - P["x"][j]
-            ry = P["y"][i] - P["y"][j]
-            r = math.hypot(rx, ry)
+            rx, ry, r = _separation(P, i, j)
             if r >= k.q_max * h:
                 continue
             wij = w(r, h)
@@ -213,9 +215,7 @@ def shifting_sums(P, h, kernel, w_dx, last, r_factor=0.2):
         if P["kind"][i] != 0:
             continue
         for j in range(n):
-            rx = P["x"][i] - P["x"][j]
-            ry = P["y"][i] - P["y"][j]
-            r = math.hypot(rx, ry)
+            rx, ry, r = _separation(P, i, j)
             if i == j or r >= k.q_max * h:
                 continue
             gwx, gwy = dw(r, h) * rx / r, dw(r, h) * ry / r
