@@ -307,6 +307,13 @@ class _Context:
                 self.cycle_index = k
                 self.window = (self.origin + k * self.period, self.origin + (k + 1) * self.period)
 
+    def require_frames(self) -> None:
+        """Skip a piece that interpolates the frames when the store has none or the scene no numerics.dx (h)."""
+        if self.frames.empty:
+            raise Skip("the store has no frames")
+        if self.h is None:
+            raise Skip("the scene has no numerics.dx (needed for the grid spacing and the interpolation length h)")
+
     def require_cycles(self) -> None:
         if self.period is None or self.n_complete < 1:
             raise Skip(self.no_cycle)
@@ -378,10 +385,7 @@ def velocity_figure(X, Y, U, V, path, *, outline=None, vmax: float | None = None
 
 
 def _piece_velocity(ctx: _Context, piece: Piece) -> None:
-    if ctx.frames.empty:
-        raise Skip("the store has no frames")
-    if ctx.h is None:
-        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    ctx.require_frames()
     a, b, words = ctx.span()
     ft = ctx.frames["t"].to_numpy(float)
     note = ""
@@ -767,10 +771,7 @@ def _piece_components(ctx: _Context, piece: Piece) -> None:
 
 # --------------------------------------------------------------------------------------------- vortex
 def _piece_vortex(ctx: _Context, piece: Piece) -> None:
-    if ctx.frames.empty:
-        raise Skip("the store has no frames")
-    if ctx.dx is None:
-        raise Skip("the scene has no numerics.dx (grid spacing and h)")
+    ctx.require_frames()
     a, b, words = ctx.span()
     fr = ctx.frames_in(a, b)
     if fr.empty:
@@ -1267,10 +1268,7 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
 
 
 def _piece_ftle(ctx: _Context, piece: Piece) -> None:
-    if ctx.frames.empty:
-        raise Skip("the store has no frames")
-    if ctx.h is None:
-        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    ctx.require_frames()
     a, b, words = ctx.span()
     fr = _frames_window(ctx, a, b)
     if len(fr) < 2:
@@ -1345,10 +1343,7 @@ def _piece_ftle(ctx: _Context, piece: Piece) -> None:
 
 
 def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
-    if ctx.frames.empty:
-        raise Skip("the store has no frames")
-    if ctx.h is None:
-        raise Skip("the scene has no numerics.dx (needed for the interpolation length h)")
+    ctx.require_frames()
     if ctx.outline is None:
         raise Skip("the store's geometry record has no outline (the wall polyline)")
     fl = ctx.scene.get("fluid", {})
