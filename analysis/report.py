@@ -307,12 +307,19 @@ class _Context:
                 self.cycle_index = k
                 self.window = (self.origin + k * self.period, self.origin + (k + 1) * self.period)
 
-    def require_frames(self) -> None:
-        """Skip a piece that interpolates the frames when the store has none or the scene no numerics.dx (h)."""
+    def require_samples(self) -> None:
+        """Skip a piece that reads the tracked samples when the store has none."""
+        if not self.has_samples:
+            raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
+
+    def require_frames(self) -> tuple[float, float, str]:
+        """Skip a piece that interpolates the frames when the store has none or the scene no numerics.dx (h);
+        else the analysed window, :meth:`span`."""
         if self.frames.empty:
             raise Skip("the store has no frames")
         if self.h is None:
             raise Skip("the scene has no numerics.dx (needed for the grid spacing and the interpolation length h)")
+        return self.span()
 
     def require_cycles(self) -> None:
         if self.period is None or self.n_complete < 1:
@@ -385,8 +392,7 @@ def velocity_figure(X, Y, U, V, path, *, outline=None, vmax: float | None = None
 
 
 def _piece_velocity(ctx: _Context, piece: Piece) -> None:
-    ctx.require_frames()
-    a, b, words = ctx.span()
+    a, b, words = ctx.require_frames()
     ft = ctx.frames["t"].to_numpy(float)
     note = ""
     if ctx.window is not None:
@@ -771,8 +777,7 @@ def _piece_components(ctx: _Context, piece: Piece) -> None:
 
 # --------------------------------------------------------------------------------------------- vortex
 def _piece_vortex(ctx: _Context, piece: Piece) -> None:
-    ctx.require_frames()
-    a, b, words = ctx.span()
+    a, b, words = ctx.require_frames()
     fr = ctx.frames_in(a, b)
     if fr.empty:
         raise Skip(f"no frame in the window ({words})")
@@ -967,8 +972,7 @@ def _piece_km_cycles(ctx: _Context, piece: Piece) -> None:
 
 
 def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
-    if not ctx.has_samples:
-        raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
+    ctx.require_samples()
     ctx.require_cycles()
     T = ctx.period
     phases = [0.0, 0.25 * T, 0.5 * T, 0.75 * T]
@@ -1022,8 +1026,7 @@ def _piece_residence_phase(ctx: _Context, piece: Piece) -> None:
 
 
 def _piece_stagnant(ctx: _Context, piece: Piece) -> None:
-    if not ctx.has_samples:
-        raise Skip("the store has no samples (no tracked particles: run with tracking.select = 'all')")
+    ctx.require_samples()
     ctx.require_cycles()
     T = ctx.period
     _a, b, words = ctx.span()
@@ -1268,8 +1271,7 @@ def _piece_eulerian(ctx: _Context, piece: Piece) -> None:
 
 
 def _piece_ftle(ctx: _Context, piece: Piece) -> None:
-    ctx.require_frames()
-    a, b, words = ctx.span()
+    a, b, words = ctx.require_frames()
     fr = _frames_window(ctx, a, b)
     if len(fr) < 2:
         raise Skip(f"{len(fr)} frame(s) in the window ({words}); the flow maps need at least two")
