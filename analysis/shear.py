@@ -75,8 +75,8 @@ _INTEGRALS = ("age", "sacc", "dose", "t_above_1", "t_above_2")
 
 #: tau / (mu U / h) where the exact tau is 0, per kernel (tests/test_shear_noise.py; validation/shear_noise/
 #: summary.md): median, mean and 99th percentile of the samples, and the mean of (tau / (mu U / h))^(alpha/beta)
-NOISE_FLOOR = {"quartic": {"median": 0.0049, "mean": 0.0054, "p99": 0.014, "dose_moment": 2.3e-7},
-               "wendland_c2": {"median": 0.0073, "mean": 0.0076, "p99": 0.018, "dose_moment": 5.2e-7}}
+NOISE_FLOOR = {"quartic": {"median": 0.0039, "mean": 0.0045, "p99": 0.013, "dose_moment": 1.5e-7},
+               "wendland_c2": {"median": 0.0057, "mean": 0.0060, "p99": 0.015, "dose_moment": 2.7e-7}}
 
 LABELS = {
     "age": "residence time (age) [s]",
