@@ -211,6 +211,9 @@ def _main(argv: list[str] | None) -> int:
 
     p = argparse.ArgumentParser(prog="hemosph", description="Lagrangian hemodynamics with SPH")
     p.add_argument("--version", action="version", version=f"hemosph {hemosph.__version__}")
+    p.add_argument("--scene-dir", action="append", metavar="DIR",
+                   help="a directory of user scenes (NAME.toml) and geometry builders (NAME.py), looked up after the "
+                        "built-in ones; repeatable; prepended to HEMOSPH_SCENE_PATH")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene and write its store")
     r.add_argument("scene", help="built-in scene name or path to a TOML file")
@@ -261,6 +264,10 @@ def _main(argv: list[str] | None) -> int:
 
     rep.set_defaults(func=cmd_report)
     a = p.parse_args(argv)
+    if a.scene_dir:  # before any scene is resolved; the environment also reaches the sweep's workers
+        from hemosph.config.scene import SCENE_PATH_ENV
+
+        os.environ[SCENE_PATH_ENV] = os.pathsep.join([*a.scene_dir, *filter(None, [os.environ.get(SCENE_PATH_ENV)])])
     if a.cmd == "run":
         return cmd_run(a)
     if hasattr(a, "func"):
@@ -271,7 +278,11 @@ def _main(argv: list[str] | None) -> int:
         print(S.describe())
         return 0
     if a.cmd == "scenes":
-        print("\n".join(S.builtin_names()))
+        try:
+            user = S.user_scene_names()
+        except S.SceneError as e:
+            return _fail(str(e))
+        print("\n".join(S.builtin_names() + [f"{n}  (user: {f})" for n, f in user.items()]))
         return 0
     if a.cmd == "show":
         try:

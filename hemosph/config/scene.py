@@ -5,7 +5,9 @@ Contract
 * :func:`load_scene` takes a built-in scene name (a TOML file in the ``geometries`` package installed with
   hemosph, whatever the working directory holds) or a path (a file; see :func:`scene_source`), applies
   overrides given as ``{"numerics.dx": 0.025}`` (or keyword ``numerics__dx=0.025``), and returns a
-  validated, frozen :class:`Scene`.
+  validated, frozen :class:`Scene`.  A bare name that is no built-in scene is looked up next in the user scene
+  directories (``HEMOSPH_SCENE_PATH``, :func:`user_scene_dirs`), whose ``NAME.py`` files are geometry builders
+  too (:func:`load_builder`).
 * Every table and key is declared below; an unknown table or key is an error, and so is a value of the
   wrong type or outside its range.  The error names the dotted key and the allowed range, e.g.
   ``numerics.dx must be > 0, got -0.01``.  All problems of one scene are reported together.  Every number,
@@ -478,9 +480,67 @@ def plain_name_problem(val: str) -> str | None:
 
 
 def geometry_modules() -> list[str]:
-    """The modules of the geometries package (candidates for geometry.builder)."""
-    return sorted(p.name[:-3] for p in _geometries_files().iterdir()
-                  if p.name.endswith(".py") and not p.name.startswith("_"))
+    """The geometry builders (candidates for geometry.builder): the modules of the geometries package, then
+    those of the user scene directories (:func:`user_scene_dirs`)."""
+    builtin = sorted(p.name[:-3] for p in _geometries_files().iterdir()
+                     if p.name.endswith(".py") and not p.name.startswith("_"))
+    return builtin + sorted(set(_user_files(".py")) - set(builtin))
+
+
+#: the environment variable naming user scene directories (os.pathsep-separated; ``hemosph --scene-dir DIR``)
+SCENE_PATH_ENV = "HEMOSPH_SCENE_PATH"
+
+
+def user_scene_dirs() -> list[Path]:
+    """The user scene directories of ``HEMOSPH_SCENE_PATH`` (``hemosph --scene-dir DIR`` prepends to it), in order;
+    SceneError naming one that is not a directory.  Each holds ``NAME.toml`` scenes and ``NAME.py`` geometry
+    builders (a ``build_outline()`` function, as the geometries package's): registered by the user who sets the
+    variable, never by a scene file, so a scene names a builder but cannot bring its code."""
+    out = []
+    for part in filter(None, os.environ.get(SCENE_PATH_ENV, "").split(os.pathsep)):
+        d = Path(part).expanduser()
+        if not d.is_dir():
+            raise SceneError(f"{SCENE_PATH_ENV} names {part!r}, which is not a directory")
+        out.append(d)
+    return out
+
+
+def _user_files(suffix: str) -> dict[str, Path]:
+    """name -> file of the user scene directories' ``*{suffix}`` files (the first directory that has a name
+    wins); names are plain names (no leading underscore)."""
+    found: dict[str, Path] = {}
+    for d in user_scene_dirs():
+        for f in sorted(d.iterdir()):
+            name = f.name[: -len(suffix)]
+            if f.is_file() and f.name.endswith(suffix) and name and not name.startswith("_") \
+                    and plain_name_problem(name) is None:
+                found.setdefault(name, f)
+    return found
+
+
+def user_scene_names() -> dict[str, Path]:
+    """The user scenes (name -> TOML file), without those a built-in scene of the same name shadows."""
+    builtin = set(builtin_names())
+    return {n: f for n, f in _user_files(".toml").items() if n not in builtin}
+
+
+def load_builder(name: str):
+    """The geometry builder module ``name``: ``geometries.NAME`` when the package has it, else ``NAME.py`` of a
+    user scene directory (imported from that file); SceneError when neither exists."""
+    builtin = _geometries_files() / f"{name}.py"
+    if builtin.is_file():
+        _geometries_package()
+        return importlib.import_module(f"geometries.{name}")
+    f = _user_files(".py").get(name)
+    if f is None:
+        raise SceneError(f"geometry.builder = {name!r}: no such builder in the geometries package or the user "
+                         f"scene directories ({SCENE_PATH_ENV}); known: {', '.join(geometry_modules())}")
+    mod_name = f"hemosph_user_geometry.{name}"
+    spec = importlib.util.spec_from_file_location(mod_name, f)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) -> Any:
@@ -508,8 +568,8 @@ def _check_value(key: str, f: dataclasses.Field, val: Any, errors: list[str]) ->
             errors.append(f"{key} {why}, got {val!r}")
             return val
         if meta.get("module") and val and val not in geometry_modules():
-            errors.append(f"{key} must be a module of the geometries package ({', '.join(geometry_modules())}) "
-                          f"or empty, got {val!r}")
+            errors.append(f"{key} must be a module of the geometries package or of a user scene directory "
+                          f"({SCENE_PATH_ENV}; known: {', '.join(geometry_modules())}) or empty, got {val!r}")
             return val
     elif meta.get("shape"):
         return _check_shape(key, val, errors)
@@ -885,10 +945,13 @@ def scene_source(name_or_path: str | Path) -> tuple[str, str]:
     res = _geometries_files() / f"{text}.toml"
     if res.is_file():
         return res.read_text(encoding="utf-8"), f"built-in:{text}"
+    user = user_scene_names().get(text)
+    if user is not None:
+        return _read_scene_file(user), str(user)
     p = Path(text)
     if p.is_file():
         return _read_scene_file(p), text
-    known = ", ".join(builtin_names())
+    known = ", ".join(builtin_names() + list(user_scene_names()))
     if p.is_dir():
         raise SceneError(f"unknown scene {text!r}: not a built-in scene, and {text} is a directory, not a TOML "
                          f"file; the built-in scenes are {known}")

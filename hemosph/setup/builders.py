@@ -103,9 +103,9 @@ def _outline_and_openings(s: Scene):
     """(outline (N,2), inlet segment, outlet segment) from the scene, or from its geometry builder, whose
     ``build_outline()`` returns ``{"outline": ..., "inlet": {"segment": ...}, "outlet": {"segment": ...}}``."""
     if s.geometry.builder:
-        import importlib
+        from hemosph.config.scene import load_builder
 
-        geo = importlib.import_module(f"geometries.{s.geometry.builder}").build_outline()
+        geo = load_builder(s.geometry.builder).build_outline()
         return (np.asarray(geo["outline"], float), np.asarray(geo["inlet"]["segment"], float),
                 np.asarray(geo["outlet"]["segment"], float))
     return (np.asarray(s.geometry.outline, float), np.asarray(s.inlet.segment, float),
