@@ -180,3 +180,17 @@ def test_sweep_without_distributed_names_the_extra(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert "distributed" in r.stderr and "pip install 'hemosph[sweep]'" in r.stderr
+
+
+def test_export_vtk_without_pyvista_names_the_extra(tmp_path):
+    """pyvista only writes the VTK files: an extra ('vtk'), not a core dependency (issue 24)."""
+    from hemosph.app.testing import write_synthetic_store
+
+    run = write_synthetic_store(tmp_path / "duct", "duct", n_samples=10)
+    code = ("import sys; sys.modules['pyvista'] = None\n"
+            "from hemosph.app.cli import main\n"
+            f"sys.exit(main(['export', 'vtk', {str(run)!r}, '--out', {str(tmp_path / 'vtk')!r}, '--no-progress']))")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "pip install 'hemosph[vtk]'" in r.stderr

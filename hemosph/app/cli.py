@@ -38,7 +38,8 @@ from pathlib import Path
 from hemosph.config.scene import SceneError  # plain Python: the CLI's start loads no numba
 
 #: optional packages -> the extra that installs them (pyproject.toml)
-EXTRAS = {"distributed": "sweep", "cryptography": "sweep", "xarray": "xarray", "duckdb": "big", "dask": "big"}
+EXTRAS = {"distributed": "sweep", "cryptography": "sweep", "xarray": "xarray", "netCDF4": "xarray", "duckdb": "big",
+          "dask": "big", "pyvista": "vtk"}
 
 
 def _overrides(pairs: list[str]) -> dict:
