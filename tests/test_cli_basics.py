@@ -168,15 +168,19 @@ def test_store_info_into_a_closed_pipe_ends_without_a_traceback(tmp_path):
 
 
 # --- a missing optional package --------------------------------------------------------------------------
+def _cli_without(module: str, argv: list[str]) -> subprocess.CompletedProcess:
+    """The CLI run in a subprocess in which ``module`` cannot be imported."""
+    code = (f"import sys; sys.modules[{module!r}] = None\n"
+            f"from hemosph.app.cli import main\nsys.exit(main({argv!r}))")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
 def test_sweep_without_distributed_names_the_extra(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text('[sweep]\nscene = "cavity"\nt_end = 0.01\n[base]\n"numerics.dx" = 0.1\n'
                  '[[tasks]]\n"fluid.nu" = 0.01\n')
-    code = ("import sys; sys.modules['distributed'] = None\n"
-            "from hemosph.app.cli import main\n"
-            f"sys.exit(main(['sweep', {str(f)!r}, '--out', {str(tmp_path / 'o')!r}]))")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    r = _cli_without("distributed", ["sweep", str(f), "--out", str(tmp_path / "o")])
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert "distributed" in r.stderr and "pip install 'hemosph[sweep]'" in r.stderr
@@ -187,10 +191,6 @@ def test_export_vtk_without_pyvista_names_the_extra(tmp_path):
     from hemosph.app.testing import write_synthetic_store
 
     run = write_synthetic_store(tmp_path / "duct", "duct", n_samples=10)
-    code = ("import sys; sys.modules['pyvista'] = None\n"
-            "from hemosph.app.cli import main\n"
-            f"sys.exit(main(['export', 'vtk', {str(run)!r}, '--out', {str(tmp_path / 'vtk')!r}, '--no-progress']))")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    r = _cli_without("pyvista", ["export", "vtk", str(run), "--out", str(tmp_path / "vtk"), "--no-progress"])
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr and "pip install 'hemosph[vtk]'" in r.stderr

@@ -35,6 +35,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from hemosph.app.messages import fail as _fail
 from hemosph.config.scene import SceneError  # plain Python: the CLI's start loads no numba
 
 #: optional packages -> the extra that installs them (pyproject.toml)
@@ -50,11 +51,6 @@ def _overrides(pairs: list[str]) -> dict:
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
     return out
-
-
-def _fail(msg: str) -> int:
-    print(f"hemosph: error: {msg}", file=sys.stderr)
-    return 2
 
 
 def _default_out(name: str) -> Path:

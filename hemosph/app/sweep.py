@@ -81,6 +81,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hemosph.app.messages import fail
+
 SWEEP_KEYS = {"name", "scene", "t_end", "errors", "average", "workers", "threads"}
 TOP_KEYS = {"sweep", "base", "grid", "tasks"}
 STATUSES = ("finished", "unstable", "bad_scene", "error", "lost")
@@ -552,11 +554,9 @@ def cmd_sweep(a) -> int:
     try:
         sweep = load_sweep(a.file)
     except SweepError as e:
-        print(f"hemosph: error: {e}", file=sys.stderr)
-        return 2
+        return fail(str(e))
     if a.workers is not None and a.workers < 1:
-        print(f"hemosph: error: --workers must be >= 1, got {a.workers}", file=sys.stderr)
-        return 2
+        return fail(f"--workers must be >= 1, got {a.workers}")
     out = Path(a.out) if a.out else Path("runs") / "sweeps" / sweep.name
     if a.list:
         for spec in task_specs(sweep, out):
@@ -565,8 +565,7 @@ def cmd_sweep(a) -> int:
     try:
         df = run_sweep(sweep, out, scheduler=a.scheduler, workers=a.workers, rerun=a.rerun, dashboard=a.dashboard)
     except SchedulerUnreachable as e:
-        print(f"hemosph: error: {e}", file=sys.stderr)
-        return 2
+        return fail(str(e))
     except KeyboardInterrupt:
         print(f"hemosph: interrupted; {out}/results.* hold the rows finished so far.", file=sys.stderr)
         return 130
