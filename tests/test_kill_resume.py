@@ -139,3 +139,23 @@ def test_duplicate_rows_after_a_signal_between_manifest_and_buffers(tmp_path, re
     ``...-001.parquet``): the interrupted store read every row of that flush twice.  Then resumed."""
     ref, log = reference
     _trial(tmp_path, ref, sig, "commit", _point(log, "manifest", 2, "samples"), capsys)
+
+
+@pytest.mark.parametrize("sig", ["TERM", "INT"])
+def test_events_of_the_steps_done_are_kept_after_a_signal_between_outputs(tmp_path, reference, capsys, sig):
+    """Regression: a run stopped between two outputs closed its store with the samples and frames of its last
+    steps but without the events of those steps (the solver hands its events over at each globals row and
+    checkpoint), so the stopped store lacked rows the uninterrupted run has at the same steps (found by the
+    random-step trial, intermittently).  A step with events after the last globals row before it, every time."""
+    ref, _ = reference
+    g = ref["globals"].step.to_numpy()
+    ev = ref["events"].step.to_numpy()
+
+    samples = set(ref["samples"].step)
+
+    def lost(s):  # a sample row at step s, after the last globals row before it, with events between the two
+        last_g = g[g <= s].max()
+        return s not in g and s in samples and ((ev > last_g) & (ev <= s)).any()
+
+    s = next(s for s in range(1, N_STEPS - 1) if lost(s))
+    _trial(tmp_path, ref, sig, "step", s + 1, capsys)  # stopped after step s + 1: the sample at s is recorded

@@ -312,6 +312,11 @@ def simulate(scene: Scene, out: str | Path | None = None, t_end: float | None = 
             finally:
                 runlog.close()
         if rec is not None:
+            if status != "finished":  # a stop between outputs: the events of the steps done go with their rows
+                try:
+                    sim.flush_events(rec)
+                except Exception:  # noqa: BLE001 -- never in the way of closing the store
+                    pass
             try:
                 rec.close(status=status, message=message)
             except OSError:
