@@ -229,3 +229,38 @@ def shifting_sums(P, h, kernel, w_dx, last, r_factor=0.2):
                 out[3][i] += vol * (P["rho"][j] - P["rho"][i]) * gwy
             out[4][i] += vol * ((dj[0] - last[0][i]) * gwx + (dj[1] - last[1][i]) * gwy)
     return out
+
+
+def mls_interpolate(xq, yq, x, y, vol, f, h, kernel="quartic"):
+    """Linear moving-least-squares value and gradient of the field f at (xq, yq) from all points (x, y) of volume
+    vol, straight from the formula (hemosph.physics.interpolate.interpolate): w_b = V_b W(|r_b - r|, h),
+    p_b = (1, (x_b - x) / h, (y_b - y) / h), M = sum_b w_b p_b p_b^T, c = M^-1 sum_b w_b f_b p_b;
+    value c_0, gradient (c_1, c_2) / h.  Returns (value, dfdx, dfdy)."""
+    w_of = kernels.get(kernel).w_s.py_func
+    M = [[0.0] * 3 for _ in range(3)]
+    r = [0.0] * 3
+    for b in range(len(x)):
+        w = vol[b] * w_of(math.hypot(x[b] - xq, y[b] - yq), h)
+        p = (1.0, (x[b] - xq) / h, (y[b] - yq) / h)
+        for i in range(3):
+            r[i] += w * f[b] * p[i]
+            for j in range(3):
+                M[i][j] += w * p[i] * p[j]
+    c = _solve3(M, r)
+    return c[0], c[1] / h, c[2] / h
+
+
+def _solve3(M, r):
+    """Gaussian elimination with partial pivoting of a 3 x 3 system."""
+    A = [row[:] + [r[i]] for i, row in enumerate(M)]
+    for k in range(3):
+        piv = max(range(k, 3), key=lambda i: abs(A[i][k]))
+        A[k], A[piv] = A[piv], A[k]
+        for i in range(k + 1, 3):
+            m = A[i][k] / A[k][k]
+            for j in range(k, 4):
+                A[i][j] -= m * A[k][j]
+    c = [0.0] * 3
+    for i in (2, 1, 0):
+        c[i] = (A[i][3] - sum(A[i][j] * c[j] for j in range(i + 1, 3))) / A[i][i]
+    return c

@@ -266,6 +266,12 @@ class Tracking:
     e.g. at t = 0) gives an event ``region_entered``, and the step at which it no longer does (or leaves
     the fluid while inside) ``region_left``, with id, t, x, y, step and ``region`` (the name) in the events
     table.
+
+    ``paths``: what the samples of a tracked id describe.  ``particles`` (the default): the SPH particle of
+    that id.  ``tracers``: a massless tracer born at the particle's position when it becomes tracked and
+    advected through the SPH-interpolated velocity (linear MLS, Heun's method), its tau, age and dose
+    integrated along its own path (:mod:`hemosph.run.tracers`); a material path to a bound measured in
+    validation/material_paths/summary.md.  Not for periodic scenes.
     """
 
     select: str = _f("none", choices=("none", "all", "entered", "region", "random"),
@@ -285,6 +291,10 @@ class Tracking:
     seed: int = _f(0, ge=0, doc="select = random: seed of numpy's default_rng for the draw")
     regions: tuple = _f((), shapes=True, doc="named regions {name = box or polygon, ...}: crossings by tracked "
                                              "particles become region_entered / region_left events")
+    paths: str = _f("particles", choices=("particles", "tracers"),
+                    doc="what the samples of a tracked id follow: the SPH particle (particles) or a massless "
+                        "tracer advected through the interpolated velocity from where the particle was when "
+                        "first tracked (tracers: material paths)")
 
 
 @dataclass(frozen=True)
@@ -562,6 +572,8 @@ def _check_tracking(s: Scene, errors: list[str]) -> None:
         errors.append(f"tracking.n applies only to tracking.select = random; got {tr.select}")
     if tr.regions and tr.select == "none":
         errors.append("tracking.regions reports crossings by tracked particles; set tracking.select (e.g. all)")
+    if tr.paths == "tracers" and tr.select == "none":
+        errors.append("tracking.paths = tracers follows the tracked particles' paths; set tracking.select (e.g. all)")
 
 
 def from_dict(data: dict) -> Scene:

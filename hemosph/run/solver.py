@@ -513,6 +513,8 @@ class Simulation:
         """Rows of the tracked particles for the samples table (None when nothing is tracked)."""
         if self.tracker is None:
             return None
+        if self.tracker.tracers is not None:  # tracking.paths = tracers: the tracers' rows (hemosph.run.tracers)
+            return self.tracker.sample_rows(self)
         P = self.P
         idx = self.tracker.tracked_index(P)
         n = idx.size

@@ -13,6 +13,11 @@ Contract
   a sorted id array per region; crossings are appended to the solver's event list as
   ``(id, t, "region_entered" | "region_left", x, y, -1, step, region)`` (x, y NaN for a particle deleted
   in the step it left).
+* ``tracking.paths = "tracers"``: the tracked histories are those of massless tracers
+  (:class:`hemosph.run.tracers.Tracers`, ``Tracker.tracers``), one born per tracked id when it becomes tracked
+  and advected through the interpolated field after every step; :meth:`Tracker.sample_rows` then reports the
+  tracers, and the region crossings are the tracers' (a tracer ended at an opening leaves its regions with
+  its last position).  With ``"particles"`` (the default) ``Tracker.tracers`` is None and nothing changes.
 * :meth:`state` / :meth:`restore`: the arrays a checkpoint needs for an exact continuation.
 """
 
@@ -20,7 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hemosph.config.fields import sampled
 from hemosph.config.scene import SceneError
+from hemosph.run.tracers import Tracers
 from hemosph.setup.particles import Kind
 from hemosph.setup.polygons import points_in_polygon
 
@@ -49,6 +56,7 @@ class Tracker:
                              "and this scene has no inlet")
         self.regions = [(name, shape) for name, shape in tracking.regions]
         self.inside = [np.zeros(0, np.int64) for _ in self.regions]
+        self.tracers: Tracers | None = None  # made by start() with tracking.paths = tracers
 
     # --- selection ----------------------------------------------------------------------------
     def start(self, sim) -> None:
@@ -67,11 +75,17 @@ class Tracker:
                                      f"t = 0{where}")
                 ids = np.sort(np.random.default_rng(tr.seed).choice(ids, tr.n, replace=False))
             self.ids = ids.astype(np.int64)
+        if self.tr.paths == "tracers":
+            self.tracers = Tracers(sim)
+            self.tracers.spawn(sim, self.tracked_index(P))
         if self.regions:
             self._regions(sim)
 
     def after_step(self, sim, new_events: list[tuple]) -> None:
-        """Enrol this step's inlet entries that satisfy the rule; record this step's region crossings."""
+        """Enrol this step's inlet entries that satisfy the rule; with tracers, advance them and give the newly
+        tracked (entered) particles theirs; record this step's region crossings."""
+        if self.tracers is not None:
+            self.tracers.advance(sim)
         if self.by_entry and new_events:
             ent = [e for e in new_events if e[2] == "entered" and e[5] in self.inlets]
             if ent:
@@ -84,6 +98,8 @@ class Tracker:
                     keep &= inside_shape(self.tr.region, [e[3] for e in ent], [e[4] for e in ent])
                 if keep.any():
                     self.ids = np.union1d(self.ids, ids[keep])
+        if self.tracers is not None and any(e[2] == "entered" for e in new_events):
+            self.tracers.spawn(sim, self.tracked_index(sim.P))
         if self.regions:
             self._regions(sim)
 
@@ -94,11 +110,33 @@ class Tracker:
             idx = idx[np.isin(P.id[idx], self.ids, assume_unique=True)]
         return idx
 
+    def sample_rows(self, sim) -> dict[str, np.ndarray]:
+        """The samples rows of the live tracers (tracking.paths = tracers), in id order: every sampled field of
+        the schema (hemosph.config.fields), step and t from the solver's clock, the others the tracer's."""
+        tr = self.tracers
+        idx = tr.live()
+        n = idx.size
+        clock = {"step": np.full(n, sim.step_count, np.int64), "t": np.full(n, sim.t)}
+        return {f.name: clock[f.name] if f.name in clock else tr.column(f.attr, idx) for f in sampled()}
+
     # --- regions ------------------------------------------------------------------------------
     def _regions(self, sim) -> None:
         P = sim.P
+        if self.tracers is not None:
+            self._regions_of(sim, *self._tracer_points())
+            return
         idx = self.tracked_index(P)
-        ids, x, y = P.id[idx], P.x[idx], P.y[idx]
+        self._regions_of(sim, P.id[idx], P.x[idx], P.y[idx])
+
+    def _tracer_points(self):
+        tr = self.tracers
+        idx = tr.live()
+        return tr.ids[idx], tr.a["x"][idx], tr.a["y"][idx], (tr.ids, tr.a["x"], tr.a["y"])
+
+    def _regions_of(self, sim, ids, x, y, last=None) -> None:
+        """Region crossings of the points (ids, x, y); ``last``: (ids sorted, x, y) where the points that are gone
+        were last (default: the particles, NaN for one deleted in the step)."""
+        P = sim.P
         t, step = sim.t, sim.step_count
         lookup = None
         for k, (name, shape) in enumerate(self.regions):
@@ -112,13 +150,16 @@ class Tracker:
                               for j in came)
             if gone.size:
                 if lookup is None:
-                    order = np.argsort(P.id)
-                    lookup = (order, P.id[order])
-                order, sid = lookup
+                    if last is not None:
+                        lookup = (np.arange(last[0].size), *last)
+                    else:
+                        order = np.argsort(P.id)
+                        lookup = (order, P.id[order], P.x, P.y)
+                order, sid, lx, ly = lookup
                 j = np.minimum(np.searchsorted(sid, gone), sid.size - 1)
                 there = sid[j] == gone if sid.size else np.zeros(gone.size, bool)
-                gx = np.where(there, P.x[order[j]], np.nan) if sid.size else np.full(gone.size, np.nan)
-                gy = np.where(there, P.y[order[j]], np.nan) if sid.size else np.full(gone.size, np.nan)
+                gx = np.where(there, lx[order[j]], np.nan) if sid.size else np.full(gone.size, np.nan)
+                gy = np.where(there, ly[order[j]], np.nan) if sid.size else np.full(gone.size, np.nan)
                 sim.events.extend((int(i), t, "region_left", float(a), float(b), -1, step, name)
                                   for i, a, b in zip(gone, gx, gy))
             self.inside[k] = now
@@ -128,8 +169,12 @@ class Tracker:
         out = {f"inside_{k}": a for k, a in enumerate(self.inside)}
         if self.ids is not None:
             out["ids"] = self.ids
+        if self.tracers is not None:
+            out.update(self.tracers.state())
         return out
 
     def restore(self, arrays: dict[str, np.ndarray]) -> None:
         self.ids = np.asarray(arrays["ids"], np.int64).copy() if "ids" in arrays else None
         self.inside = [np.asarray(arrays[f"inside_{k}"], np.int64).copy() for k in range(len(self.regions))]
+        if self.tracers is not None:
+            self.tracers.restore(arrays)

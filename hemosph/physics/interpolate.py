@@ -1,0 +1,221 @@
+"""The SPH field at arbitrary points: first-order corrected (linear MLS) interpolation, and the nearest wall.
+
+Contract
+--------
+* :func:`bin_points` sorts data points (particles) into square cells of side ``cs`` (a counting sort, as the
+  neighbour search's cell list, :mod:`hemosph.physics.neighbors`) and returns a :class:`Grid`; a query point
+  finds its candidates in its own and the eight surrounding cells, so ``cs`` must be at least the kernel's
+  support.  No periodic wrap (periodic scenes are refused by the caller).
+* :func:`interpolate` evaluates, at every query point, the value and gradient of each row of ``f`` from the
+  data points ``use[b]`` with a linear moving-least-squares fit (formula on the function); it reproduces a
+  linear field exactly (to round-off) wherever the 3 x 3 moment matrix is well conditioned, and falls back to
+  the Shepard-normalised value (zero gradient) where it is not.  It returns the number of fallbacks.
+* :func:`nearest_wall` gives, for every query point, the signed distance to the wall (positive outside the
+  fluid) from the tangent lines of the wall-surface particles near it, and that wall's outward normal.
+* Gather form, one query per iteration of a parallel loop; each sum runs in the grid's fixed order, so the
+  results do not depend on the thread count.  Kernel codes: :data:`KERNEL_CODES`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hemosph.config.kinds import WALL
+from hemosph.physics._numba import jit, pjit, prange
+from hemosph.physics.kernels import cubic_spline_wq, quartic_wq, wendland_c2_wq
+from hemosph.physics.neighbors import _cells, _counting_sort
+
+#: numerics.kernel -> the code :func:`interpolate` takes
+KERNEL_CODES = {"quartic": 0, "wendland_c2": 1, "cubic_spline": 2}
+
+#: a moment matrix whose scaled determinant det(M) / M_00^3 is below this is treated as singular
+DET_MIN = 1e-6
+
+
+@dataclass
+class Grid:
+    """Data points sorted into cells: the points of cell c are ``order[start[c]:start[c + 1]]``."""
+
+    xmin: float
+    ymin: float
+    cs: float
+    ncx: int
+    ncy: int
+    start: np.ndarray
+    order: np.ndarray
+
+
+def bin_points(x: np.ndarray, y: np.ndarray, cs: float) -> Grid:
+    """Sort the points (x, y) into square cells of side cs (a counting sort by row-major cell index)."""
+    xmin = float(x.min()) - 1e-9
+    ymin = float(y.min()) - 1e-9
+    ncx = int((float(x.max()) - xmin) / cs) + 1
+    ncy = int((float(y.max()) - ymin) / cs) + 1
+    cell = _cells(x, y, cs, cs, xmin, ymin, ncx)
+    np.clip(cell, 0, ncx * ncy - 1, out=cell)
+    start, order = _counting_sort(cell, ncx * ncy)
+    return Grid(xmin, ymin, float(cs), ncx, ncy, start, order)
+
+
+@jit(inline="always")
+def _wq(code, q):
+    if code == 0:
+        return quartic_wq(q)
+    if code == 1:
+        return wendland_c2_wq(q)
+    return cubic_spline_wq(q)
+
+
+@pjit
+def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, ncx, ncy, h, code, norm,
+                 out, grad, fallback):
+    nq = xq.shape[0]
+    nf = f.shape[0]
+    inv_h = 1.0 / h
+    for i in prange(nq):
+        cx = int(np.floor((xq[i] - xmin) / cs))
+        cy = int(np.floor((yq[i] - ymin) / cs))
+        m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+        r = np.zeros((nf, 3))
+        for jy in range(cy - 1, cy + 2):
+            if jy < 0 or jy >= ncy:
+                continue
+            for jx in range(cx - 1, cx + 2):
+                if jx < 0 or jx >= ncx:
+                    continue
+                c = jy * ncx + jx
+                for k in range(start[c], start[c + 1]):
+                    b = order[k]
+                    if not use[b]:
+                        continue
+                    dx = (x[b] - xq[i]) * inv_h
+                    dy = (y[b] - yq[i]) * inv_h
+                    q = np.sqrt(dx * dx + dy * dy)
+                    w = _wq(code, q)
+                    if w == 0.0:
+                        continue
+                    vw = vol[b] * norm * inv_h * inv_h * w
+                    m00 += vw
+                    m01 += vw * dx
+                    m02 += vw * dy
+                    m11 += vw * dx * dx
+                    m12 += vw * dx * dy
+                    m22 += vw * dy * dy
+                    for a in range(nf):
+                        fb = f[a, b] * vw
+                        r[a, 0] += fb
+                        r[a, 1] += fb * dx
+                        r[a, 2] += fb * dy
+        # inverse of the symmetric 3 x 3 moment matrix by cofactors
+        c00 = m11 * m22 - m12 * m12
+        c01 = m02 * m12 - m01 * m22
+        c02 = m01 * m12 - m02 * m11
+        det = m00 * c00 + m01 * c01 + m02 * c02
+        if m00 > 0.0 and det > DET_MIN * m00 * m00 * m00:
+            c11 = m00 * m22 - m02 * m02
+            c12 = m01 * m02 - m00 * m12
+            c22 = m00 * m11 - m01 * m01
+            inv = 1.0 / det
+            for a in range(nf):
+                r0, r1, r2 = r[a, 0], r[a, 1], r[a, 2]
+                out[a, i] = (c00 * r0 + c01 * r1 + c02 * r2) * inv
+                grad[a, 0, i] = (c01 * r0 + c11 * r1 + c12 * r2) * inv * inv_h
+                grad[a, 1, i] = (c02 * r0 + c12 * r1 + c22 * r2) * inv * inv_h
+            fallback[i] = False
+        else:
+            for a in range(nf):
+                out[a, i] = r[a, 0] / m00 if m00 > 0.0 else np.nan
+                grad[a, 0, i] = 0.0
+                grad[a, 1, i] = 0.0
+            fallback[i] = True
+
+
+def interpolate(xq, yq, x, y, vol, f, use, grid: Grid, h: float, kernel: str):
+    """Values and gradients at the points (xq, yq) of the fields ``f`` (shape (nf, n)) carried by the data points
+    (x, y) of volume ``vol`` = m / rho, using those with ``use[b]``; returns (values (nf, nq), gradients
+    (nf, 2, nq), number of fallbacks).
+
+    Linear moving least squares with the SPH kernel as weight (the first-order consistent "corrected" SPH
+    interpolation; Liu & Liu 2006, "Restoring particle consistency", Arch. Comput. Methods Eng. 13;
+    Bonet & Lok 1999): with p_b = (1, (x_b - x) / h, (y_b - y) / h) and w_b = V_b W(|r_b - r|, h),
+
+        M = sum_b w_b p_b p_b^T,   c = M^-1 sum_b w_b f_b p_b,   f(r) = c_0,   grad f(r) = (c_1, c_2) / h,
+
+    which minimises sum_b w_b (f_b - f - grad f . (r_b - r))^2: a linear field is reproduced exactly.
+    Where det(M) / M_00^3 < :data:`DET_MIN` (too few points around r, e.g. none on one side) the Shepard value
+    f = sum_b w_b f_b / sum_b w_b is taken, with a zero gradient; without any point in the support, NaN.
+    """
+    nq = xq.shape[0]
+    nf = f.shape[0]
+    out = np.empty((nf, nq))
+    grad = np.empty((nf, 2, nq))
+    fallback = np.zeros(nq, np.bool_)
+    if nq:
+        _interpolate(np.ascontiguousarray(xq, np.float64), np.ascontiguousarray(yq, np.float64), x, y, vol,
+                     np.ascontiguousarray(f, np.float64), use, grid.start, grid.order, grid.xmin, grid.ymin,
+                     grid.cs, grid.ncx, grid.ncy, float(h), KERNEL_CODES[kernel], _norm(kernel), out, grad,
+                     fallback)
+    return out, grad, int(np.count_nonzero(fallback))
+
+
+def _norm(kernel: str) -> float:
+    from hemosph.physics.kernels import get
+
+    return float(get(kernel).norm)
+
+
+@pjit
+def _nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, start, order, xmin, ymin, cs, ncx, ncy, r2max, d, nxo, nyo):
+    for i in prange(xq.shape[0]):
+        cx = int(np.floor((xq[i] - xmin) / cs))
+        cy = int(np.floor((yq[i] - ymin) / cs))
+        best = -np.inf
+        bx = 0.0
+        by = 0.0
+        for jy in range(cy - 1, cy + 2):
+            if jy < 0 or jy >= ncy:
+                continue
+            for jx in range(cx - 1, cx + 2):
+                if jx < 0 or jx >= ncx:
+                    continue
+                c = jy * ncx + jx
+                for k in range(start[c], start[c + 1]):
+                    b = order[k]
+                    if kind[b] != WALL:
+                        continue
+                    ex = xq[i] - x[b]
+                    ey = yq[i] - y[b]
+                    if ex * ex + ey * ey >= r2max:
+                        continue
+                    db = dwall[b] + nx[b] * ex + ny[b] * ey
+                    if db > best:
+                        best = db
+                        bx = nx[b]
+                        by = ny[b]
+        d[i] = best
+        nxo[i] = bx
+        nyo[i] = by
+
+
+def nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, grid: Grid, radius: float):
+    """(d, nx, ny) at the query points: the signed distance to the wall (positive outside the fluid) and the
+    outward normal of that wall, from the wall-surface particles b (kind wall) closer than ``radius`` (which must
+    not exceed the grid's cell side):
+
+        d = max_b [ dwall_b + n_b . (r - r_b) ],
+
+    the distance to the nearest of their tangent lines (dwall_b: b's distance outside the wall surface, n_b its
+    outward normal, :func:`hemosph.setup.particles.box_walls`).  The maximum is the exact signed distance where
+    the fluid region is locally convex (the intersection of the walls' half-planes: a corner's diagonal
+    normal never wins over its two walls); d = -inf and n = 0 where no wall particle is that close."""
+    nq = xq.shape[0]
+    d = np.empty(nq)
+    nxo = np.empty(nq)
+    nyo = np.empty(nq)
+    if nq:
+        _nearest_wall(np.ascontiguousarray(xq, np.float64), np.ascontiguousarray(yq, np.float64), x, y, kind, nx,
+                      ny, dwall, grid.start, grid.order, grid.xmin, grid.ymin, grid.cs, grid.ncx, grid.ncy,
+                      float(radius) ** 2, d, nxo, nyo)
+    return d, nxo, nyo
