@@ -123,24 +123,28 @@ def test_tracers_in_a_rigid_rotation_trace_circles():
     tr = Tracers(sim)
     start = np.flatnonzero(np.hypot(sim.P.x, sim.P.y) < 0.5)
     tr.spawn(sim, start)
-    x0, y0 = tr.a["x"].copy(), tr.a["y"].copy()
-    r0 = np.hypot(x0, y0)
+    z0 = tr.a["x"] + 1j * tr.a["y"]
+    r0 = np.abs(z0)
     n = round(2 * math.pi / (omega * dt))
     sim.last_dt = dt
     for _ in range(n):
         tr.advance(sim)
-    r = np.hypot(tr.a["x"], tr.a["y"])
-    # Heun on a rotation: |1 + i w dt - (w dt)^2 / 2| = sqrt(1 + (w dt)^4 / 4): radius grows by (w dt)^4 / 8 per
-    # step, pi (w dt)^3 / 4 per turn (7.9e-7 here; forward Euler would give pi w dt = 3 %)
-    bound = 1.1 * n * (omega * dt) ** 4 / 8
+    z = tr.a["x"] + 1j * tr.a["y"]
+    # the integrator on the exact field dz/dt = i w z: Euler, then Adams-Bashforth 2 (the interpolation of the
+    # linear field is exact, so the tracers must follow this recurrence to round-off)
+    lam = 1j * omega * dt
+    zm, zk = z0, z0 * (1 + lam)
+    for _ in range(n - 1):
+        zm, zk = zk, zk + lam * (1.5 * zk - 0.5 * zm)
+    np.testing.assert_allclose(np.abs(z - zk), 0.0, atol=1e-12)
+    # and the recurrence stays on the circle: the Euler start moves it out by |1 + i w dt| - 1 = (w dt)^2 / 2, then
+    # the principal root of AB2 has |zeta| - 1 = (w dt)^4 / 4 per step (forward Euler throughout would be off by
+    # pi w dt = 3 % after the turn)
     away = r0 > 0.01  # not the one on the axis (r0 at round-off)
-    assert away.sum() > 200 and np.max(np.abs(r[away] / r0[away] - 1)) < bound
-    # phase: after the n steps (t = n dt) the exact point is the start turned by omega n dt; Heun's phase error
-    # is (w dt)^3 / 6 per step
-    a = omega * n * dt
-    xe, ye = x0 * math.cos(a) - y0 * math.sin(a), x0 * math.sin(a) + y0 * math.cos(a)
-    err = np.hypot(tr.a["x"] - xe, tr.a["y"] - ye)
-    assert np.max(err) < 1.1 * np.max(r0) * (n * (omega * dt) ** 3 / 6 + bound)
+    bound = 1.1 * ((omega * dt) ** 2 / 2 + n * (omega * dt) ** 4 / 4)
+    assert away.sum() > 200 and np.max(np.abs(np.abs(z[away]) / r0[away] - 1)) < bound
+    # one turn brings it back to the start, up to the phase error O((w dt)^2) per turn
+    assert np.max(np.abs(z - z0 * np.exp(1j * omega * n * dt))) < 1e-3 * np.max(r0)
     # the rotation has no strain: tau = 0, omega = 2 w; the history integrates along the path
     assert np.max(tr.a["tau"]) < 1e-12 and np.allclose(tr.a["omega"], 2 * omega, atol=1e-10)
     assert np.allclose(tr.a["age"], n * dt) and tr.clamped.sum() == 0 and tr.fallbacks == 0

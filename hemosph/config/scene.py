@@ -269,7 +269,7 @@ class Tracking:
 
     ``paths``: what the samples of a tracked id describe.  ``particles`` (the default): the SPH particle of
     that id.  ``tracers``: a massless tracer born at the particle's position when it becomes tracked and
-    advected through the SPH-interpolated velocity (linear MLS, Heun's method), its tau, age and dose
+    advected through the SPH-interpolated velocity (linear MLS, second-order Adams-Bashforth), its tau, age and dose
     integrated along its own path (:mod:`hemosph.run.tracers`); a material path to a bound measured in
     validation/material_paths/summary.md.  Not for periodic scenes.
     """

@@ -6,7 +6,8 @@ Contract
   neighbour search's cell list, :mod:`hemosph.physics.neighbors`) and returns a :class:`Grid`; a query point
   finds its candidates in its own and the eight surrounding cells, so ``cs`` must be at least the kernel's
   support.  No periodic wrap (periodic scenes are refused by the caller).
-* :func:`interpolate` evaluates, at every query point, the value and gradient of each row of ``f`` from the
+* :func:`interpolate` evaluates, at every query point, the value and gradient of each row of ``f`` (one to
+  four fields) from the
   data points ``use[b]`` with a linear moving-least-squares fit (formula on the function); it reproduces a
   linear field exactly (to round-off) wherever the 3 x 3 moment matrix is well conditioned, and falls back to
   the Shepard-normalised value (zero gradient) where it is not.  It returns the number of fallbacks.
@@ -69,16 +70,18 @@ def _wq(code, q):
 
 
 @pjit
-def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, ncx, ncy, h, code, norm,
+def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, ncx, ncy, h, code, norm, q_max,
                  out, grad, fallback):
+    """The sums of :func:`interpolate` for up to four fields (rows of f), with scalar accumulators."""
     nq = xq.shape[0]
     nf = f.shape[0]
     inv_h = 1.0 / h
+    q2max = q_max * q_max
     for i in prange(nq):
         cx = int(np.floor((xq[i] - xmin) / cs))
         cy = int(np.floor((yq[i] - ymin) / cs))
         m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-        r = np.zeros((nf, 3))
+        a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = e0 = e1 = e2 = 0.0
         for jy in range(cy - 1, cy + 2):
             if jy < 0 or jy >= ncy:
                 continue
@@ -92,44 +95,67 @@ def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, ncx, n
                         continue
                     dx = (x[b] - xq[i]) * inv_h
                     dy = (y[b] - yq[i]) * inv_h
-                    q = np.sqrt(dx * dx + dy * dy)
-                    w = _wq(code, q)
-                    if w == 0.0:
+                    q2 = dx * dx + dy * dy
+                    if q2 >= q2max:
                         continue
+                    w = _wq(code, np.sqrt(q2))
                     vw = vol[b] * norm * inv_h * inv_h * w
+                    vx = vw * dx
+                    vy = vw * dy
                     m00 += vw
-                    m01 += vw * dx
-                    m02 += vw * dy
-                    m11 += vw * dx * dx
-                    m12 += vw * dx * dy
-                    m22 += vw * dy * dy
-                    for a in range(nf):
-                        fb = f[a, b] * vw
-                        r[a, 0] += fb
-                        r[a, 1] += fb * dx
-                        r[a, 2] += fb * dy
+                    m01 += vx
+                    m02 += vy
+                    m11 += vx * dx
+                    m12 += vx * dy
+                    m22 += vy * dy
+                    fb = f[0, b]
+                    a0 += fb * vw
+                    a1 += fb * vx
+                    a2 += fb * vy
+                    if nf > 1:
+                        fb = f[1, b]
+                        b0 += fb * vw
+                        b1 += fb * vx
+                        b2 += fb * vy
+                    if nf > 2:
+                        fb = f[2, b]
+                        c0 += fb * vw
+                        c1 += fb * vx
+                        c2 += fb * vy
+                    if nf > 3:
+                        fb = f[3, b]
+                        e0 += fb * vw
+                        e1 += fb * vx
+                        e2 += fb * vy
         # inverse of the symmetric 3 x 3 moment matrix by cofactors
-        c00 = m11 * m22 - m12 * m12
-        c01 = m02 * m12 - m01 * m22
-        c02 = m01 * m12 - m02 * m11
-        det = m00 * c00 + m01 * c01 + m02 * c02
-        if m00 > 0.0 and det > DET_MIN * m00 * m00 * m00:
-            c11 = m00 * m22 - m02 * m02
-            c12 = m01 * m02 - m00 * m12
-            c22 = m00 * m11 - m01 * m01
+        k00 = m11 * m22 - m12 * m12
+        k01 = m02 * m12 - m01 * m22
+        k02 = m01 * m12 - m02 * m11
+        det = m00 * k00 + m01 * k01 + m02 * k02
+        good = m00 > 0.0 and det > DET_MIN * m00 * m00 * m00
+        fallback[i] = not good
+        if good:
+            k11 = m00 * m22 - m02 * m02
+            k12 = m01 * m02 - m00 * m12
+            k22 = m00 * m11 - m01 * m01
             inv = 1.0 / det
-            for a in range(nf):
-                r0, r1, r2 = r[a, 0], r[a, 1], r[a, 2]
-                out[a, i] = (c00 * r0 + c01 * r1 + c02 * r2) * inv
-                grad[a, 0, i] = (c01 * r0 + c11 * r1 + c12 * r2) * inv * inv_h
-                grad[a, 1, i] = (c02 * r0 + c12 * r1 + c22 * r2) * inv * inv_h
-            fallback[i] = False
-        else:
-            for a in range(nf):
-                out[a, i] = r[a, 0] / m00 if m00 > 0.0 else np.nan
+        for a in range(nf):
+            if a == 0:
+                r0, r1, r2 = a0, a1, a2
+            elif a == 1:
+                r0, r1, r2 = b0, b1, b2
+            elif a == 2:
+                r0, r1, r2 = c0, c1, c2
+            else:
+                r0, r1, r2 = e0, e1, e2
+            if good:
+                out[a, i] = (k00 * r0 + k01 * r1 + k02 * r2) * inv
+                grad[a, 0, i] = (k01 * r0 + k11 * r1 + k12 * r2) * inv * inv_h
+                grad[a, 1, i] = (k02 * r0 + k12 * r1 + k22 * r2) * inv * inv_h
+            else:
+                out[a, i] = r0 / m00 if m00 > 0.0 else np.nan
                 grad[a, 0, i] = 0.0
                 grad[a, 1, i] = 0.0
-            fallback[i] = True
 
 
 def interpolate(xq, yq, x, y, vol, f, use, grid: Grid, h: float, kernel: str):
@@ -149,21 +175,36 @@ def interpolate(xq, yq, x, y, vol, f, use, grid: Grid, h: float, kernel: str):
     """
     nq = xq.shape[0]
     nf = f.shape[0]
+    if not 1 <= nf <= 4:
+        raise ValueError(f"interpolate takes one to four fields, got {nf}")
     out = np.empty((nf, nq))
     grad = np.empty((nf, 2, nq))
     fallback = np.zeros(nq, np.bool_)
     if nq:
-        _interpolate(np.ascontiguousarray(xq, np.float64), np.ascontiguousarray(yq, np.float64), x, y, vol,
-                     np.ascontiguousarray(f, np.float64), use, grid.start, grid.order, grid.xmin, grid.ymin,
-                     grid.cs, grid.ncx, grid.ncy, float(h), KERNEL_CODES[kernel], _norm(kernel), out, grad,
-                     fallback)
+        xq = np.asarray(xq, np.float64)
+        yq = np.asarray(yq, np.float64)
+        q = _query_order(xq, yq, grid)  # queries in cell order: neighbouring queries read the same cells
+        o, g, fb = np.empty((nf, nq)), np.empty((nf, 2, nq)), np.zeros(nq, np.bool_)
+        _interpolate(xq[q], yq[q], x, y, vol, np.ascontiguousarray(f, np.float64), use, grid.start, grid.order,
+                     grid.xmin, grid.ymin, grid.cs, grid.ncx, grid.ncy, float(h), KERNEL_CODES[kernel],
+                     *_norm(kernel), o, g, fb)
+        out[:, q], grad[:, :, q], fallback[q] = o, g, fb
     return out, grad, int(np.count_nonzero(fallback))
 
 
-def _norm(kernel: str) -> float:
+def _query_order(xq, yq, grid: Grid) -> np.ndarray:
+    """A permutation of the query points sorting them by the grid's cells (stable)."""
+    cx = np.clip(np.floor((xq - grid.xmin) / grid.cs), -1, grid.ncx)
+    cy = np.clip(np.floor((yq - grid.ymin) / grid.cs), -1, grid.ncy)
+    return np.argsort(cy * (grid.ncx + 2) + cx, kind="stable")
+
+
+def _norm(kernel: str) -> tuple[float, float]:
+    """(norm, q_max) of the kernel: W = norm / h^2 wq(q), zero for q >= q_max."""
     from hemosph.physics.kernels import get
 
-    return float(get(kernel).norm)
+    k = get(kernel)
+    return float(k.norm), float(k.q_max)
 
 
 @pjit

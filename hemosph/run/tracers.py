@@ -8,15 +8,17 @@ Contract
   carrying its id and its history (age, sacc, dose, time above the thresholds); from then on the tracer, not
   the particle, is what the samples table reports for that id: x, y, u, v, p, rho, age, tau, omega, sacc,
   dose, t_above_1, t_above_2 -- all of them the tracer's own, the SPH field interpolated at its position.
-* :meth:`Tracers.advance` (after every solver step, the field at t^{n+1} in place): Heun's method (explicit
-  trapezoid, second order) for dx/dt = u(x, t) through the interpolated field of
+* :meth:`Tracers.advance` (after every solver step, the field at t^{n+1} in place): the variable-step
+  Adams-Bashforth method of second order for dx/dt = u(x, t) through the interpolated field of
   :func:`hemosph.physics.interpolate.interpolate` (linear MLS; the data points are the fluid and buffer
   particles with their velocity and the wall-surface particles with the prescribed wall velocity, ghosts
-  excluded):
+  excluded), one interpolation per step, at the new position (Hairer, Norsett & Wanner 1993, III.5):
 
-      k1 = u(x^n, t^n)  (kept from the previous step),  x* = x^n + dt k1,  k2 = u(x*, t^{n+1}),
-      x^{n+1} = x^n + dt (k1 + k2) / 2.
+      u^n = u(x^n, t^n),   r = dt_n / dt_{n-1},
+      x^{n+1} = x^n + dt_n [ (1 + r/2) u^n - (r/2) u^{n-1} ],
 
+  forward Euler (r = 0) on a tracer's first step.  Its local error is O(dt^3); the solver's step is set by the
+  sound speed (u dt ~ 10^-2 dx), so the time error is far below the interpolation's.
   The shear history along the tracer's path is integrated with the trapezoid rule from the interpolated
   velocity gradient L at x^n and x^{n+1}: tau = mu sqrt(2 D:D), D = (L + L^T) / 2, omega = dv/dx - du/dy,
   sacc += dt (tau^n + tau^{n+1}) / 2, dose += dt (tau^n^e + tau^{n+1}^e) / 2 with e = alpha / beta
@@ -48,7 +50,8 @@ WALL_GAP = 0.5
 WALL_RADIUS = 2.0
 
 #: the per-tracer float arrays; named like the Particles arrays the samples fields read (hemosph.config.fields)
-FLOATS = ("x", "y", "u", "v", "p", "rho", "age", "tau", "omega", "sacc", "dose", "above1", "above2", "tau_pow")
+FLOATS = ("x", "y", "u", "v", "p", "rho", "age", "tau", "omega", "sacc", "dose", "above1", "above2", "tau_pow",
+          "u_prev", "v_prev", "dt_prev")
 #: the history a tracer takes over from its particle at birth
 INHERITED = ("age", "sacc", "dose", "above1", "above2")
 
@@ -74,20 +77,23 @@ class Tracers:
 
     # --- the field ----------------------------------------------------------------------------
     def _field(self, sim):
-        """The data of the interpolation at the solver's current state: (x, y, vol, f, use, grid)."""
+        """The data of the interpolation at the solver's current state, permuted into cell order (contiguous
+        reads; each query's sums then run in that fixed order): (x, y, vol, f, use, kind, nx, ny, dwall, grid)."""
         P = sim.P
-        wall = P.kind == WALL
-        use = P.kind != GHOST
+        grid = bin_points(P.x, P.y, self.cs)
+        o = grid.order
+        kind = P.kind[o]
+        wall = kind == WALL
         f = np.empty((4, P.n))
-        np.copyto(f[0], np.where(wall, P.uw, P.u))
-        np.copyto(f[1], np.where(wall, P.vw, P.v))
-        f[2] = P.p
-        f[3] = P.rho
-        vol = P.m / P.rho
-        return P.x, P.y, vol, f, use, bin_points(P.x, P.y, self.cs)
+        np.copyto(f[0], np.where(wall, P.uw[o], P.u[o]))
+        np.copyto(f[1], np.where(wall, P.vw[o], P.v[o]))
+        f[2] = P.p[o]
+        f[3] = P.rho[o]
+        grid.order = np.arange(P.n, dtype=np.int64)
+        return (P.x[o], P.y[o], P.m[o] / P.rho[o], f, kind != GHOST, kind, P.nx[o], P.ny[o], P.dwall[o], grid)
 
     def _eval(self, data, x, y, rows=4):
-        px, py, vol, f, use, grid = data
+        px, py, vol, f, use, _, _, _, _, grid = data
         val, grad, nfb = interpolate(x, y, px, py, vol, f[:rows], use, grid, self.h, self.kernel)
         self.fallbacks += nfb
         return val, grad
@@ -135,14 +141,18 @@ class Tracers:
             return
         dt = sim.last_dt
         a = self.a
-        data = self._field(sim)
         x0, y0 = a["x"][idx], a["y"][idx]
-        k1u, k1v = a["u"][idx], a["v"][idx]
-        val, _ = self._eval(data, x0 + dt * k1u, y0 + dt * k1v, rows=2)
-        x1 = x0 + 0.5 * dt * (k1u + val[0])
-        y1 = y0 + 0.5 * dt * (k1v + val[1])
-        x1, y1 = self._walls(sim, data, idx, x1, y1)
+        dtp = a["dt_prev"][idx]
+        # variable-step Adams-Bashforth 2; forward Euler where there is no previous step (dt_prev = 0)
+        r = np.where(dtp > 0.0, dt / np.where(dtp > 0.0, dtp, 1.0), 0.0)
+        c1, c0 = 1.0 + 0.5 * r, -0.5 * r
+        x1 = x0 + dt * (c1 * a["u"][idx] + c0 * a["u_prev"][idx])
+        y1 = y0 + dt * (c1 * a["v"][idx] + c0 * a["v_prev"][idx])
+        data = self._field(sim)
+        x1, y1 = self._walls(data, idx, x1, y1)
         a["x"][idx], a["y"][idx] = x1, y1
+        a["u_prev"][idx], a["v_prev"][idx] = a["u"][idx], a["v"][idx]
+        a["dt_prev"][idx] = dt
         gone = self._left(sim, x1, y1)
         if gone.any():
             self.alive[idx[gone]] = False
@@ -160,11 +170,10 @@ class Tracers:
         a["above2"][idx] += np.where(tau1 > self.thr[1], dt, 0.0)
         a["age"][idx] += dt
 
-    def _walls(self, sim, data, idx, x, y):
+    def _walls(self, data, idx, x, y):
         """Positions less than WALL_GAP dx inside a wall moved back along its normal (and counted)."""
-        P = sim.P
-        grid = data[5]
-        d, nx, ny = nearest_wall(x, y, P.x, P.y, P.kind, P.nx, P.ny, P.dwall, grid, WALL_RADIUS * self.dx)
+        px, py, _, _, _, kind, pnx, pny, pdw, grid = data
+        d, nx, ny = nearest_wall(x, y, px, py, kind, pnx, pny, pdw, grid, WALL_RADIUS * self.dx)
         gap = -WALL_GAP * self.dx
         bad = d > gap
         if bad.any():
