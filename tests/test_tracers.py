@@ -150,11 +150,25 @@ def test_tracers_in_a_rigid_rotation_trace_circles():
     assert np.allclose(tr.a["age"], n * dt) and tr.clamped.sum() == 0 and tr.fallbacks == 0
 
 
-def test_tracers_refuse_periodic_scenes():
-    sim = _rotation_sim()
-    sim.period_x = 1.0
-    with pytest.raises(SceneError, match="periodic"):
-        Tracers(sim)
+def test_periodic_interpolation_equals_the_interpolation_of_the_replicated_cloud():
+    x, y, vol = _cloud(n=12)
+    period = 1.2
+    f = np.vstack([np.sin(2 * np.pi * x / period) * y, np.cos(2 * np.pi * x / period) + y * y])
+    h = H_FACTOR * 0.1
+    from hemosph.physics.kernels import get
+
+    cs = get("quartic").support(h)
+    xq = np.array([0.01, 0.6, 1.19, 1.25, -0.03])  # at both ends of the period, and outside it
+    yq = np.array([0.5, 0.3, 0.7, 0.5, 0.9])
+    grid = bin_points(x, y, cs, period)
+    use = np.ones(x.size, np.bool_)
+    val, grad, _ = interpolate(xq, yq, x, y, vol, f, use, grid, h, "quartic")
+    X = np.concatenate([x - period, x, x + period])
+    Y, V, F = np.tile(y, 3), np.tile(vol, 3), np.tile(f, 3)
+    ref, gref, _ = interpolate(xq, yq, X, Y, V, F, np.ones(X.size, np.bool_), bin_points(X, Y, cs), h, "quartic")
+    np.testing.assert_allclose(val, ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(grad, gref, rtol=0, atol=1e-10)
+    assert abs(val[0, 1] - val[0, 0]) > 1e-3  # the field varies: the check can fail
 
 
 def test_paths_tracers_needs_a_tracked_selection():

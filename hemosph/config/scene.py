@@ -271,7 +271,7 @@ class Tracking:
     that id.  ``tracers``: a massless tracer born at the particle's position when it becomes tracked and
     advected through the SPH-interpolated velocity (linear MLS, second-order Adams-Bashforth), its tau, age and dose
     integrated along its own path (:mod:`hemosph.run.tracers`); a material path to a bound measured in
-    validation/material_paths/summary.md.  Not for periodic scenes.
+    validation/material_paths/summary.md.
     """
 
     select: str = _f("none", choices=("none", "all", "entered", "region", "random"),

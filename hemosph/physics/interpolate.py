@@ -5,7 +5,7 @@ Contract
 * :func:`bin_points` sorts data points (particles) into square cells of side ``cs`` (a counting sort, as the
   neighbour search's cell list, :mod:`hemosph.physics.neighbors`) and returns a :class:`Grid`; a query point
   finds its candidates in its own and the eight surrounding cells, so ``cs`` must be at least the kernel's
-  support.  No periodic wrap (periodic scenes are refused by the caller).
+  support; with a period in x the cells tile the period and separations in x take the minimum image.
 * :func:`interpolate` evaluates, at every query point, the value and gradient of each row of ``f`` (one to
   four fields) from the
   data points ``use[b]`` with a linear moving-least-squares fit (formula on the function); it reproduces a
@@ -37,7 +37,9 @@ DET_MIN = 1e-6
 
 @dataclass
 class Grid:
-    """Data points sorted into cells: the points of cell c are ``order[start[c]:start[c + 1]]``."""
+    """Data points sorted into cells (csx wide, cs tall): the points of cell c are ``order[start[c]:start[c + 1]]``.
+    With ``period`` > 0 the x cells tile one period from xmin (``ncx`` >= 3: the neighbours wrap; else one cell
+    spans the period)."""
 
     xmin: float
     ymin: float
@@ -46,18 +48,58 @@ class Grid:
     ncy: int
     start: np.ndarray
     order: np.ndarray
+    csx: float = 0.0
+    period: float = 0.0
 
 
-def bin_points(x: np.ndarray, y: np.ndarray, cs: float) -> Grid:
-    """Sort the points (x, y) into square cells of side cs (a counting sort by row-major cell index)."""
-    xmin = float(x.min()) - 1e-9
+def bin_points(x: np.ndarray, y: np.ndarray, cs: float, period_x: float = 0.0) -> Grid:
+    """Sort the points (x, y) into cells of side >= cs (a counting sort by row-major cell index); with
+    ``period_x`` > 0 the x cells tile the period (as the neighbour search's, hemosph.physics.neighbors)."""
     ymin = float(y.min()) - 1e-9
-    ncx = int((float(x.max()) - xmin) / cs) + 1
+    if period_x > 0:
+        xmin = float(x.min())
+        ncx = max(int(period_x / cs), 1)
+        if ncx < 3:
+            ncx = 1
+        csx = period_x / ncx * (1 + 1e-12)
+        xs = xmin + (x - xmin) % period_x
+    else:
+        xmin = float(x.min()) - 1e-9
+        ncx = int((float(x.max()) - xmin) / cs) + 1
+        csx = cs
+        xs = x
     ncy = int((float(y.max()) - ymin) / cs) + 1
-    cell = _cells(x, y, cs, cs, xmin, ymin, ncx)
+    cell = _cells(xs, y, csx, cs, xmin, ymin, ncx)
     np.clip(cell, 0, ncx * ncy - 1, out=cell)
     start, order = _counting_sort(cell, ncx * ncy)
-    return Grid(xmin, ymin, float(cs), ncx, ncy, start, order)
+    return Grid(xmin, ymin, float(cs), ncx, ncy, start, order, float(csx), float(period_x))
+
+
+@jit(inline="always")
+def _cell_x(xq, xmin, csx, ncx, period):
+    """The x cell of a query (wrapped into the period when there is one)."""
+    if period > 0.0:
+        return int(np.floor(((xq - xmin) % period) / csx))
+    return int(np.floor((xq - xmin) / csx))
+
+
+@jit(inline="always")
+def _visit_x(cx, m, ncx, period):
+    """The m-th (0, 1, 2) x cell around cx: -1 when outside the grid (or a repeat of a one-cell period)."""
+    if period > 0.0:
+        if ncx == 1:
+            return 0 if m == 1 else -1
+        return (cx + m - 1) % ncx
+    jx = cx + m - 1
+    return jx if 0 <= jx < ncx else -1
+
+
+@jit(inline="always")
+def _image(d, period):
+    """The minimum image of a separation in x."""
+    if period > 0.0:
+        return d - period * np.rint(d / period)
+    return d
 
 
 @jit(inline="always")
@@ -70,30 +112,31 @@ def _wq(code, q):
 
 
 @pjit
-def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, ncx, ncy, h, code, norm, q_max,
-                 out, grad, fallback):
+def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, csx, period, ncx, ncy, h, code, norm,
+                 q_max, out, grad, fallback):
     """The sums of :func:`interpolate` for up to four fields (rows of f), with scalar accumulators."""
     nq = xq.shape[0]
     nf = f.shape[0]
     inv_h = 1.0 / h
     q2max = q_max * q_max
     for i in prange(nq):
-        cx = int(np.floor((xq[i] - xmin) / cs))
+        cx = _cell_x(xq[i], xmin, csx, ncx, period)
         cy = int(np.floor((yq[i] - ymin) / cs))
         m00 = m01 = m02 = m11 = m12 = m22 = 0.0
         a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = e0 = e1 = e2 = 0.0
         for jy in range(cy - 1, cy + 2):
             if jy < 0 or jy >= ncy:
                 continue
-            for jx in range(cx - 1, cx + 2):
-                if jx < 0 or jx >= ncx:
+            for m in range(3):
+                jx = _visit_x(cx, m, ncx, period)
+                if jx < 0:
                     continue
                 c = jy * ncx + jx
                 for k in range(start[c], start[c + 1]):
                     b = order[k]
                     if not use[b]:
                         continue
-                    dx = (x[b] - xq[i]) * inv_h
+                    dx = _image(x[b] - xq[i], period) * inv_h
                     dy = (y[b] - yq[i]) * inv_h
                     q2 = dx * dx + dy * dy
                     if q2 >= q2max:
@@ -186,15 +229,16 @@ def interpolate(xq, yq, x, y, vol, f, use, grid: Grid, h: float, kernel: str):
         q = _query_order(xq, yq, grid)  # queries in cell order: neighbouring queries read the same cells
         o, g, fb = np.empty((nf, nq)), np.empty((nf, 2, nq)), np.zeros(nq, np.bool_)
         _interpolate(xq[q], yq[q], x, y, vol, np.ascontiguousarray(f, np.float64), use, grid.start, grid.order,
-                     grid.xmin, grid.ymin, grid.cs, grid.ncx, grid.ncy, float(h), KERNEL_CODES[kernel],
-                     *_norm(kernel), o, g, fb)
+                     grid.xmin, grid.ymin, grid.cs, grid.csx or grid.cs, grid.period, grid.ncx, grid.ncy, float(h),
+                     KERNEL_CODES[kernel], *_norm(kernel), o, g, fb)
         out[:, q], grad[:, :, q], fallback[q] = o, g, fb
     return out, grad, int(np.count_nonzero(fallback))
 
 
 def _query_order(xq, yq, grid: Grid) -> np.ndarray:
     """A permutation of the query points sorting them by the grid's cells (stable)."""
-    cx = np.clip(np.floor((xq - grid.xmin) / grid.cs), -1, grid.ncx)
+    xs = xq - grid.xmin if grid.period <= 0 else (xq - grid.xmin) % grid.period
+    cx = np.clip(np.floor(xs / (grid.csx or grid.cs)), -1, grid.ncx)
     cy = np.clip(np.floor((yq - grid.ymin) / grid.cs), -1, grid.ncy)
     return np.argsort(cy * (grid.ncx + 2) + cx, kind="stable")
 
@@ -208,9 +252,10 @@ def _norm(kernel: str) -> tuple[float, float]:
 
 
 @pjit
-def _nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, start, order, xmin, ymin, cs, ncx, ncy, r2max, d, nxo, nyo):
+def _nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, start, order, xmin, ymin, cs, csx, period, ncx, ncy, r2max, d,
+                  nxo, nyo):
     for i in prange(xq.shape[0]):
-        cx = int(np.floor((xq[i] - xmin) / cs))
+        cx = _cell_x(xq[i], xmin, csx, ncx, period)
         cy = int(np.floor((yq[i] - ymin) / cs))
         best = -np.inf
         bx = 0.0
@@ -218,15 +263,16 @@ def _nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, start, order, xmin, ymin, c
         for jy in range(cy - 1, cy + 2):
             if jy < 0 or jy >= ncy:
                 continue
-            for jx in range(cx - 1, cx + 2):
-                if jx < 0 or jx >= ncx:
+            for m in range(3):
+                jx = _visit_x(cx, m, ncx, period)
+                if jx < 0:
                     continue
                 c = jy * ncx + jx
                 for k in range(start[c], start[c + 1]):
                     b = order[k]
                     if kind[b] != WALL:
                         continue
-                    ex = xq[i] - x[b]
+                    ex = _image(xq[i] - x[b], period)
                     ey = yq[i] - y[b]
                     if ex * ex + ey * ey >= r2max:
                         continue
@@ -257,6 +303,6 @@ def nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, grid: Grid, radius: float):
     nyo = np.empty(nq)
     if nq:
         _nearest_wall(np.ascontiguousarray(xq, np.float64), np.ascontiguousarray(yq, np.float64), x, y, kind, nx,
-                      ny, dwall, grid.start, grid.order, grid.xmin, grid.ymin, grid.cs, grid.ncx, grid.ncy,
-                      float(radius) ** 2, d, nxo, nyo)
+                      ny, dwall, grid.start, grid.order, grid.xmin, grid.ymin, grid.cs, grid.csx or grid.cs,
+                      grid.period, grid.ncx, grid.ncy, float(radius) ** 2, d, nxo, nyo)
     return d, nxo, nyo

@@ -31,7 +31,8 @@ Contract
 * Openings: a tracer whose new position lies beyond an opening's line (inside its width, on the buffer side)
   has left the fluid: it is ended (no longer sampled, never restarted; its id stays ended).
 * :meth:`state` / :meth:`restore`: every array, so a resumed run continues bit for bit.
-* Periodic scenes are refused (the interpolation has no minimum image).
+* Periodic scenes: the interpolation takes the minimum image in x and a tracer's x is wrapped into the period
+  [x0, x0 + period) after each step, as the fluid's.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ from __future__ import annotations
 import numpy as np
 
 from hemosph.config.kinds import GHOST, WALL
-from hemosph.config.scene import SceneError
 from hemosph.physics.interpolate import bin_points, interpolate, nearest_wall
 from hemosph.run.diagnostics import GIERSIEPEN_EXPONENT
 
@@ -60,9 +60,8 @@ class Tracers:
     """The tracers of one run, sorted by id (see the module docstring)."""
 
     def __init__(self, sim):
-        if sim.period_x > 0:
-            raise SceneError("tracking.paths = tracers does not support periodic scenes (no minimum image in the "
-                             "tracers' interpolation); use tracking.paths = particles")
+        self.period = float(sim.period_x)
+        self.x0 = float(sim.layout.x0) if self.period > 0 else 0.0
         self.kernel = sim.scene.numerics.kernel
         self.h = sim.h
         self.cs = sim.support
@@ -80,7 +79,7 @@ class Tracers:
         """The data of the interpolation at the solver's current state, permuted into cell order (contiguous
         reads; each query's sums then run in that fixed order): (x, y, vol, f, use, kind, nx, ny, dwall, grid)."""
         P = sim.P
-        grid = bin_points(P.x, P.y, self.cs)
+        grid = bin_points(P.x, P.y, self.cs, self.period)
         o = grid.order
         kind = P.kind[o]
         wall = kind == WALL
@@ -148,6 +147,8 @@ class Tracers:
         c1, c0 = 1.0 + 0.5 * r, -0.5 * r
         x1 = x0 + dt * (c1 * a["u"][idx] + c0 * a["u_prev"][idx])
         y1 = y0 + dt * (c1 * a["v"][idx] + c0 * a["v_prev"][idx])
+        if self.period > 0:  # into [x0, x0 + period), as the fluid (hemosph.physics.integrate.wrap_x)
+            x1 = self.x0 + (x1 - self.x0) % self.period
         data = self._field(sim)
         x1, y1 = self._walls(data, idx, x1, y1)
         a["x"][idx], a["y"][idx] = x1, y1
