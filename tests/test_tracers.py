@@ -103,9 +103,10 @@ def test_nearest_wall_is_the_signed_distance_in_a_box_corners_included():
 
 
 # --- tracers in a prescribed field ------------------------------------------------------------
-def _rotation_sim(omega=1.0, dx=0.05):
+def _rotation_sim(omega=1.0, dx=0.05, velocity="fluid"):
     """A stand-in for the solver: fluid particles on a lattice over [-1, 1]^2 in rigid rotation about 0."""
-    scene = hemosph.load_scene("cavity", {"numerics.dx": dx})
+    scene = hemosph.load_scene("cavity", {"numerics.dx": dx, "tracking.select": "all", "tracking.paths": "tracers",
+                                          "tracking.tracer_velocity": velocity})
     g = np.arange(-1.0, 1.0 + 1e-9, dx)
     X, Y = (a.ravel() for a in np.meshgrid(g, g))
     P = Particles.make(X, Y, Kind.fluid, 1.0, dx * dx)
@@ -150,6 +151,39 @@ def test_tracers_in_a_rigid_rotation_trace_circles():
     assert np.allclose(tr.a["age"], n * dt) and tr.clamped.sum() == 0 and tr.fallbacks == 0
 
 
+def test_transport_tracers_in_a_rigidly_rotating_particle_cloud_trace_circles():
+    """tracer_velocity = transport: the particles turn by theta = w dt per step; their chords, placed at the chords'
+    midpoints, are the linear field w(m) = (2 / dt) i tan(theta / 2) m, which the interpolation reproduces, so the
+    tracers must follow the explicit midpoint rule on it: z~ = z + dt w_prev / 2, w = w(z~), z += dt w."""
+    omega, dt = 1.0, 0.01
+    sim = _rotation_sim(omega, velocity="transport")
+    tr = Tracers(sim)
+    tr.spawn(sim, np.flatnonzero(np.hypot(sim.P.x, sim.P.y) < 0.5))
+    z0 = tr.a["x"] + 1j * tr.a["y"]
+    n = round(2 * math.pi / (omega * dt))
+    sim.last_dt = dt
+    turn = np.exp(1j * omega * dt)
+    for _ in range(n):
+        zp = (sim.P.x + 1j * sim.P.y) * turn
+        sim.P.x[:], sim.P.y[:] = zp.real, zp.imag
+        sim.P.u[:], sim.P.v[:] = -omega * sim.P.y, omega * sim.P.x
+        tr.advance(sim)
+    z = tr.a["x"] + 1j * tr.a["y"]
+    k = 2j * math.tan(0.5 * omega * dt) / dt
+    zk, w = z0.copy(), 1j * omega * z0  # a new tracer's first midpoint uses its interpolated u
+    for _ in range(n):
+        w = k * (zk + 0.5 * dt * w)
+        zk = zk + dt * w
+    np.testing.assert_allclose(np.abs(z - zk), 0.0, atol=1e-12)
+    r0 = np.abs(z0)
+    away = r0 > 0.01
+    # the rule's error: its midpoint misses the chord's by O((w dt)^2), so O((w dt)^3) per step, 2 pi (w dt)^2 per
+    # turn at most; a first-order rule (the end point instead of the midpoint) is off by pi w dt = 3 %
+    assert np.max(np.abs(np.abs(z[away]) / r0[away] - 1)) < 2 * math.pi * (omega * dt) ** 2
+    exact = z0 * np.exp(1j * omega * n * dt)  # where the particle that started there is now
+    assert np.max(np.abs(z - exact)) < 2 * math.pi * (omega * dt) ** 2 * np.max(r0) and tr.fallbacks == 0
+
+
 def test_periodic_interpolation_equals_the_interpolation_of_the_replicated_cloud():
     x, y, vol = _cloud(n=12)
     period = 1.2
@@ -179,10 +213,11 @@ def test_paths_tracers_needs_a_tracked_selection():
 # --- in the solver ----------------------------------------------------------------------------
 CAVITY = {"numerics.dx": 0.1, "fluid.nu": 0.01, "tracking.select": "all", "tracking.paths": "tracers",
           "numerics.reorder_every": 2}
+FLUID = {**CAVITY, "tracking.tracer_velocity": "fluid"}
 
 
 def test_a_tracer_pressed_into_a_wall_stays_in_the_fluid_and_is_counted(compiled):
-    sim = hemosph.Simulation(hemosph.load_scene("cavity", CAVITY))
+    sim = hemosph.Simulation(hemosph.load_scene("cavity", FLUID))
     tr = sim.tracker.tracers
     i = int(np.argmax(tr.a["x"]))  # one next to the right wall (at x = 1 + dx / 2, the wall particles' line)
     tr.a["u"][i], tr.a["v"][i] = 50.0, 0.0  # k1 that carries it far into the wall
@@ -213,8 +248,9 @@ def test_tracers_start_at_their_particles_and_then_follow_their_own_paths(compil
     assert np.all(rows["sacc"] > 0)
 
 
-def test_checkpoint_restores_tracers_bit_for_bit(compiled):
-    scene = hemosph.load_scene("cavity", CAVITY)
+@pytest.mark.parametrize("velocity", ["transport", "fluid"])
+def test_checkpoint_restores_tracers_bit_for_bit(compiled, velocity):
+    scene = hemosph.load_scene("cavity", {**CAVITY, "tracking.tracer_velocity": velocity})
     a = hemosph.Simulation(scene)
     a.advance(0.3)
     arrays, state = a.checkpoint_state()
@@ -246,7 +282,7 @@ DUCT = {"numerics.dx": 0.0003, "numerics.threads": 1, "tracking.select": "all", 
 
 
 def test_a_tracer_beyond_an_outlet_is_ended_and_entering_particles_get_tracers():
-    sim = hemosph.Simulation(hemosph.load_scene("duct", DUCT))
+    sim = hemosph.Simulation(hemosph.load_scene("duct", {**DUCT, "tracking.tracer_velocity": "fluid"}))
     tr = sim.tracker.tracers
     n0 = tr.ids.size
     out = next(op for op in sim.openings if op.kind == Kind.outlet)

@@ -291,6 +291,10 @@ class Tracking:
     seed: int = _f(0, ge=0, doc="select = random: seed of numpy's default_rng for the draw")
     regions: tuple = _f((), shapes=True, doc="named regions {name = box or polygon, ...}: crossings by tracked "
                                              "particles become region_entered / region_left events")
+    tracer_velocity: str = _f("transport", choices=("transport", "fluid"),
+                              doc="paths = tracers: the field the tracers move through, the particles' transport "
+                                  "velocity over each step (transport: their displacement / dt, shifting included) "
+                                  "or the particles' velocity u (fluid)")
     paths: str = _f("particles", choices=("particles", "tracers"),
                     doc="what the samples of a tracked id follow: the SPH particle (particles) or a massless "
                         "tracer advected through the interpolated velocity from where the particle was when "

@@ -510,7 +510,8 @@ class Simulation:
             rec.add_rows("events", cols)
 
     def sample_arrays(self) -> dict[str, np.ndarray] | None:
-        """Rows of the tracked particles for the samples table (None when nothing is tracked)."""
+        """Rows of the tracked particles for the samples table (None when nothing is tracked); with
+        ``tracking.paths = "tracers"`` the rows of their tracers (:meth:`hemosph.run.tracking.Tracker.sample_rows`)."""
         if self.tracker is None:
             return None
         if self.tracker.tracers is not None:  # tracking.paths = tracers: the tracers' rows (hemosph.run.tracers)

@@ -51,7 +51,7 @@ WALL_RADIUS = 2.0
 
 #: the per-tracer float arrays; named like the Particles arrays the samples fields read (hemosph.config.fields)
 FLOATS = ("x", "y", "u", "v", "p", "rho", "age", "tau", "omega", "sacc", "dose", "above1", "above2", "tau_pow",
-          "u_prev", "v_prev", "dt_prev")
+          "u_prev", "v_prev", "dt_prev", "wu", "wv")
 #: the history a tracer takes over from its particle at birth
 INHERITED = ("age", "sacc", "dose", "above1", "above2")
 
@@ -68,6 +68,10 @@ class Tracers:
         self.dx = sim.scene.numerics.dx
         self.mu = sim.rho0 * sim.nu
         self.thr = tuple(float(t) for t in sim.scene.tracking.thresholds)
+        self.mode = sim.scene.tracking.tracer_velocity
+        self.pid = np.zeros(0, np.int64)  # the particles' ids, sorted, and their positions after the last step
+        self.px = np.zeros(0)
+        self.py = np.zeros(0)
         self.ids = np.zeros(0, np.int64)
         self.a = {k: np.zeros(0) for k in FLOATS}
         self.alive = np.zeros(0, np.bool_)
@@ -90,6 +94,34 @@ class Tracers:
         f[3] = P.rho[o]
         grid.order = np.arange(P.n, dtype=np.int64)
         return (P.x[o], P.y[o], P.m[o] / P.rho[o], f, kind != GHOST, kind, P.nx[o], P.ny[o], P.dwall[o], grid)
+
+    def _transport(self, sim, dt):
+        """The particles' transport velocity over the last step, w_b = (x_b^{n+1} - x_b^n) / dt (shifting included),
+        placed at the step's midpoints (x_b^n + x_b^{n+1}) / 2, as interpolation data; the wall-surface particles
+        carry the wall velocity, a particle without a position at t^n its velocity u_b."""
+        P = sim.P
+        j = np.minimum(np.searchsorted(self.pid, P.id), max(self.pid.size - 1, 0))
+        have = self.pid[j] == P.id if self.pid.size else np.zeros(P.n, np.bool_)
+        ddx = np.where(have, P.x - self.px[j], P.u * dt) if self.pid.size else P.u * dt
+        ddy = np.where(have, P.y - self.py[j], P.v * dt) if self.pid.size else P.v * dt
+        if self.period > 0:
+            ddx -= self.period * np.rint(ddx / self.period)
+        wall = P.kind == WALL
+        mx = np.where(wall, P.x, P.x - 0.5 * ddx)
+        my = np.where(wall, P.y, P.y - 0.5 * ddy)
+        grid = bin_points(mx, my, self.cs, self.period)
+        o = grid.order
+        f = np.empty((2, P.n))
+        np.copyto(f[0], np.where(wall, P.uw, ddx / dt)[o])
+        np.copyto(f[1], np.where(wall, P.vw, ddy / dt)[o])
+        grid.order = np.arange(P.n, dtype=np.int64)
+        return (mx[o], my[o], (P.m / P.rho)[o], f, P.kind[o] != GHOST, None, None, None, None, grid)
+
+    def _remember(self, sim) -> None:
+        """The particles' positions now, by id: the start of the next step's displacement."""
+        P = sim.P
+        order = np.argsort(P.id, kind="stable")
+        self.pid, self.px, self.py = P.id[order], P.x[order], P.y[order]
 
     def _eval(self, data, x, y, rows=4):
         px, py, vol, f, use, _, _, _, _, grid = data
@@ -127,6 +159,9 @@ class Tracers:
         idx = np.arange(n0, self.ids.size)
         val, grad = self._eval(self._field(sim), self.a["x"][idx], self.a["y"][idx])
         self._set(idx, val, grad)
+        self.a["wu"][idx], self.a["wv"][idx] = self.a["u"][idx], self.a["v"][idx]
+        if not self.pid.size:
+            self._remember(sim)
         order = np.argsort(self.ids, kind="stable")
         self.ids = self.ids[order]
         self.alive, self.clamped = self.alive[order], self.clamped[order]
@@ -141,12 +176,19 @@ class Tracers:
         dt = sim.last_dt
         a = self.a
         x0, y0 = a["x"][idx], a["y"][idx]
-        dtp = a["dt_prev"][idx]
-        # variable-step Adams-Bashforth 2; forward Euler where there is no previous step (dt_prev = 0)
-        r = np.where(dtp > 0.0, dt / np.where(dtp > 0.0, dtp, 1.0), 0.0)
-        c1, c0 = 1.0 + 0.5 * r, -0.5 * r
-        x1 = x0 + dt * (c1 * a["u"][idx] + c0 * a["u_prev"][idx])
-        y1 = y0 + dt * (c1 * a["v"][idx] + c0 * a["v_prev"][idx])
+        if self.mode == "transport":  # explicit midpoint through the particles' displacement of the step
+            val, _ = self._eval(self._transport(sim, dt), x0 + 0.5 * dt * a["wu"][idx], y0 + 0.5 * dt * a["wv"][idx],
+                                rows=2)
+            a["wu"][idx], a["wv"][idx] = val[0], val[1]
+            x1 = x0 + dt * val[0]
+            y1 = y0 + dt * val[1]
+        else:  # variable-step Adams-Bashforth 2; forward Euler where there is no previous step (dt_prev = 0)
+            dtp = a["dt_prev"][idx]
+            r = np.where(dtp > 0.0, dt / np.where(dtp > 0.0, dtp, 1.0), 0.0)
+            c1, c0 = 1.0 + 0.5 * r, -0.5 * r
+            x1 = x0 + dt * (c1 * a["u"][idx] + c0 * a["u_prev"][idx])
+            y1 = y0 + dt * (c1 * a["v"][idx] + c0 * a["v_prev"][idx])
+        self._remember(sim)
         if self.period > 0:  # into [x0, x0 + period), as the fluid (hemosph.physics.integrate.wrap_x)
             x1 = self.x0 + (x1 - self.x0) % self.period
         data = self._field(sim)
@@ -207,7 +249,8 @@ class Tracers:
     def state(self) -> dict[str, np.ndarray]:
         out = {f"tracer_{k}": v.copy() for k, v in self.a.items()}
         out.update({"tracer_ids": self.ids.copy(), "tracer_alive": self.alive.copy(),
-                    "tracer_clamped": self.clamped.copy()})
+                    "tracer_clamped": self.clamped.copy(), "tracer_pid": self.pid.copy(), "tracer_px": self.px.copy(),
+                    "tracer_py": self.py.copy()})
         return out
 
     def restore(self, arrays: dict[str, np.ndarray]) -> None:
@@ -215,3 +258,6 @@ class Tracers:
         self.alive = np.asarray(arrays["tracer_alive"], np.bool_).copy()
         self.clamped = np.asarray(arrays["tracer_clamped"], np.int64).copy()
         self.a = {k: np.asarray(arrays[f"tracer_{k}"], np.float64).copy() for k in FLOATS}
+        self.pid = np.asarray(arrays["tracer_pid"], np.int64).copy()
+        self.px = np.asarray(arrays["tracer_px"], np.float64).copy()
+        self.py = np.asarray(arrays["tracer_py"], np.float64).copy()
