@@ -208,6 +208,8 @@ def test_periodic_interpolation_equals_the_interpolation_of_the_replicated_cloud
 def test_paths_tracers_needs_a_tracked_selection():
     with pytest.raises(SceneError, match="tracking.paths = tracers"):
         hemosph.load_scene("cavity", {"tracking.paths": "tracers"})
+    with pytest.raises(SceneError, match="tracking.tracer_velocity applies only"):
+        hemosph.load_scene("cavity", {"tracking.select": "all", "tracking.tracer_velocity": "fluid"})
 
 
 # --- in the solver ----------------------------------------------------------------------------

@@ -578,6 +578,8 @@ def _check_tracking(s: Scene, errors: list[str]) -> None:
         errors.append("tracking.regions reports crossings by tracked particles; set tracking.select (e.g. all)")
     if tr.paths == "tracers" and tr.select == "none":
         errors.append("tracking.paths = tracers follows the tracked particles' paths; set tracking.select (e.g. all)")
+    if tr.tracer_velocity != "transport" and tr.paths != "tracers":
+        errors.append(f"tracking.tracer_velocity applies only to tracking.paths = tracers; got {tr.paths}")
 
 
 def from_dict(data: dict) -> Scene:
