@@ -20,7 +20,8 @@ Contract
   forward Euler (r = 0) on a tracer's first step.  Its local error is O(dt^3); the solver's step is set by the
   sound speed (u dt ~ 10^-2 dx), so the time error is far below the interpolation's.
   The shear history along the tracer's path is integrated with the trapezoid rule from the interpolated
-  velocity gradient L at x^n and x^{n+1}: tau = mu sqrt(2 D:D), D = (L + L^T) / 2, omega = dv/dx - du/dy,
+  velocity gradient L at x^n and x^{n+1}: tau = mu sqrt(2 D':D'), D' = D - (tr D / 2) I, D = (L + L^T) / 2 (as
+  the fluid particles', :func:`hemosph.run.diagnostics.accumulate_shear`), omega = dv/dx - du/dy,
   sacc += dt (tau^n + tau^{n+1}) / 2, dose += dt (tau^n^e + tau^{n+1}^e) / 2 with e = alpha / beta
   (Giersiepen et al. 1990, accumulated as Grigioni et al. 2005), t_above_k += dt where tau^{n+1} > threshold_k,
   age += dt (the same definitions as the particles', hemosph.run.diagnostics.accumulate_shear).
@@ -134,8 +135,8 @@ class Tracers:
         a["u"][idx], a["v"][idx], a["p"][idx], a["rho"][idx] = val[0], val[1], val[2], val[3]
         dudx, dudy = grad[0, 0], grad[0, 1]
         dvdx, dvdy = grad[1, 0], grad[1, 1]
-        exy = 0.5 * (dudy + dvdx)
-        tau = self.mu * np.sqrt(2.0 * (dudx * dudx + dvdy * dvdy + 2.0 * exy * exy))
+        # mu sqrt(2 D':D') of the traceless strain rate, as the fluid particles' (hemosph.run.diagnostics)
+        tau = self.mu * np.sqrt((dudx - dvdy) ** 2 + (dudy + dvdx) ** 2)
         a["tau"][idx] = tau
         a["omega"][idx] = dvdx - dudy
         a["tau_pow"][idx] = np.power(tau, GIERSIEPEN_EXPONENT)
