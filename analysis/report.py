@@ -1421,6 +1421,23 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
 
 
 # ------------------------------------------------------------------------------------------ parameters
+#: how far tracked histories stray from material paths: the median drift of a tracked path's stream-function value
+#: over 10 turnovers of the steady cavity vortex (Re = 1000, dx = 1/40, the default numerics), in |psi_min|, for
+#: each tracking.paths (validation/material_paths/material_paths.csv, run cavity-dx40-fickian-tracers-transport;
+#: tests/test_report.py checks these against that table)
+MATERIAL_PATH_DRIFT = {"particles": 0.084, "tracers": 0.047}
+
+
+def _material_words(tracking: dict) -> str:
+    paths = tracking.get("paths", "particles")
+    d = MATERIAL_PATH_DRIFT.get(paths)
+    if d is None:
+        return f"{paths} (no measured bound)"
+    return (f"{paths}: material to within a median stream-function drift of {100 * d:.2g} % of |psi_min| over 10 "
+            f"turnovers of the steady cavity vortex at dx = 1/40 (validation/material_paths; the 1 % target is not "
+            f"met)")
+
+
 def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
     """(rows of the run-parameter table, notes on what could not be told)."""
     st, m = ctx.store, ctx.store.manifest
@@ -1432,6 +1449,9 @@ def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
             ("hemosph version / created", f"{m.get('hemosph_version')} / {m.get('created')}")]
     if meta.get("synthetic"):
         rows.append(("synthetic store", f"{meta['synthetic']} (hemosph.app.testing.write_synthetic_store, not a run)"))
+    tracking = ctx.scene.get("tracking", {})
+    if tracking.get("select", "none") != "none":
+        rows.append(("tracked paths", _material_words(tracking)))
     rows.append(("dx, h, kernel", f"{_g(ctx.dx)} m, {_g(ctx.h)} m, {ctx.kernel}"))
     fl = ctx.scene.get("fluid", {})
     rows.append(("rho0, nu", f"{_g(fl.get('rho0'))} kg/m^3, {_g(fl.get('nu'))} m^2/s"))

@@ -267,3 +267,13 @@ def test_wall_shear_piece_on_plug_flow_is_the_slip_formula(tmp_path):
     np.testing.assert_allclose(walls["osi"], 0.0, atol=1e-12)
     ws = pd.read_csv(rep.out / "wall_shear.csv").dropna(subset=["tau_w"])
     assert (ws.loc[ws["y"] < 1e-9, "tau_w"] > 0).all() and (ws.loc[ws["y"] > 0.002 - 1e-9, "tau_w"] < 0).all()
+
+
+def test_the_material_path_bound_the_reports_print_is_the_committed_measurement():
+    table = pd.read_csv(Path(__file__).resolve().parent.parent / "validation" / "material_paths" / "material_paths.csv")
+    rows = table[(table.run == "cavity-dx40-fickian-tracers-transport") & (table.turnovers == 10)]
+    measured = {p.split(" ")[0]: m for p, m in zip(rows.paths, rows["median"])}
+    assert set(measured) == set(R.MATERIAL_PATH_DRIFT)
+    for paths, m in measured.items():
+        assert R.MATERIAL_PATH_DRIFT[paths] == pytest.approx(m, abs=0.0005), paths
+    assert "4.7 % of |psi_min|" in R._material_words({"paths": "tracers"})
