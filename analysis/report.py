@@ -1433,7 +1433,7 @@ def _material_words(tracking: dict) -> str:
     d = MATERIAL_PATH_DRIFT.get(paths)
     if d is None:
         return f"{paths} (no measured bound)"
-    return (f"{paths}: material to within a median stream-function drift of {100 * d:.2g} % of |psi_min| over 10 "
+    return (f"{paths}: material to within a median stream-function drift of {100 * d:.2g} % of the vortex's psi_min over 10 "
             f"turnovers of the steady cavity vortex at dx = 1/40 (validation/material_paths; the 1 % target is not "
             f"met)")
 

@@ -276,4 +276,5 @@ def test_the_material_path_bound_the_reports_print_is_the_committed_measurement(
     assert set(measured) == set(R.MATERIAL_PATH_DRIFT)
     for paths, m in measured.items():
         assert R.MATERIAL_PATH_DRIFT[paths] == pytest.approx(m, abs=0.0005), paths
-    assert "4.7 % of |psi_min|" in R._material_words({"paths": "tracers"})
+    assert "4.7 % of the vortex's psi_min" in R._material_words({"paths": "tracers"})
+    assert "|" not in R._material_words({"paths": "particles"})  # a table cell of the report
