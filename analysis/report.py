@@ -1433,9 +1433,9 @@ def _material_words(tracking: dict) -> str:
     d = MATERIAL_PATH_DRIFT.get(paths)
     if d is None:
         return f"{paths} (no measured bound)"
-    return (f"{paths}: material to within a median stream-function drift of {100 * d:.2g} % of the vortex's psi_min over 10 "
-            f"turnovers of the steady cavity vortex at dx = 1/40 (validation/material_paths; the 1 % target is not "
-            f"met)")
+    return (f"{paths}: material to within a median stream-function drift of {100 * d:.2g} % of the vortex's psi_min "
+            f"over 10 turnovers of the steady cavity vortex at dx = 1/40 (validation/material_paths; the 1 % target "
+            f"is not met)")
 
 
 def _parameters(ctx: _Context) -> tuple[list[tuple[str, str]], list[str]]:
