@@ -113,9 +113,11 @@ def clean_clone(a, env) -> None:
              f"| of which the solver (run log; its first step compiles: "
              f"{compiling.group(1) if compiling else '?'} s) | {solver:.0f} s |",
              f"| **first `make run`, install included** | **{t_install + t_run:.0f} s** "
-             f"({(t_install + t_run) / 60:.1f} min) |"]
+             f"({(t_install + t_run) / 60:.1f} min) |", "",
+             "pip took its wheels from this machine's pip cache; on a machine that downloads them the install takes "
+             "longer."]
     RES.mkdir(parents=True, exist_ok=True)
-    (RES / "make_run_clean_clone.md").write_text("\n".join(lines) + "\n")
+    (RES / "mainjob_time.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
