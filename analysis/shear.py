@@ -127,28 +127,32 @@ def noise_floor(store) -> dict:
     """The run's particle-noise floor of tau (see the module docstring), in Pa: ``scale = mu U / h``,
     ``tau_median``, ``tau_mean``, ``tau_p99`` = NOISE_FLOOR times the scale, and ``dose_rate`` [Pa^(alpha/beta)]
     = NOISE_FLOOR["dose_moment"] scale^(alpha/beta), the noise's rate of dose accumulation; with ``U``, ``h``,
-    ``mu``, ``kernel`` and its NOISE_FLOOR entry ``k``.  U, h, mu and the kernel come from the store's scene
-    (``scene.u_max``, ``scene.h``, rho0 nu, numerics.kernel); a scene that does not load takes c and h from the
-    manifest's meta and U = c / numerics.c_factor.  ValueError when neither tells, or for a kernel without a
-    measured floor."""
+    ``mu``, ``kernel`` and its NOISE_FLOOR entry ``k``.  From the store alone: c and h as the manifest's meta
+    records them (the solver's), U = c / numerics.c_factor, mu = rho0 nu and the kernel from scene.toml (the
+    scene dataclasses' defaults for keys it omits); an older store without c and h in its manifest resolves its
+    scene (``scene.u_max``, ``scene.h``).  ValueError when neither tells, or for a kernel without a measured
+    floor."""
     st = residence.as_store(store)
-    try:
-        from hemosph.config.scene import load_scene
+    meta = st.manifest.get("meta", {}) or {}
+    sd = residence.scene_dict(st)
+    num, fl = sd.get("numerics", {}), sd.get("fluid", {})
+    if "c" in meta and "h" in meta:  # what the run used (the solver's c = c_factor U and h), from the store alone
+        from hemosph.config.scene import Fluid, Numerics  # plain dataclasses: the defaults of keys a scene omits
 
-        sc = load_scene(st.path / "scene.toml")
+        U = float(meta["c"]) / float(num.get("c_factor", Numerics().c_factor))
+        h = float(meta["h"])
+        mu = float(fl.get("rho0", Fluid().rho0)) * float(fl.get("nu", Fluid().nu))
+        kernel = str(num.get("kernel", Numerics().kernel))
+    else:
+        try:  # an older store without c and h in its manifest: its scene, resolved
+            from hemosph.config.scene import load_scene
+
+            sc = load_scene(st.path / "scene.toml")
+        except Exception:  # noqa: BLE001 - a foreign scene file
+            raise ValueError("the manifest records no c and h and the scene does not load: the run's velocity "
+                             "scale is unknown") from None
         U, h, mu = float(sc.u_max), float(sc.h), float(sc.fluid.rho0 * sc.fluid.nu)
         kernel = sc.numerics.kernel
-    except Exception:  # noqa: BLE001 - an old or foreign scene file: the manifest's record of c and h
-        meta = st.manifest.get("meta", {})
-        sd = residence.scene_dict(st)
-        if "c" not in meta or "h" not in meta:
-            raise ValueError("the scene does not load and the manifest records no c and h: the run's velocity "
-                             "scale is unknown") from None
-        U = float(meta["c"]) / float(sd.get("numerics", {}).get("c_factor", 10.0))
-        h = float(meta["h"])
-        fl = sd.get("fluid", {})
-        mu = float(fl.get("rho0", 1000.0)) * float(fl.get("nu", 1e-6))
-        kernel = str(sd.get("numerics", {}).get("kernel", "quartic"))
     if kernel not in NOISE_FLOOR:
         raise ValueError(f"no noise floor measured for the kernel {kernel!r} (tests/test_shear_noise.py measures "
                          f"{sorted(NOISE_FLOOR)})")

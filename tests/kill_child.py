@@ -21,6 +21,9 @@ import sys
 
 def main(argv):
     sig, where, n = getattr(signal, f"SIG{argv[0]}"), argv[1], int(argv[2])
+    # Ctrl-C as at a terminal: a test run started in the background (a shell job, some CI runners) inherits
+    # SIGINT ignored, and Python then installs no KeyboardInterrupt handler, so the signal would do nothing
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     args = argv[argv.index("--") + 1:]
 
     def fire():

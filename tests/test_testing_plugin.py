@@ -410,11 +410,13 @@ def test_readme_plugin_example_runs_on_the_duct_and_on_a_closed_cavity(pytester,
     pytester.makepyfile(test_readme=code)
     pytester.runpytest(*_plugin_args(), "-o", "hemosph_t_end=0.02").assert_outcomes(passed=1)
     pytester.makeini(ini)
-    pytester.makepyfile(test_scene="def test_cavity(hemosph_store):\n"
+    # not test_scene.py: the suite's own tests/test_scene.py is imported by that name in this process
+    pytester.makepyfile(test_plugin_cavity="def test_cavity(hemosph_store):\n"
                                    "    assert hemosph_store.scene()['scene']['name'] == 'cavity'\n"
                                    "    assert hemosph_store.openings() == [] and len(hemosph_store.samples()) > 0\n"
                                    "def test_not_duct(hemosph_store):\n"
                                    "    assert hemosph_store.scene()['scene']['name'] == 'duct'\n")
     res = pytester.runpytest(*_plugin_args(), "-v")
     res.assert_outcomes(passed=2, failed=1)
-    res.stdout.fnmatch_lines(["*test_readme.py::test_my_store PASSED*", "*test_scene.py::test_not_duct FAILED*"])
+    res.stdout.fnmatch_lines(["*test_plugin_cavity.py::test_not_duct FAILED*",  # collected before test_readme.py
+                              "*test_readme.py::test_my_store PASSED*"])
