@@ -42,15 +42,13 @@
 
 # %%
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
 import hemosph
 from analysis import plots, residence
-from hemosph.app.mainjob import notebook_setup, study_store
-from hemosph.config import cardiac
+from hemosph.app.mainjob import notebook_setup, study_cycle, study_store
 
 NB = notebook_setup("residence_time_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -87,20 +85,11 @@ print(f"dx = {dx:g} m, t_end = {t_end:.4g} s, {int(g['n_fluid'].iloc[0])} fluid 
 
 # %%
 inlet, motion = sc.get("inlet", {}), sc.get("motion", {})
+cyc = study_cycle(sc, outline)  # hemosph.app.mainjob: a beating chamber's phases, or the inlet's waves
+T, T0, T_source, WAVES, PHASES = cyc.T, cyc.t0, cyc.source, cyc.waves, cyc.phases
 END_DIASTOLE = None  # where the classical EF is defined, when it is not the cycle start
-if str(motion.get("law", "none")) != "none":  # a beating chamber: hemosph.config.cardiac's phases
-    T, T0, T_source = float(motion["period"]), float(motion.get("settle", 0.0)), "motion.period after motion.settle"
-    PHASES = {ph: (a, b) for ph, a, b in cardiac.phase_bounds(SimpleNamespace(**motion))}
-    WAVES = [("E wave", *PHASES["e_wave"]), ("A wave", *PHASES["a_wave"])]
-else:
-    T0 = 0.0
-    if float(inlet.get("period", 0.0) or 0.0) > 0:
-        T, T_source = float(inlet["period"]), "inlet.period"
-    else:
-        T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
-    WAVES = residence.inflow_waves(inlet, T)
-    if inlet.get("waveform") == "table":
-        END_DIASTOLE = WAVES[-1][2]  # end of the last inflow wave
+if PHASES is None and inlet.get("waveform") == "table":
+    END_DIASTOLE = WAVES[-1][2]  # end of the last inflow wave
 n_cycles = int(np.floor((t_end - T0) / T * (1 + 1e-9) + 1e-9))
 assert n_cycles >= 1, f"the store ends at t = {t_end:g} s, before one cycle of {T:g} s from t0 = {T0:g} s"
 print(f"cycle T = {T:.4g} s ({T_source}) from t0 = {T0:.4g} s, {n_cycles} complete cycle(s) in the store")

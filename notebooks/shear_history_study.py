@@ -46,15 +46,13 @@
 
 # %%
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
 import hemosph
 from analysis import pathlines, residence, shear
-from hemosph.app.mainjob import notebook_setup, study_store
-from hemosph.config import cardiac
+from hemosph.app.mainjob import notebook_setup, study_cycle, study_store
 
 NB = notebook_setup("shear_history_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -85,17 +83,8 @@ print(f"dx = {sc.get('numerics', {}).get('dx')} m, t_end = {t_end:.4g} s, mu = {
 
 # %%
 inlet, motion = sc.get("inlet", {}), sc.get("motion", {})
-if str(motion.get("law", "none")) != "none":  # a beating chamber: hemosph.config.cardiac's phases
-    T, T0, T_source = float(motion["period"]), float(motion.get("settle", 0.0)), "motion.period after motion.settle"
-    PHASES = {ph: (a, b) for ph, a, b in cardiac.phase_bounds(SimpleNamespace(**motion))}
-    WAVES = [("E wave", *PHASES["e_wave"]), ("A wave", *PHASES["a_wave"])]
-else:
-    T0 = 0.0
-    if float(inlet.get("period", 0.0) or 0.0) > 0:
-        T, T_source = float(inlet["period"]), "inlet.period"
-    else:
-        T, T_source = float(np.ptp(outline[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
-    WAVES = residence.inflow_waves(inlet, T)
+cyc = study_cycle(sc, outline)  # hemosph.app.mainjob: a beating chamber's phases, or the inlet's waves
+T, T0, T_source, WAVES = cyc.T, cyc.t0, cyc.source, cyc.waves
 print(f"cycle T = {T:.4g} s ({T_source}) from t0 = {T0:.4g} s; entry windows (s into the cycle):",
       ", ".join(f"{lab} {a:.3g}-{b:.3g} s" for lab, a, b in WAVES))
 

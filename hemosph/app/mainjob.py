@@ -111,6 +111,42 @@ class Notebook:
     t_start: float  # perf_counter at set-up, for the notebook's closing time line
 
 
+@dataclass(frozen=True)
+class StudyCycle:
+    """The cycle a study notebook counts in (:func:`study_cycle`)."""
+
+    T: float  # period, s
+    t0: float  # the first cycle's start, s
+    source: str  # where T comes from
+    waves: list  # [(label, start, end)] of the inflow waves, s into the cycle
+    phases: dict | None  # a beating chamber's {phase: (start, end)} (hemosph.config.cardiac), else None
+
+
+def study_cycle(scene: dict, outline) -> StudyCycle:
+    """The study notebooks' cycle from a store's scene dict: a beating chamber's ``motion.period`` after
+    ``motion.settle`` with its E and A filling phases as the waves; else the inlet's period from t0 = 0 with the
+    waveform table's inflow waves (analysis.residence.inflow_waves); without a period (the synthetic duct) the
+    flow-through time L / U."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from analysis import residence
+    from hemosph.config import cardiac
+
+    inlet, motion = scene.get("inlet", {}), scene.get("motion", {})
+    if str(motion.get("law", "none")) != "none":
+        phases = {ph: (a, b) for ph, a, b in cardiac.phase_bounds(SimpleNamespace(**motion))}
+        return StudyCycle(float(motion["period"]), float(motion.get("settle", 0.0)),
+                          "motion.period after motion.settle",
+                          [("E wave", *phases["e_wave"]), ("A wave", *phases["a_wave"])], phases)
+    if float(inlet.get("period", 0.0) or 0.0) > 0:
+        T, source = float(inlet["period"]), "inlet.period"
+    else:
+        T, source = float(np.ptp(np.asarray(outline)[:, 0])) / float(inlet.get("u_peak", 0.1) or 0.1), "L / U"
+    return StudyCycle(T, 0.0, source, residence.inflow_waves(inlet, T), None)
+
+
 def notebook_setup(name: str) -> Notebook:
     """The shared start of the study notebooks: environment switches, the output folder (created), the checkout
     root and pandas' display width; prints one line saying where it writes."""

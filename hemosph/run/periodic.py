@@ -72,7 +72,6 @@ class PeriodicMonitor:
         self.cell = float(p.grid) * self.dx
         self.region = tuple(region) if region else tuple(p.region)
         self.cycles: dict[int, dict[int, tuple]] = {}  # cycle -> phase -> (full, even, odd)
-        self.rows: list[dict] = []
         self.converged_cycle: int | None = None
         self._origin = None  # the grid's lower-left corner, fixed by the run's first frame
         self._last = (-1, -1)
@@ -121,9 +120,7 @@ class PeriodicMonitor:
             del self.cycles[old]
         if j != self.M - 1:
             return None
-        row = self._row(k, step, t)
-        self.rows.append(row)
-        return row
+        return self._row(k, step, t)
 
     def set_origin(self, arrays: dict) -> None:
         """Fix the grid's lower-left corner from a frame: 4 cells below the least x and y of its fluid particles.
