@@ -73,3 +73,20 @@ def test_cell_list_refuses_a_blown_up_spread_instead_of_running_out_of_memory():
         neighbors.build_cell_list(x, y, 0.01)
     with pytest.raises(neighbors.SpreadError, match="not finite"):
         neighbors.build_cell_list(np.array([0.0, np.nan]), np.zeros(2), 0.01)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(2, 150), seed=st.integers(0, 2**31 - 1), radius=st.floats(0.03, 0.5), periodic=st.booleans())
+def test_one_distance_pass_gives_the_two_pass_lists_entry_for_entry(n, seed, radius, periodic):
+    """The cell list fills a candidates-sized buffer in one distance pass and compacts it; above
+    SINGLE_PASS_MAX slots it counts and fills in two passes.  Both must give the same CSR arrays, in the same
+    order (the pair loops' sums follow it: a different order would move results at round-off)."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.random(n), rng.random(n)
+    period = 1.0 if periodic else 0.0
+    one = neighbors.build("cell_list", x, y, radius, period)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(neighbors, "SINGLE_PASS_MAX", -1)
+        two = neighbors.build("cell_list", x, y, radius, period)
+    assert np.array_equal(one.offset, two.offset)
+    assert np.array_equal(one.index, two.index)

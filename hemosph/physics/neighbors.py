@@ -10,7 +10,11 @@ Both methods return the same sets (tested); the order within a list differs.
 The cell list uses square cells of side >= radius (Hockney & Eastwood 1981; the paper's "linked list",
 Simpson 1995), filled by a counting sort, so a particle's candidates lie in its own and the eight
 surrounding cells.  Both builders are gather-form parallel loops (count, prefix sum, fill), so the
-result does not depend on the thread count.  The solver asks for ``radius = support + skin`` and
+result does not depend on the thread count.  The cell list tests each candidate's distance once: it sizes a
+scratch buffer by the candidates (the populations of the 3 x 3 cells, no distance test), fills it in the one
+distance pass and compacts it into the CSR arrays; only when that buffer would exceed
+:data:`SINGLE_PASS_MAX` slots does it count in a first distance pass and fill in a second.  Both ways give
+the same lists, entry for entry (tested).  The solver asks for ``radius = support + skin`` and
 reuses a list until some particle has moved more than skin / 2 (Verlet 1967).
 """
 
@@ -145,6 +149,45 @@ def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offs
         counts[i] = cnt
 
 
+@pjit
+def _candidates(cell, start, ncx, ncy, wrap_x, counts):
+    """Candidates of each particle: the populations of the 3 x 3 cell block :func:`_cell_pass` visits
+    (itself included), without a distance test."""
+    n = cell.shape[0]
+    for i in prange(n):
+        ci = cell[i]
+        cx = ci % ncx
+        cy = ci // ncx
+        cnt = 0
+        for dyc in range(-1, 2):
+            yy = cy + dyc
+            if yy < 0 or yy >= ncy:
+                continue
+            for dxc in range(-1, 2):
+                xx = cx + dxc
+                if xx < 0 or xx >= ncx:
+                    if not wrap_x:
+                        continue
+                    xx = xx % ncx
+                c = yy * ncx + xx
+                cnt += start[c + 1] - start[c]
+        counts[i] = cnt
+
+
+@pjit
+def _compact(src_offset, counts, src, offset, index):
+    """Copy each particle's first counts[i] entries of ``src`` (from src_offset[i]) to index[offset[i]:]."""
+    n = counts.shape[0]
+    for i in prange(n):
+        s = src_offset[i]
+        d = offset[i]
+        for k in range(counts[i]):
+            index[d + k] = src[s + k]
+
+
+SINGLE_PASS_MAX = 1 << 26  # candidate slots (int32, 256 MiB) up to which the cell list tests distances once
+
+
 @jit
 def _prefix(counts):
     n = counts.shape[0]
@@ -196,13 +239,21 @@ def build_cell_list(x, y, radius, period_x=0.0) -> NeighborList:
     np.clip(cell, 0, ncx * ncy - 1, out=cell)
     start, order = _counting_sort(cell, ncx * ncy)
     counts = np.empty(n, np.int64)
-    empty = np.empty(0, np.int32)
-    dummy_off = np.zeros(n + 1, np.int64)
     r2 = radius * radius
-    _cell_pass(x, y, cell, start, order, ncx, ncy, r2, float(period_x), wrap, dummy_off, empty, counts)
-    offset = _prefix(counts)
-    index = np.empty(offset[-1], np.int32)
-    _cell_pass(x, y, cell, start, order, ncx, ncy, r2, float(period_x), wrap, offset, index, counts)
+    _candidates(cell, start, ncx, ncy, wrap, counts)
+    cand_off = _prefix(counts)
+    if cand_off[-1] <= SINGLE_PASS_MAX:  # one distance pass into the candidates' slots, then compact
+        buf = np.empty(cand_off[-1], np.int32)
+        _cell_pass(x, y, cell, start, order, ncx, ncy, r2, float(period_x), wrap, cand_off, buf, counts)
+        offset = _prefix(counts)
+        index = np.empty(offset[-1], np.int32)
+        _compact(cand_off, counts, buf, offset, index)
+    else:  # count, then fill: two distance passes, no candidate buffer
+        _cell_pass(x, y, cell, start, order, ncx, ncy, r2, float(period_x), wrap, np.zeros(n + 1, np.int64),
+                   np.empty(0, np.int32), counts)
+        offset = _prefix(counts)
+        index = np.empty(offset[-1], np.int32)
+        _cell_pass(x, y, cell, start, order, ncx, ncy, r2, float(period_x), wrap, offset, index, counts)
     return NeighborList(offset, index, radius, "cell_list", order)
 
 
