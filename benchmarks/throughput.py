@@ -2,6 +2,7 @@
 
     python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
                                     [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather]
+                                    [--developed T]
 
 One predictor-corrector step (two rate evaluations) counts once, and so does one kick-drift-kick step (one
 evaluation, same dt: ``--formulation scene-kdk``, the cavity's defaults with ``numerics.integrator = "kdk"``);
@@ -34,16 +35,21 @@ from hemosph.physics._numba import get_threads, set_threads
 OUT = Path(__file__).resolve().parent / "results" / "throughput.csv"
 FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_fluid", "steps", "wall_s",
           "Mpps_all", "Mpps_fluid", "ms_per_step", "t_neighbors", "t_rates", "t_integrate", "t_guards", "t_openbc",
-          "t_shear", "t_shifting", "formulation"]
+          "t_shear", "t_shifting", "formulation", "start_t"]
 FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"},
                 "scene-gather": {"numerics.pair_loop": "gather"},
                 "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"}}
 
 
-def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10") -> dict:
+def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10", start_t: float = 0.0) -> dict:
+    """One row: ``steps`` steps of the cavity at 1/ndx after ``warm`` steps, or (``start_t`` > 0) from the
+    first step past t = start_t L/U, where the flow has developed and the neighbour list is rebuilt every
+    several steps (from rest it is rarely rebuilt, so the row is optimistic: benchmarks/end_to_end.py)."""
     scene = hemosph.load_scene("cavity", {**FORMULATIONS[formulation], "numerics.dx": 1.0 / ndx})
     sim = hemosph.Simulation(scene)
     for _ in range(warm):  # compile (or load from cache) and settle the start-up transient
+        sim.step()
+    while sim.t < start_t:
         sim.step()
     for k in sim.timers:
         sim.timers[k] = 0.0
@@ -57,7 +63,8 @@ def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10
     return {"scene": "cavity", "dx": f"1/{ndx}", "n_particles": sim.P.n, "n_fluid": nf, "steps": steps,
             "wall_s": round(wall, 4), "Mpps_all": round(sim.P.n * steps / wall / 1e6, 4),
             "Mpps_fluid": round(nf * steps / wall / 1e6, 4), "ms_per_step": round(wall / steps * 1e3, 4),
-            **{f"t_{k}": round(v / steps * 1e3, 4) for k, v in sim.timers.items()}, "formulation": formulation}
+            **{f"t_{k}": round(v / steps * 1e3, 4) for k, v in sim.timers.items()}, "formulation": formulation,
+            "start_t": start_t}
 
 
 def main(argv=None):
@@ -65,6 +72,9 @@ def main(argv=None):
     ap.add_argument("--dx", type=int, nargs="+", default=[40, 80, 160], help="1/dx values")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--threads", type=int)
+    ap.add_argument("--developed", type=float, default=0.0, metavar="T",
+                    help="measure from t = T L/U (a developed flow; 0.25 is what benchmarks/end_to_end.py compares) "
+                         "instead of from rest")
     ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
                     help="morris-c10: the history's numerics (default); scene: the cavity's defaults; "
                          "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass")
@@ -74,7 +84,7 @@ def main(argv=None):
     base = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
             "threads": get_threads()}
     for ndx in a.dx:
-        row = {**base, **measure(ndx, a.steps, formulation=a.formulation)}
+        row = {**base, **measure(ndx, a.steps, formulation=a.formulation, start_t=a.developed)}
         write_history(OUT, FIELDS, [row])  # each row as it is measured
         print(f"cavity dx=1/{ndx}: {row['n_particles']} particles, {row['Mpps_all']:.2f} M particle-steps/s "
               f"({row['Mpps_fluid']:.2f} M fluid), {row['ms_per_step']:.2f} ms/step "
