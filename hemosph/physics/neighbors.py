@@ -121,31 +121,36 @@ def _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt):
     return k, cnt
 
 
+@jit(inline="always")
+def _stencil(ci, k, ncx, ncy, wrap_x):
+    """Cell k (0..8, rows of dy = -1, 0, 1, each dx = -1, 0, 1) of the 3 x 3 block around cell ci; -1 where it
+    lies outside the grid (in x wrapped instead with ``wrap_x``)."""
+    yy = ci // ncx + k // 3 - 1
+    if yy < 0 or yy >= ncy:
+        return -1
+    xx = ci % ncx + k % 3 - 1
+    if xx < 0 or xx >= ncx:
+        if not wrap_x:
+            return -1
+        xx = xx % ncx
+    return yy * ncx + xx
+
+
 @pjit
 def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offset, index, counts):
     """Count (when index is empty) or fill the CSR lists: gather over the 3 x 3 cell block."""
     n = x.shape[0]
     fill = index.shape[0] > 0
     for i in prange(n):
-        ci = cell[i]
-        cx = ci % ncx
-        cy = ci // ncx
         k = offset[i] if fill else 0
         cnt = 0
-        for dyc in range(-1, 2):
-            yy = cy + dyc
-            if yy < 0 or yy >= ncy:
+        for b in range(9):
+            c = _stencil(cell[i], b, ncx, ncy, wrap_x)
+            if c < 0:
                 continue
-            for dxc in range(-1, 2):
-                xx = cx + dxc
-                if xx < 0 or xx >= ncx:
-                    if not wrap_x:
-                        continue
-                    xx = xx % ncx
-                c = yy * ncx + xx
-                for s in range(start[c], start[c + 1]):
-                    j = np.uint32(order[s])  # unsigned: no negative-index wrap-around code per read
-                    k, cnt = _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt)
+            for s in range(start[c], start[c + 1]):
+                j = np.uint32(order[s])  # unsigned: no negative-index wrap-around code per read
+                k, cnt = _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt)
         counts[i] = cnt
 
 
@@ -155,21 +160,10 @@ def _candidates(cell, start, ncx, ncy, wrap_x, counts):
     (itself included), without a distance test."""
     n = cell.shape[0]
     for i in prange(n):
-        ci = cell[i]
-        cx = ci % ncx
-        cy = ci // ncx
         cnt = 0
-        for dyc in range(-1, 2):
-            yy = cy + dyc
-            if yy < 0 or yy >= ncy:
-                continue
-            for dxc in range(-1, 2):
-                xx = cx + dxc
-                if xx < 0 or xx >= ncx:
-                    if not wrap_x:
-                        continue
-                    xx = xx % ncx
-                c = yy * ncx + xx
+        for b in range(9):
+            c = _stencil(cell[i], b, ncx, ncy, wrap_x)
+            if c >= 0:
                 cnt += start[c + 1] - start[c]
         counts[i] = cnt
 
