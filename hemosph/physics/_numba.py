@@ -60,6 +60,26 @@ def pjit(fn=None, **kw):
     return jit(fn, parallel=True, **kw)
 
 
+LIGHT_PARALLEL_MIN = 50_000  # light passes run on one thread below this many elements (see pjit_light)
+
+
+def pjit_light(fn):
+    """A light element-wise pass (a few operations per particle, no reduction but max/min): compiled twice,
+    serial and parallel, and called serially when its first argument holds fewer than
+    :data:`LIGHT_PARALLEL_MIN` elements.  A parallel region costs its wake-up (about 15 us with sleeping
+    workers, benchmarks/results/threading_policy.md) whatever its size, and such a pass over ten thousand
+    particles takes 2-10 us on one core: on two threads a predictor-corrector step has five of them.  Each
+    element is computed by the same code either way, so the results are bit-identical.  The first argument
+    must be an array over the particles; callable from Python only (not from other compiled functions)."""
+    def call(*args):
+        return (call.parallel if args[0].shape[0] >= LIGHT_PARALLEL_MIN else call.serial)(*args)
+
+    call.__name__, call.__qualname__, call.__doc__ = fn.__name__, fn.__qualname__, fn.__doc__
+    call.__wrapped__ = fn
+    call.serial, call.parallel = jit(fn), pjit(fn)
+    return call
+
+
 prange = numba.prange
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from hemosph.config.kinds import FLUID, INLET, OUTLET
-from hemosph.physics._numba import jit, pjit, prange
+from hemosph.physics._numba import jit, pjit_light, prange
 
 
 @jit
@@ -57,11 +57,17 @@ def time_step(ax, ay, kind, h, c, nu, cfl, force_factor, visc_factor):
     return dt
 
 
-@pjit
+@pjit_light
 def predict(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
-    """Half step: phi = phi^n + dt/2 dphi^n, x = x^n + dt/2 v^n (writes x, y, u, v, rho)."""
+    """Half step from the state (x, y, u, v, rho) at t^n: first saved into (x0, y0, u0, v0, rho0), the
+    corrector's phi^n, then phi = phi^n + dt/2 dphi^n, x = x^n + dt/2 v^n (writes both sets)."""
     hdt = 0.5 * dt
-    for i in prange(x0.shape[0]):
+    for i in prange(x.shape[0]):
+        x0[i] = x[i]
+        y0[i] = y[i]
+        u0[i] = u[i]
+        v0[i] = v[i]
+        rho0[i] = rho[i]
         rho[i] = rho0[i] + hdt * drho[i]
         k = kind[i]
         if k == FLUID or k == OUTLET:
@@ -74,7 +80,7 @@ def predict(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
             y[i] = y0[i] + hdt * v0[i]
 
 
-@pjit
+@pjit_light
 def correct(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
     """Corrector and final update: phi^{n+1} = 2 (phi^n + dt/2 dphi^{n+1/2}) - phi^n, likewise x."""
     hdt = 0.5 * dt
@@ -96,7 +102,7 @@ def correct(x0, y0, u0, v0, rho0, x, y, u, v, rho, drho, ax, ay, kind, dt):
             y[i] = 2.0 * yc - y0[i]
 
 
-@pjit
+@pjit_light
 def wrap_x(x, kind, x0, period):
     """Periodic wrap of fluid positions into [x0, x0 + period)."""
     for i in prange(x.shape[0]):
@@ -108,7 +114,7 @@ def wrap_x(x, kind, x0, period):
                 x[i] = xi - period
 
 
-@pjit
+@pjit_light
 def accumulate_age(age, kind, dt):
     """Residence time dT/dt = 1 for fluid and outlet-buffer particles (kinds 0 and 4), integrated with the
     solver's step.  Outlet buffers count: a particle that crosses the outlet and comes back (reverse flow,
@@ -120,7 +126,7 @@ def accumulate_age(age, kind, dt):
             age[i] += dt
 
 
-@pjit
+@pjit_light
 def kick_drift(uh, vh, rhoh, x, y, u, v, rho, drho, ax, ay, kind, dt):
     """First kick and drift: phi^{n+1/2} = phi^n + dt/2 dphi^n into (uh, vh, rhoh), x^{n+1} = x^n + dt v^{n+1/2}
     into (x, y), and the predicted phi* = phi^{n+1/2} + dt/2 dphi^n into (u, v, rho) for the evaluation.
@@ -138,7 +144,7 @@ def kick_drift(uh, vh, rhoh, x, y, u, v, rho, drho, ax, ay, kind, dt):
             v[i] = vh[i] + hdt * ay[i]
 
 
-@pjit
+@pjit_light
 def final_kick(uh, vh, rhoh, u, v, rho, drho, ax, ay, kind, dt):
     """Second kick: phi^{n+1} = phi^{n+1/2} + dt/2 dphi^{n+1} (fluid velocities, every density)."""
     hdt = 0.5 * dt

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from hemosph.config.kinds import FLUID
-from hemosph.physics._numba import jit, pjit, prange
+from hemosph.physics._numba import jit, pjit, pjit_light, prange
 
 GIERSIEPEN_ALPHA = 2.416  # Giersiepen et al. (1990): HI = C tau^alpha t^beta, tau in Pa, t in s
 GIERSIEPEN_BETA = 0.785
@@ -148,7 +148,7 @@ def accumulate_shear(kind, dudx, dudy, dvdx, dvdy, mu, dt, exponent, thr1, thr2,
     _add_dose(kind, np.power(tau, exponent, out=work), dt, dose)
 
 
-@pjit
+@pjit_light
 def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, above1, above2):
     """tau, omega, sacc and the time above the thresholds of :func:`accumulate_shear`."""
     for i in prange(kind.shape[0]):
@@ -166,7 +166,7 @@ def _stress(kind, dudx, dudy, dvdx, dvdy, mu, dt, thr1, thr2, tau, omega, sacc, 
             above2[i] += dt
 
 
-@pjit
+@pjit_light
 def _add_dose(kind, tau_pow, dt, dose):
     """dose += tau^(alpha/beta) dt for the fluid particles (``tau_pow`` holds the power)."""
     for i in prange(kind.shape[0]):

@@ -329,9 +329,7 @@ class Simulation:
         dt = time_step(self.ax, self.ay, P.kind, self.h, self.c, self.nu, num.cfl, num.force_factor,
                        num.visc_factor)
         t0 = time.perf_counter()
-        old = self._old
-        for k in _STATE:
-            old[k][:] = getattr(P, k)
+        old = self._old  # predict saves the state at t^n into it, for the corrector
         predict(old["x"], old["y"], old["u"], old["v"], old["rho"], P.x, P.y, P.u, P.v, P.rho,
                 self.drho, self.ax, self.ay, P.kind, dt)
         for b in self.boundaries:
