@@ -90,3 +90,22 @@ def test_one_distance_pass_gives_the_two_pass_lists_entry_for_entry(n, seed, rad
         two = neighbors.build("cell_list", x, y, radius, period)
     assert np.array_equal(one.offset, two.offset)
     assert np.array_equal(one.index, two.index)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 60), seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-4, 0.3), periodic=st.booleans())
+def test_skin_test_equals_the_numpy_expression(n, seed, scale, periodic):
+    """The solver's rebuild test, compiled (neighbors.moved_beyond), decides as the numpy expression it
+    replaced: max |r - r_built|^2 (minimum image) < (skin / 2)^2 keeps the list."""
+    rng = np.random.default_rng(seed)
+    xb, yb = rng.random(n), rng.random(n)
+    x, y = xb + scale * rng.standard_normal(n), yb + scale * rng.standard_normal(n)
+    period = 1.0 if periodic else 0.0
+    if periodic:
+        x = np.mod(x, 1.0)
+    limit = 0.1
+    dx = x - xb
+    if period > 0:
+        dx -= period * np.rint(dx / period)
+    keep = float(np.max(dx * dx + (y - yb) ** 2)) < limit ** 2
+    assert neighbors.moved_beyond(x, y, xb, yb, period, limit) == (not keep)

@@ -284,6 +284,22 @@ def build(method: str, x, y, radius: float, period_x: float = 0.0) -> NeighborLi
     return fn(np.ascontiguousarray(x), np.ascontiguousarray(y), float(radius), float(period_x))
 
 
+@jit
+def moved_beyond(x, y, x_built, y_built, period_x, limit):
+    """True when some particle has moved more than ``limit`` since the list was built (the solver's skin
+    test, limit = skin / 2): |r - r_built|^2 >= limit^2 with the minimum image in x where period_x > 0.  Stops
+    at the first such particle; the same arithmetic per particle as the numpy expression it replaced."""
+    lim2 = limit * limit
+    for i in range(x.shape[0]):
+        ddx = x[i] - x_built[i]
+        if period_x > 0:
+            ddx -= period_x * np.rint(ddx / period_x)
+        ddy = y[i] - y_built[i]
+        if not ddx * ddx + ddy * ddy < lim2:
+            return True
+    return False
+
+
 def cell_order(x, y, cs, period_x=0.0) -> np.ndarray:
     """A permutation that sorts particles by cell (row-major), for memory locality."""
     xmin = float(x.min()) - 1e-9

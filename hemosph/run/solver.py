@@ -171,13 +171,9 @@ class Simulation:
 
     def _neighbors(self, force=False):
         P = self.P
-        if not force and self.nl is not None:
-            dx = P.x - self._x_built
-            if self.period_x > 0:
-                dx -= self.period_x * np.rint(dx / self.period_x)
-            dy = P.y - self._y_built
-            if float(np.max(dx * dx + dy * dy)) < (0.5 * self.skin) ** 2:
-                return
+        if not force and self.nl is not None and not neighbors.moved_beyond(
+                P.x, P.y, self._x_built, self._y_built, self.period_x, 0.5 * self.skin):
+            return
         t0 = time.perf_counter()
         every = self.scene.numerics.reorder_every
         if every and self.n_builds % every == 0:
