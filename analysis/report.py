@@ -1344,6 +1344,12 @@ def _piece_ftle(ctx: _Context, piece: Piece) -> None:
                       f"[ftle.csv](ftle.csv).\n\n{_img('ftle.png', 'FTLE')}\n\n{_md_table(tab)}")
 
 
+def _walls_moved(ref: pd.DataFrame, cur: pd.DataFrame, dx: float) -> bool:
+    """True when some wall particle of both frames (matched by id) is more than 1e-6 dx from where it was."""
+    m = ref.set_index("id")[["x", "y"]].join(cur.set_index("id")[["x", "y"]], rsuffix="_c", how="inner")
+    return bool(len(m) >= 3 and np.hypot(m["x"] - m["x_c"], m["y"] - m["y_c"]).max() > 1e-6 * dx)
+
+
 def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
     ctx.require_frames()
     if ctx.outline is None:
@@ -1361,14 +1367,23 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
     area2 = float(np.sum(ol[:, 0] * np.roll(ol[:, 1], -1) - np.roll(ol[:, 0], -1) * ol[:, 1]))
     inward = "left" if area2 > 0 else "right"  # counter-clockwise: the fluid is on the left
     spacing = 2.0 * ctx.dx
-    tabs = []
+    st0 = wall_shear.stations(poly, spacing)  # on the outline as recorded: the walls at the run's first frame
+    first = ctx.store.frames()["step"].iloc[0]
+    ref = wall_shear.wall_particles(ctx.store.frame(int(first), columns=["id", "kind", "x", "y", "u", "v"]))
+    tabs, moving = [], False
     for step, t in zip(fr["step"], fr["t"]):
         snap = ctx.store.frame(int(step))
-        ws = wall_shear.wall_shear(snap, poly, mu, ctx.h, spacing=spacing, inward=inward, kernel=ctx.kernel)
+        at, uw = None, 0.0
+        cur = wall_shear.wall_particles(snap) if ref is not None else None
+        if cur is not None and _walls_moved(ref, cur, ctx.dx):  # a moving wall: the stations move with it
+            s_, pos, tan, nor, uw = wall_shear.moving_stations(st0[0], st0[1], ref, cur)
+            at, moving = (s_, pos, tan, nor), True
+        ws = wall_shear.wall_shear(snap, poly, mu, ctx.h, spacing=spacing, inward=inward, kernel=ctx.kernel, at=at,
+                                   wall_velocity=uw)
         tabs.append(ws.assign(t=float(t)))
     s0 = tabs[0]
-    segs = _opening_segments(ctx)
-    near = residence_eulerian.near_segments(s0["x"].to_numpy()[None], s0["y"].to_numpy()[None], segs,
+    segs = _opening_segments(ctx)  # the openings as recorded: matched against the stations at the first frame
+    near = residence_eulerian.near_segments(st0[1][:, 0][None], st0[1][:, 1][None], segs,
                                             2.5 * ctx.h)[0] if segs else np.zeros(len(s0), bool)
     tau = np.array([tb["tau_w"].to_numpy(float) for tb in tabs])
     tau[:, near] = np.nan
@@ -1409,6 +1424,10 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
                          "max TAWSS [Pa]": float(tawss[k]), "at (x, y) [m]": f"({s0['x'].iloc[k]:.4g}, "
                          f"{s0['y'].iloc[k]:.4g})", "max |tau_w| [Pa]": float(np.nanmax(np.abs(tau))),
                          "mean OSI [-]": float(np.nanmean(osi)), "stations with OSI > 0.2": int(np.sum(osi > 0.2))}])
+    carried = (" The walls move: each station is carried with the wall particles nearest it at the first frame "
+               "(their mean displacement; the tangent and the wall's own tangential velocity from the same "
+               "particles), so the probes stay 2.5 h and 5 h from the moving wall; du_t/dn is taken relative to "
+               "the wall's velocity." if moving else "")
     piece.markdown = (f"Wall shear stress tau_w = mu du_t/dn (mu = {mu:.3g} Pa s) at stations every {spacing:.3g} m "
                       f"along the outline (analysis.wall_shear: the SPH velocity at 2.5 h and 5 h from the wall, "
                       f"one-sided second-order difference, exact for a parabolic profile), in the {len(ts)} frames "
@@ -1416,7 +1435,8 @@ def _piece_wall_shear(ctx: _Context, piece: Piece) -> None:
                       f"positive where the near-wall flow runs along the outline's counter-clockwise direction. "
                       f"Time-averaged WSS TAWSS = mean |tau_w| and oscillatory shear index OSI = (1 - |mean tau_w| / "
                       f"mean |tau_w|) / 2 (He & Ku 1996) per station. Data: [wall_shear.csv](wall_shear.csv), "
-                      f"[wall_shear_stats.csv](wall_shear_stats.csv).\n\n{_img('wall_shear.png', 'wall shear')}\n\n"
+                      f"[wall_shear_stats.csv](wall_shear_stats.csv).{carried}\n\n"
+                      f"{_img('wall_shear.png', 'wall shear')}\n\n"
                       f"{_md_table(tab)}")
 
 

@@ -4,6 +4,7 @@ shear stress of plane Poiseuille flow (tau_w = mu G H)."""
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from analysis import residence_eulerian as RE
 from analysis import wall_shear as WS
@@ -99,3 +100,47 @@ def test_near_segments_is_the_distance_to_a_segment():
     near = RE.near_segments(X, Y, [[[0.0, 0.0], [0.5, 0.0]]], 0.2 + 1e-12)
     d = np.where(X <= 0.5, Y, np.hypot(X - 0.5, Y))
     np.testing.assert_array_equal(near, d <= 0.2 + 1e-12)
+
+
+def test_wall_shear_follows_a_wall_that_moved_into_the_fluid():
+    """A wall that has moved a distance D normal to itself and slides at u_w along itself (the beating
+    ventricle's walls do both) under u = u_w + G n + K n^2, n = y - D: tau_w = mu G.  The stations carried with
+    the wall particles (moving_stations) read it to 2 %; the stations of the wall where it was at t = 0 probe
+    D nearer the fluid's far side and miss it."""
+    H, L, n = 0.002, 0.004, 40
+    dx = H / n
+    D, uw, G, K = 4 * dx, 0.05, 40.0, -8000.0
+    xs = (np.arange(round(L / dx)) + 0.5) * dx
+    ys = D + (np.arange(n) + 0.5) * dx
+    Xp, Yp = np.meshgrid(xs, ys)
+    nn = Yp.ravel() - D
+    rho0, mu = 1000.0, 1e-3
+    snap = pd.DataFrame({"x": Xp.ravel(), "y": Yp.ravel(), "u": uw + G * nn + K * nn * nn, "v": 0.0,
+                         "m": rho0 * dx * dx, "rho": rho0, "kind": "fluid"})
+    ids = np.arange(len(xs))
+    ref = pd.DataFrame({"id": ids, "x": xs, "y": -0.5 * dx, "u": 0.0, "v": 0.0})
+    cur = pd.DataFrame({"id": ids[::-1], "x": xs[::-1], "y": D - 0.5 * dx, "u": uw, "v": 0.0})  # any order
+    wall = np.array([[0.25 * L, 0.0], [0.75 * L, 0.0]])
+    s, pos, tan, nor = WS.stations(wall, dx)
+    s2, moved, tan2, nor2, u_w = WS.moving_stations(s, pos, ref, cur, closed=False)
+    np.testing.assert_allclose(moved[:, 1], D, atol=1e-15)
+    np.testing.assert_allclose(moved[:, 0], pos[:, 0], atol=1e-15)
+    np.testing.assert_allclose(u_w, uw)
+    out = WS.wall_shear(snap, wall, mu, 1.25 * dx, at=(s2, moved, tan2, nor2), wall_velocity=u_w)
+    assert len(out) > 10 and out["tau_w"].notna().all()
+    np.testing.assert_allclose(out["tau_w"], mu * G, rtol=0.02)
+    static = WS.wall_shear(snap, wall, mu, 1.25 * dx, wall_velocity=uw)["tau_w"].to_numpy()
+    assert not np.any(np.abs(static - mu * G) < 0.1 * mu * G)  # where the wall was, the stress is not read
+
+
+def test_moving_stations_use_the_wall_particles_both_frames_have():
+    """A valve's wall particles go when it opens: the stations are carried by the particles that stay, and a
+    frame with fewer than k of them is refused."""
+    ref = pd.DataFrame({"id": [1, 2, 3, 4], "x": [0.0, 1.0, 2.0, 1.05], "y": 0.0, "u": 0.0, "v": 0.0})
+    cur = ref[ref["id"] != 4].assign(y=0.5)  # particle 4, the nearest to the station, is gone
+    pos = np.array([[1.0, 0.1], [1.5, 0.1]])
+    _, moved, tan, _, _ = WS.moving_stations(np.array([0.5, 1.0]), pos, ref, cur, closed=False)
+    np.testing.assert_allclose(moved, pos + [0.0, 0.5])
+    np.testing.assert_allclose(tan, [[1.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="only 2 wall particles"):
+        WS.moving_stations(np.array([0.5, 1.0]), pos, ref, cur[cur["id"] != 1], closed=False)
