@@ -122,13 +122,13 @@ def _visit(x, y, i, j, period_x, r2max, fill, index, k, cnt):
 
 
 @jit(inline="always")
-def _stencil(ci, k, ncx, ncy, wrap_x):
-    """Cell k (0..8, rows of dy = -1, 0, 1, each dx = -1, 0, 1) of the 3 x 3 block around cell ci; -1 where it
-    lies outside the grid (in x wrapped instead with ``wrap_x``)."""
-    yy = ci // ncx + k // 3 - 1
+def _stencil(cx, cy, k, ncx, ncy, wrap_x):
+    """Cell k (0..8, rows of dy = -1, 0, 1, each dx = -1, 0, 1) of the 3 x 3 block around the cell at column cx,
+    row cy; -1 where it lies outside the grid (in x wrapped instead with ``wrap_x``)."""
+    yy = cy + k // 3 - 1
     if yy < 0 or yy >= ncy:
         return -1
-    xx = ci % ncx + k % 3 - 1
+    xx = cx + k % 3 - 1
     if xx < 0 or xx >= ncx:
         if not wrap_x:
             return -1
@@ -144,8 +144,10 @@ def _cell_pass(x, y, cell, start, order, ncx, ncy, r2max, period_x, wrap_x, offs
     for i in prange(n):
         k = offset[i] if fill else 0
         cnt = 0
+        cx = cell[i] % ncx  # once a particle: a division by a run-time value is slow
+        cy = cell[i] // ncx
         for b in range(9):
-            c = _stencil(cell[i], b, ncx, ncy, wrap_x)
+            c = _stencil(cx, cy, b, ncx, ncy, wrap_x)
             if c < 0:
                 continue
             for s in range(start[c], start[c + 1]):
@@ -161,8 +163,10 @@ def _candidates(cell, start, ncx, ncy, wrap_x, counts):
     n = cell.shape[0]
     for i in prange(n):
         cnt = 0
+        cx = cell[i] % ncx
+        cy = cell[i] // ncx
         for b in range(9):
-            c = _stencil(cell[i], b, ncx, ncy, wrap_x)
+            c = _stencil(cx, cy, b, ncx, ncy, wrap_x)
             if c >= 0:
                 cnt += start[c + 1] - start[c]
         counts[i] = cnt
