@@ -46,9 +46,8 @@ import time
 import numpy as np
 import pandas as pd
 
-import hemosph
 from analysis import plots, residence
-from hemosph.app.mainjob import notebook_setup, study_cycle, study_store
+from hemosph.app.mainjob import notebook_setup, open_study, study_cycle
 
 NB = notebook_setup("residence_time_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -61,17 +60,11 @@ SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_sta
 
 # %%
 # given store, or the synthetic duct (small), or the main job's finished store (running it if there is none)
-run_dir = study_store(OUT, small=SMALL, given=GIVEN, root=ROOT)
-store = hemosph.open_store(run_dir)
-sc = residence.scene_dict(store)
-name = sc.get("scene", {}).get("name", run_dir.name)
-t_end = residence.store_t_end(store)
+S = open_study(NB)  # hemosph.app.mainjob: opens the store, prints it and its scene
+run_dir, store, sc, name, t_end, outline = S.run_dir, S.store, S.scene, S.name, S.t_end, S.outline
 rho0 = residence.store_rho0(store)
-outline = residence.store_outline(store)
 g = store.globals()
 dx = float(sc.get("numerics", {}).get("dx", np.nan))
-print(store)
-print(f"scene {name}: {sc.get('scene', {}).get('description', '')}")
 print(f"dx = {dx:g} m, t_end = {t_end:.4g} s, {int(g['n_fluid'].iloc[0])} fluid particles at t = 0, "
       f"{int(g['n_fluid'].iloc[-1])} at the end; max |mass-ledger error| {g['ledger_error'].abs().max():.3g} kg/m")
 

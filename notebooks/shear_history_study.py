@@ -50,9 +50,8 @@ import time
 import numpy as np
 import pandas as pd
 
-import hemosph
 from analysis import pathlines, residence, shear
-from hemosph.app.mainjob import notebook_setup, study_cycle, study_store
+from hemosph.app.mainjob import notebook_setup, open_study, study_cycle
 
 NB = notebook_setup("shear_history_study")  # environment switches, output folder, checkout root
 SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_start
@@ -62,16 +61,10 @@ SMALL, OUT, GIVEN, ROOT, T_START = NB.small, NB.out, NB.given, NB.root, NB.t_sta
 
 # %%
 # given store, or the synthetic duct (small), or the main job's finished store (running it if there is none)
-run_dir = study_store(OUT, small=SMALL, given=GIVEN, root=ROOT)
-store = hemosph.open_store(run_dir)
-sc = residence.scene_dict(store)
-name = sc.get("scene", {}).get("name", run_dir.name)
-t_end = residence.store_t_end(store)
-outline = residence.store_outline(store)
+S = open_study(NB)  # hemosph.app.mainjob: opens the store, prints it and its scene
+run_dir, store, sc, name, t_end, outline = S.run_dir, S.store, S.scene, S.name, S.t_end, S.outline
 thr1, thr2 = shear.store_thresholds(store)  # the scene's tracking.thresholds (1 / 2 Pa in the synthetic duct)
 mu = float(sc["fluid"]["rho0"]) * float(sc["fluid"]["nu"])
-print(store)
-print(f"scene {name}: {sc.get('scene', {}).get('description', '')}")
 print(f"dx = {sc.get('numerics', {}).get('dx')} m, t_end = {t_end:.4g} s, mu = {mu:.3g} Pa s, "
       f"thresholds {thr1:g} / {thr2:g} Pa")
 

@@ -54,6 +54,14 @@ HERE = Path(__file__).resolve().parent / "material_paths"
 GRID = 101
 
 
+def _simulate(scene, out: Path, t_end: float) -> Path:
+    """Run ``scene`` into ``out`` to ``t_end``, saying how long it took."""
+    t0 = time.perf_counter()
+    hemosph.simulate(scene, out=out, t_end=t_end, progress=False)
+    print(f"  ran {out.name} to t = {t_end:g} in {time.perf_counter() - t0:.0f} s", flush=True)
+    return out
+
+
 def run(dx_inv: int, shifting: str, t_end: float, out: Path, sample: float, paths: str, n: int,
         tracer_velocity: str = "transport") -> Path:
     cohort = {"tracking.select": "random", "tracking.n": n} if n else {"tracking.select": "all"}
@@ -63,10 +71,7 @@ def run(dx_inv: int, shifting: str, t_end: float, out: Path, sample: float, path
                                           "tracking.tracer_velocity": tracer_velocity,
                                           "output.frame_interval": 1.0, "output.checkpoint_interval": 10.0,
                                           "output.progress": False})
-    t0 = time.perf_counter()
-    hemosph.simulate(scene, out=out, t_end=t_end, progress=False)
-    print(f"  ran {out.name} to t = {t_end:g} in {time.perf_counter() - t0:.0f} s", flush=True)
-    return out
+    return _simulate(scene, out, t_end)
 
 
 def mean_psi(store, h: float, t0: float, t1: float):
@@ -199,10 +204,7 @@ def channel_run(ndx: int, shifting: str, out: Path, tracer_velocity: str = "tran
                                            "tracking.tracer_velocity": tracer_velocity,
                                            "numerics.threads": 1, "output.frame_interval": 0.05,
                                            "output.progress": False})
-    t0 = time.perf_counter()
-    hemosph.simulate(scene, out=out, t_end=t_end, progress=False)
-    print(f"  ran {out.name} to t = {t_end:g} in {time.perf_counter() - t0:.0f} s", flush=True)
-    return out
+    return _simulate(scene, out, t_end)
 
 
 def channel_measure(run_dir: Path, t0: float = 3.0) -> list[dict]:

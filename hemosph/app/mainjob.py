@@ -112,6 +112,33 @@ class Notebook:
 
 
 @dataclass(frozen=True)
+class StudyStore:
+    """The store a study notebook analyses and what every study reads first (:func:`open_study`)."""
+
+    run_dir: Path
+    store: object  # hemosph.io.store.Store
+    scene: dict  # the store's scene.toml as a dict
+    name: str
+    t_end: float  # s
+    outline: object  # the wall polygon (N, 2) or None
+
+
+def open_study(nb: Notebook) -> StudyStore:
+    """Open the notebook's store (:func:`study_store`: given, the synthetic duct, or the main job's) and print
+    it and its scene's description."""
+    import hemosph
+    from analysis import residence
+
+    run_dir = study_store(nb.out, small=nb.small, given=nb.given, root=nb.root)
+    store = hemosph.open_store(run_dir)
+    sc = residence.scene_dict(store)
+    name = sc.get("scene", {}).get("name", run_dir.name)
+    print(store)
+    print(f"scene {name}: {sc.get('scene', {}).get('description', '')}")
+    return StudyStore(run_dir, store, sc, name, residence.store_t_end(store), residence.store_outline(store))
+
+
+@dataclass(frozen=True)
 class StudyCycle:
     """The cycle a study notebook counts in (:func:`study_cycle`)."""
 

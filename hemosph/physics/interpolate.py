@@ -95,6 +95,17 @@ def _visit_x(cx, m, ncx, period):
 
 
 @jit(inline="always")
+def _block_cell(cx, cy, b, ncx, ncy, period):
+    """Cell b (0..8: rows dy = -1, 0, 1, each the x cells of :func:`_visit_x`) of the 3 x 3 block around column
+    cx, row cy; -1 when outside the grid."""
+    jy = cy + b // 3 - 1
+    if jy < 0 or jy >= ncy:
+        return -1
+    jx = _visit_x(cx, b % 3, ncx, period)
+    return -1 if jx < 0 else jy * ncx + jx
+
+
+@jit(inline="always")
 def _image(d, period):
     """The minimum image of a separation in x."""
     if period > 0.0:
@@ -124,52 +135,48 @@ def _interpolate(xq, yq, x, y, vol, f, use, start, order, xmin, ymin, cs, csx, p
         cy = int(np.floor((yq[i] - ymin) / cs))
         m00 = m01 = m02 = m11 = m12 = m22 = 0.0
         a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = e0 = e1 = e2 = 0.0
-        for jy in range(cy - 1, cy + 2):
-            if jy < 0 or jy >= ncy:
+        for bb in range(9):
+            c = _block_cell(cx, cy, bb, ncx, ncy, period)
+            if c < 0:
                 continue
-            for m in range(3):
-                jx = _visit_x(cx, m, ncx, period)
-                if jx < 0:
+            for k in range(start[c], start[c + 1]):
+                b = order[k]
+                if not use[b]:
                     continue
-                c = jy * ncx + jx
-                for k in range(start[c], start[c + 1]):
-                    b = order[k]
-                    if not use[b]:
-                        continue
-                    dx = _image(x[b] - xq[i], period) * inv_h
-                    dy = (y[b] - yq[i]) * inv_h
-                    q2 = dx * dx + dy * dy
-                    if q2 >= q2max:
-                        continue
-                    w = _wq(code, np.sqrt(q2))
-                    vw = vol[b] * norm * inv_h * inv_h * w
-                    vx = vw * dx
-                    vy = vw * dy
-                    m00 += vw
-                    m01 += vx
-                    m02 += vy
-                    m11 += vx * dx
-                    m12 += vx * dy
-                    m22 += vy * dy
-                    fb = f[0, b]
-                    a0 += fb * vw
-                    a1 += fb * vx
-                    a2 += fb * vy
-                    if nf > 1:
-                        fb = f[1, b]
-                        b0 += fb * vw
-                        b1 += fb * vx
-                        b2 += fb * vy
-                    if nf > 2:
-                        fb = f[2, b]
-                        c0 += fb * vw
-                        c1 += fb * vx
-                        c2 += fb * vy
-                    if nf > 3:
-                        fb = f[3, b]
-                        e0 += fb * vw
-                        e1 += fb * vx
-                        e2 += fb * vy
+                dx = _image(x[b] - xq[i], period) * inv_h
+                dy = (y[b] - yq[i]) * inv_h
+                q2 = dx * dx + dy * dy
+                if q2 >= q2max:
+                    continue
+                w = _wq(code, np.sqrt(q2))
+                vw = vol[b] * norm * inv_h * inv_h * w
+                vx = vw * dx
+                vy = vw * dy
+                m00 += vw
+                m01 += vx
+                m02 += vy
+                m11 += vx * dx
+                m12 += vx * dy
+                m22 += vy * dy
+                fb = f[0, b]
+                a0 += fb * vw
+                a1 += fb * vx
+                a2 += fb * vy
+                if nf > 1:
+                    fb = f[1, b]
+                    b0 += fb * vw
+                    b1 += fb * vx
+                    b2 += fb * vy
+                if nf > 2:
+                    fb = f[2, b]
+                    c0 += fb * vw
+                    c1 += fb * vx
+                    c2 += fb * vy
+                if nf > 3:
+                    fb = f[3, b]
+                    e0 += fb * vw
+                    e1 += fb * vx
+                    e2 += fb * vy
         # inverse of the symmetric 3 x 3 moment matrix by cofactors
         k00 = m11 * m22 - m12 * m12
         k01 = m02 * m12 - m01 * m22
@@ -260,27 +267,23 @@ def _nearest_wall(xq, yq, x, y, kind, nx, ny, dwall, start, order, xmin, ymin, c
         best = -np.inf
         bx = 0.0
         by = 0.0
-        for jy in range(cy - 1, cy + 2):
-            if jy < 0 or jy >= ncy:
+        for bb in range(9):
+            c = _block_cell(cx, cy, bb, ncx, ncy, period)
+            if c < 0:
                 continue
-            for m in range(3):
-                jx = _visit_x(cx, m, ncx, period)
-                if jx < 0:
+            for k in range(start[c], start[c + 1]):
+                b = order[k]
+                if kind[b] != WALL:
                     continue
-                c = jy * ncx + jx
-                for k in range(start[c], start[c + 1]):
-                    b = order[k]
-                    if kind[b] != WALL:
-                        continue
-                    ex = _image(xq[i] - x[b], period)
-                    ey = yq[i] - y[b]
-                    if ex * ex + ey * ey >= r2max:
-                        continue
-                    db = dwall[b] + nx[b] * ex + ny[b] * ey
-                    if db > best:
-                        best = db
-                        bx = nx[b]
-                        by = ny[b]
+                ex = _image(xq[i] - x[b], period)
+                ey = yq[i] - y[b]
+                if ex * ex + ey * ey >= r2max:
+                    continue
+                db = dwall[b] + nx[b] * ex + ny[b] * ey
+                if db > best:
+                    best = db
+                    bx = nx[b]
+                    by = ny[b]
         d[i] = best
         nxo[i] = bx
         nyo[i] = by
