@@ -40,3 +40,10 @@ def write_history(path: Path, fields: list[str], rows: list[dict]) -> None:
         w = csv.DictWriter(fh, fieldnames=fields, restval="")
         w.writeheader()
         w.writerows(old + list(rows))
+
+
+def write_result(path: Path, lines: list[str]) -> None:
+    """Write a results file (markdown lines) under benchmarks/results/, creating the folder, and print it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))

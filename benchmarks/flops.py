@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _machine import commit, cpu_name
+from _machine import commit, cpu_name, write_result
 
 import hemosph
 from analysis.cavity import MORRIS_C10
@@ -166,9 +166,7 @@ def main(argv=None) -> None:
               "multiply-adds into FMA instructions, hemosph.physics._numba.FASTMATH, 11 % faster), so it reaches a "
               "fraction of the scalar peak; the vector peak would need the pairs batched into SIMD lanes (e.g. a "
               "cell-pair kernel over sorted particles), which this code does not do."]
-    RES.mkdir(parents=True, exist_ok=True)
-    (RES / "flops.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_result(RES / "flops.md", lines)
 
 
 if __name__ == "__main__":

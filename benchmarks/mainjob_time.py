@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _machine import commit, cpu_name
+from _machine import commit, cpu_name, write_result
 
 RES = Path(__file__).resolve().parent / "results"
 
@@ -74,9 +74,7 @@ def main(argv=None) -> None:
              f"| solver (run log) | {solver:.0f} s |",
              f"| report and the rest | {wall - solver:.0f} s |",
              f"| **main job, end to end** | **{wall:.0f} s** ({wall / 60:.1f} min; the issue's bound: 15 min) |"]
-    RES.mkdir(parents=True, exist_ok=True)
-    (RES / "mainjob_time.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_result(RES / "mainjob_time.md", lines)
 
 
 def clean_clone(a, env) -> None:
@@ -116,9 +114,7 @@ def clean_clone(a, env) -> None:
              f"({(t_install + t_run) / 60:.1f} min) |", "",
              "pip took its wheels from this machine's pip cache; on a machine that downloads them the install takes "
              "longer."]
-    RES.mkdir(parents=True, exist_ok=True)
-    (RES / "mainjob_time.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_result(RES / "mainjob_time.md", lines)
 
 
 if __name__ == "__main__":
