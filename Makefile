@@ -62,6 +62,10 @@ bench: install
 	$(BIN)/python benchmarks/throughput.py --dx 80 --steps 600 --formulation scene-gather
 	$(BIN)/python benchmarks/throughput.py --dx 80 --steps 600 --formulation scene
 	$(BIN)/python benchmarks/neighbor_search.py --threads 1
+	# what a user runs against the benchmark's loop (issue 27), and where a step's time goes
+	$(BIN)/python benchmarks/end_to_end.py --threads 1 --rounds 3
+	$(BIN)/python benchmarks/end_to_end.py --threads 2 --rounds 3
+	$(BIN)/python benchmarks/step_profile.py --dx 80 160
 
 # every notebook in full mode, rendered into notebooks/gallery/NAME.md (prose, code, printed output, figures);
 # the two studies read the main job's store (running `make run`'s job if missing), or NOTEBOOK_STORE=RUN
