@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import datetime
+import os
 import pstats
 import shlex
 import shutil
@@ -137,6 +138,7 @@ def recording_share(ndx: int, t1: float, t2: float) -> tuple[float, float, int]:
 
 
 BUILDS = [30]
+LOAD0 = " ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
 def main(argv=None) -> int:
@@ -171,7 +173,9 @@ def main(argv=None) -> int:
         return 0
     lines = ["# Where a step's time goes (issue 27)", "",
              f"Made by `{command}` on {base['date']}, commit {base['commit']}, {base['cpu']}, "
-             f"{base['threads']} numba thread(s).  Method: the docstring of benchmarks/step_profile.py (cProfile's "
+             f"{base['threads']} numba thread(s), load average at the start {LOAD0} and at the end "
+             f"{' '.join(f'{v:.1f}' for v in os.getloadavg())} (other programs on the machine).  "
+             "Method: the docstring of benchmarks/step_profile.py (cProfile's "
              "own time per function, summed by phase, over the steps after t = 0.25 L/U of the cavity with its "
              "default numerics: Adami walls, Molteni delta-SPH, Fickian shifting, predictor-corrector).", "",
              "| phase | " + " | ".join(f"1/{r['dx'].split('/')[1]} ms/step | share" for r in rows) + " |",
