@@ -14,7 +14,8 @@ is the cost of a step of the developed flow:
 * ``advance``: ``Simulation.advance(t_end)``, in this process;
 * ``simulate``: ``hemosph.simulate(scene, out=DIR, t_end=...)``, recording a store, in this process;
 * ``cli``: ``python -m hemosph run cavity --out DIR --t-end T --no-progress`` in a fresh process (its
-  import and cache loading cancel in the difference).
+  import and cache loading cancel in the difference); ``cli-bar``: the same with the progress bar (the
+  default; drawn into a pipe), not among the default paths.
 
 The paths run in a rotating order in every round (a drift of the machine's speed does not favour one), and
 each round's ratio path / step is reported and its median over the rounds.  One warm-up run compiles (or loads)
@@ -47,7 +48,7 @@ ROOT = HERE.parent
 OUT = HERE / "results" / "end_to_end.csv"
 FIELDS = ["date", "commit", "cpu", "command", "threads", "dx", "round", "path", "t1", "t2", "steps1", "steps2",
           "wall1_s", "wall2_s", "ms_per_step", "ratio_to_step"]
-PATHS = ("step", "advance", "simulate", "cli")
+PATHS = ("step", "advance", "simulate", "cli", "cli-bar")
 
 
 def _scene(ndx: int):
@@ -76,12 +77,14 @@ def run_once(path: str, ndx: int, t_end: float, work: Path) -> tuple[float, int]
         t0 = time.perf_counter()
         r = hemosph.simulate(_scene(ndx), out=out, t_end=t_end, progress=False)
         return time.perf_counter() - t0, r.steps
-    if path == "cli":
+    if path in ("cli", "cli-bar"):
         env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_NUM_THREADS": str(get_threads())}
         cmd = [sys.executable, "-m", "hemosph", "run", "cavity", "--set", f"numerics.dx={1.0 / ndx!r}",
-               "--out", str(out), "--t-end", repr(t_end), "--no-progress", "--threads", str(get_threads())]
+               "--out", str(out), "--t-end", repr(t_end), "--threads", str(get_threads())]
+        if path == "cli":
+            cmd.append("--no-progress")
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run(cmd, check=True, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         wall = time.perf_counter() - t0
         from hemosph.io.store import Store
 
@@ -96,7 +99,7 @@ def main(argv=None) -> int:
                     help="the two end times (L/U)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--paths", nargs="+", choices=PATHS, default=list(PATHS))
+    ap.add_argument("--paths", nargs="+", choices=PATHS, default=list(PATHS[:4]))
     a = ap.parse_args(argv)
     if "step" not in a.paths:
         a.paths = ["step", *a.paths]
