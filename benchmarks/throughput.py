@@ -1,7 +1,7 @@
 """Throughput of the solver: particle-steps per second on the cavity, compile time excluded.
 
     python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
-                                    [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather]
+                                    [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather|scene-simd]
 
 One predictor-corrector step (two rate evaluations) counts once, and so does one kick-drift-kick step (one
 evaluation, same dt: ``--formulation scene-kdk``, the cavity's defaults with ``numerics.integrator = "kdk"``);
@@ -14,7 +14,8 @@ without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``mo
 measures the cavity's own default since (Adami + Molteni + shifting, about 1.5x the cost per step,
 benchmarks/results/formulations_cost.md).  Since 2026-12-17 every formulation runs the pair-once rates pass
 (``numerics.pair_loop = "symmetric"``, hemosph.physics.rates_symmetric); ``scene-gather`` and ``scene-kdk-gather`` are
-``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured.
+``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured; ``scene-simd`` is
+``scene`` with the chunked, vectorised pair-once pass (``numerics.pair_loop = "simd"``, hemosph.physics.rates_simd).
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_f
           "t_shear", "t_shifting", "formulation"]
 FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"},
                 "scene-gather": {"numerics.pair_loop": "gather"},
-                "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"}}
+                "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"},
+                "scene-simd": {"numerics.pair_loop": "simd"}}
 
 
 def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10") -> dict:

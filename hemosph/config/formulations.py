@@ -80,6 +80,9 @@ _RECORDS = (
     Formulation("numerics.pair_loop", "gather", "every pair evaluated from both sides", compiles="the gather loop"),
     Formulation("numerics.pair_loop", "symmetric", "every pair evaluated once and added to both particles",
                 compiles="the pair-once loop over fixed index blocks"),
+    Formulation("numerics.pair_loop", "simd", "the pair-once loop with its fluid-fluid pairs in vector lanes",
+                compiles="the pair-once loop with a chunked, vectorised inner loop for two fluid particles of one "
+                "block"),
 )
 
 REGISTRY: dict[str, dict[str, Formulation]] = {}

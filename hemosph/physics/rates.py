@@ -118,7 +118,7 @@ TENSILE = {"none": False, "sun2017": True}
 SHIFT_R = 0.2  # anti-clumping factor R of the shifting concentration gradient (Lind 2012; exponent n = 4)
 
 
-PAIRINGS = ("gather", "symmetric")
+PAIRINGS = ("gather", "symmetric", "simd")
 
 
 def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "none", gradient: bool = False,
@@ -135,8 +135,10 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
     solver asks for its variant directly.
 
     ``pairing``: ``gather`` (this module's loop: each pair evaluated from both sides, every particle
-    writing only its own slot) or ``symmetric`` (:mod:`hemosph.physics.rates_symmetric`: each pair evaluated
-    once and added to both particles; the same outputs to round-off)."""
+    writing only its own slot), ``symmetric`` (:mod:`hemosph.physics.rates_symmetric`: each pair evaluated
+    once and added to both particles; the same outputs to round-off) or ``simd`` (:mod:`hemosph.physics.rates_simd`:
+    the pair-once loop with its common pairs, two fluid particles of one block, in vector lanes; the same
+    arguments and half list as ``symmetric``, the same outputs to round-off)."""
     if pairing not in PAIRINGS:
         raise ValueError(f"unknown pairing {pairing!r}; known: {', '.join(PAIRINGS)}")
     key = (kernel_name, wall_name, diffusion, bool(gradient), bool(shifting), periodic, tensile, pairing)
@@ -163,6 +165,7 @@ def make_rates(kernel_name: str, wall_name: str = "morris", diffusion: str = "no
         ("gradient", with_grad), ("shifting", with_shift), ("periodic", wrap), ("sun2017", tic)) if on])
     constants = dict(kernel_name=kernel_name, wall_name=wall_name, with_diff=with_diff, hydrostatic=hydrostatic,
                      with_grad=with_grad, with_shift=with_shift, tic=tic, wrap=wrap, shift_r=SHIFT_R)
-    template = "hemosph.physics.rates_symmetric" if pairing == "symmetric" else "hemosph.physics.rates_gather"
+    template = {"symmetric": "hemosph.physics.rates_symmetric", "simd": "hemosph.physics.rates_simd",
+                "gather": "hemosph.physics.rates_gather"}[pairing]
     _CACHE[key] = variants.load(template, constants, label).rates
     return _CACHE[key]

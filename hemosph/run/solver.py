@@ -87,7 +87,7 @@ class Simulation:
         num = scene.numerics
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
-        self._symmetric = num.pair_loop == "symmetric"
+        self._symmetric = num.pair_loop in ("symmetric", "simd")  # the half list, the work buffer
         self._pair_work = np.empty((0, WORK_COLUMNS))  # the pair-once accumulators (physics.rates_symmetric)
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per,
                                  tensile=num.tensile_control, pairing=num.pair_loop)

@@ -1,0 +1,416 @@
+"""The pair-once rates of :mod:`hemosph.physics.rates_symmetric` with the common pairs in vector lanes
+(``numerics.pair_loop = "simd"``).
+
+Contract: the template of the chunked pair-once loop; :func:`hemosph.physics.rates.make_rates` loads it
+specialised for a variant through :mod:`hemosph.physics.variants` (the ``# <variant>`` block, as in
+rates_symmetric).  ``rates`` has the signature, the outputs, the blocks and the optional ``work`` buffer of
+:func:`hemosph.physics.rates_symmetric.rates` (the same half list, the same WORK_COLUMNS); its results equal
+the pair-once loop's to round-off (the sums of a particle's common pairs are taken in another order) and are
+the same for any thread count (the blocks are the pair-once loop's, and the order of every sum depends on n
+and the neighbour lists only).
+
+Why: the pair-once loop is scalar: per pair a square root, a division, the kernel's range branches, ~60
+floating-point operations in one lane of a CPU that has eight (AVX-512).  LLVM vectorises a loop only where
+it can prove that its stores do not alias its loads; an indexed read (``u[index[k]]``) next to any store
+into a numba array defeats that, and so do the branches.  So the common case, two fluid particles of one
+block within the kernel's support (about 80 % of the pairs evaluated in the cavity), is taken out of the
+scalar loop and done in four passes per particle i:
+
+0. compaction (scalar, branch-free): i's list is split into the common pairs (j in i's block, j > i, both
+   fluid, r_ij < support: index and separation appended at a counter that advances by the test's 0/1) and
+   the rest (pairs with a wall, ghost or buffer particle, pairs across blocks; pairs beyond the support are
+   dropped, as the scalar loop's ``continue`` drops them);
+1. per chunk of ``CH`` = 16 common pairs, a gather (scalar): j's velocity, density, pressure, mass (and
+   previous shift) copied into a small buffer, ``st``, one column of CH lanes per quantity;
+2. the pair terms (the vector loop): reads only ``st`` and writes only ``st`` at compile-time offsets, has
+   no branches (the kernel's ranges and the artificial viscosity's "approaching" test as selects), and adds
+   i's sums into CH lane partials (columns of ``st``): LLVM vectorises it (8 doubles a zmm register);
+   padding lanes (the chunk's tail) carry r^2 beyond the support and add exact zeros;
+3. the scatter (scalar): j's terms added into j's accumulator row.
+
+After i's chunks its lane partials are summed in lane order, and the rest of its list goes through the
+pair-once loop's scalar code (:mod:`hemosph.physics.rates_symmetric`), unchanged.  The pair terms are the
+pair-once loop's pair-factored form (:mod:`hemosph.physics.pair_terms`), operation for operation, except that
+the diffusion and continuity terms j gets are added to its row as one sum.
+
+Benchmarks: benchmarks/results/simd.md (time), benchmarks/results/simd_asm.md (the packed instructions of the
+compiled loop, benchmarks/simd_asm.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hemosph.config.kinds import FLUID
+from hemosph.physics import walls
+from hemosph.physics._numba import PAIR_FASTMATH, jit, pjit, prange
+from hemosph.physics.pair_terms import (
+    INLINE,
+    accumulate,
+    clear_outputs,
+    continuity,
+    corrected_gradient,
+    density_diffusion,
+    gradient_factors,
+    gradient_sums,
+    one_side,
+    own_pressure,
+    pair_constants,
+    pressure_bracket,
+    separation,
+    shift_divergence,
+    shift_weight,
+    viscous_factor,
+)
+from hemosph.physics.rates_symmetric import WORK_COLUMNS, n_blocks
+from hemosph.physics.walls import wall_or_ghost
+
+_INLINE = dict(INLINE, cache=False)  # inlined only: no cache files of their own (variants._cached looks for them)
+CH = 16  # lanes of a chunk: 16 (two zmm registers) vectorises; at 8 LLVM unrolls the loop fully first and does not
+
+
+# <variant>
+kernel_name, wall_name, shift_r = "quartic", "morris", 0.2
+with_diff, hydrostatic, with_grad, with_shift, tic, wrap = False, False, False, False, False, False
+# </variant>
+
+dwq, wq, norm, q_max, wall_velocity = walls.loop_functions(kernel_name, wall_name)
+
+g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumulator rows
+width = g0 + (7 if with_grad else 0)
+assert width <= WORK_COLUMNS
+
+# the columns of the chunk buffer ``st`` (each CH lanes): j's inputs, j's terms (the accumulator row's columns),
+# i's lane partials (the accumulator row's columns, then the diffusion sum)
+C_DX, C_DY, C_R2, C_U, C_V, C_RHO, C_P, C_M, C_SX, C_SY = range(10)
+N_IN = 10 if with_shift else 8
+C_OUT = N_IN
+C_PART = C_OUT + width
+C_DD = C_PART + width
+N_COL = C_DD + 1
+
+
+# branch-free kernel shapes (the range tests as clamps at 0, selects where the pieces differ): the same values
+# as the kernels' wq / dwq (hemosph.physics.kernels), which inside a range compute the same operations
+@jit(**_INLINE)
+def _pos(a):
+    return a if a > 0.0 else 0.0
+
+
+if kernel_name == "quartic":
+    @jit(**_INLINE)
+    def dwq_v(q):
+        a = _pos(2.5 - q)
+        b = _pos(1.5 - q)
+        c = _pos(0.5 - q)
+        s = -4.0 * a * a * a
+        s += 20.0 * b * b * b
+        s -= 40.0 * c * c * c
+        return s
+
+    @jit(**_INLINE)
+    def wq_v(q):
+        a = _pos(2.5 - q)
+        b = _pos(1.5 - q)
+        c = _pos(0.5 - q)
+        s = a * a * a * a
+        s -= 5.0 * b * b * b * b
+        s += 10.0 * c * c * c * c
+        return s
+elif kernel_name == "wendland_c2":
+    @jit(**_INLINE)
+    def dwq_v(q):
+        a = _pos(1.0 - 0.5 * q)
+        return (-5.0 * q) * a * a * a
+
+    @jit(**_INLINE)
+    def wq_v(q):
+        a = _pos(1.0 - 0.5 * q)
+        return a * a * a * a * (2.0 * q + 1.0)
+elif kernel_name == "cubic_spline":
+    @jit(**_INLINE)
+    def dwq_v(q):
+        a = _pos(2.0 - q)
+        inner = -3.0 * q + 2.25 * q * q
+        outer = -0.75 * a * a
+        return inner if q < 1.0 else outer
+
+    @jit(**_INLINE)
+    def wq_v(q):
+        a = _pos(2.0 - q)
+        inner = 1.0 - 1.5 * q * q + 0.75 * q * q * q
+        outer = 0.25 * a * a * a
+        return inner if q < 1.0 else outer
+else:
+    raise ValueError(f"no branch-free kernel for {kernel_name!r} in hemosph.physics.rates_simd")
+
+
+@jit(**_INLINE)
+def artificial_viscosity_v(bx, by, ddx, ddy, rho_a, rho_b, r2, eta2, alpha, c, h):
+    """:func:`hemosph.physics.pair_terms.artificial_viscosity` without its branch: Pi_ab for approaching pairs,
+    an exact zero (-alpha c h 0 / ...) for the others."""
+    vr = bx * ddx + by * ddy
+    vr = vr if vr < 0.0 else 0.0
+    return -alpha * c * h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2))
+
+
+@jit(**_INLINE)
+def _lanes(st, col):
+    """The sum of CH lane partials, in lane order."""
+    s = 0.0
+    for q in range(CH):
+        s += st[col * CH + q]
+    return s
+
+
+@pjit(cache=True, fastmath=PAIR_FASTMATH)
+def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
+          h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
+          dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums, work=None):
+    if not wrap and period_x > 0.0:
+        raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
+    n = x.shape[0]
+    s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
+    far = 4.0 * s2  # r^2 of a padding lane: beyond the support, so that its terms are exact zeros
+    nb = n_blocks(n)
+    if work is None:
+        acc = np.empty((n, width))
+    else:
+        if work.shape[0] < n or work.shape[1] < width:
+            raise ValueError("work array too small for the pair-once rates: needs (n, WORK_COLUMNS)")
+        acc = work
+    for blk in prange(nb):
+        lo = (blk * n) // nb
+        hi = ((blk + 1) * n) // nb
+        longest = 0
+        for i in range(lo, hi):
+            for q in range(width):
+                acc[i, q] = 0.0
+            longest = max(longest, offset[i + 1] - offset[i])
+        # the block's buffers: i's common pairs (j, separation), the rest of its list, and the chunk buffer
+        fj = np.empty(longest + 1, np.uint32)
+        fdx = np.empty(longest + 1)
+        fdy = np.empty(longest + 1)
+        fr2 = np.empty(longest + 1)
+        rest = np.empty(longest + 1, np.int64)
+        st = np.ones(N_COL * CH)
+        for i in range(lo, hi):
+            ki = kind[i]
+            fluid_i = ki == FLUID
+            wall_i = wall_or_ghost(ki)
+            xi = x[i]
+            yi = y[i]
+            ui = u[i]
+            vi = v[i]
+            rhoi = rho[i]
+            iri = 1.0 / rhoi
+            mi = m[i]
+            psi = own_pressure(p[i], iri, False)  # P_a / rho_a^2 as b's bracket sees it
+            pri = own_pressure(p[i], iri, tic)  # ... and as a's own bracket does
+            sdxi = sdyi = 0.0
+            if with_shift:
+                sdxi = last_shift[0, i]
+                sdyi = last_shift[1, i]
+            # 0. compaction, branch-free: the common pairs (fluid i and j, j > i in i's block, r < support)
+            # to fj/fdx/fdy/fr2, the others but j < i in i's block (evaluated in j's loop) to ``rest``
+            nf = 0
+            nr = 0
+            for k in range(offset[i], offset[i + 1]):
+                jj = np.int64(index[k])
+                inside = jj >= lo and jj < hi
+                ju = np.uint32(jj)
+                ddx, ddy, r2 = separation(xi, yi, x[ju], y[ju], period_x, wrap)
+                common = fluid_i and inside and jj > i and kind[ju] == FLUID and r2 < s2
+                fj[nf] = ju
+                fdx[nf] = ddx
+                fdy[nf] = ddy
+                fr2[nf] = r2
+                nf += 1 if common else 0
+                rest[nr] = k
+                nr += 0 if common or (inside and jj < i) else 1
+            # 1.-3. the common pairs in chunks of CH lanes; i's sums in lane partials
+            for q in range(C_PART * CH, N_COL * CH):
+                st[q] = 0.0
+            for c0 in range(0, nf, CH):
+                for ln in range(CH):  # 1. gather (a padding lane repeats the last pair, beyond the support)
+                    t = c0 + ln
+                    pad = t >= nf
+                    tt = nf - 1 if pad else t
+                    j = fj[tt]
+                    st[C_DX * CH + ln] = 0.0 if pad else fdx[tt]
+                    st[C_DY * CH + ln] = 0.0 if pad else fdy[tt]
+                    st[C_R2 * CH + ln] = far if pad else fr2[tt]
+                    st[C_U * CH + ln] = u[j]
+                    st[C_V * CH + ln] = v[j]
+                    st[C_RHO * CH + ln] = rho[j]
+                    st[C_P * CH + ln] = p[j]
+                    st[C_M * CH + ln] = m[j]
+                    if with_shift:
+                        st[C_SX * CH + ln] = last_shift[0, j]
+                        st[C_SY * CH + ln] = last_shift[1, j]
+                for ln in range(CH):  # 2. the pair terms: the vector loop (only st, fixed offsets, no branches)
+                    ddx = st[C_DX * CH + ln]
+                    ddy = st[C_DY * CH + ln]
+                    r2 = st[C_R2 * CH + ln]
+                    r = np.sqrt(r2)
+                    dwr, fr, gxk, gyk = gradient_factors(ddx, ddy, r, r2, eta2, cdw * dwq_v(r * ih))
+                    dux = ui - st[C_U * CH + ln]
+                    duy = vi - st[C_V * CH + ln]
+                    rhoj = st[C_RHO * CH + ln]
+                    pj = st[C_P * CH + ln]
+                    mj = st[C_M * CH + ln]
+                    cont = continuity(dux, duy, gxk, gyk)
+                    irj = 1.0 / rhoj
+                    st[C_PART * CH + ln] += mj * cont
+                    oj0 = mi * cont
+                    if with_diff:
+                        dfa = density_diffusion(rhoi, rhoj, fr, ddx, ddy, gx, gy, hcoef, hydrostatic)
+                        st[C_DD * CH + ln] += dfa * (mj * irj)
+                        oj0 -= dcoef * dfa * (mi * iri)
+                    st[C_OUT * CH + ln] = oj0
+                    bri = pressure_bracket(pri, pj, irj)
+                    brj = pressure_bracket(psi, abs(pj), irj) if tic else bri
+                    if alpha > 0.0:
+                        pia = artificial_viscosity_v(dux, duy, ddx, ddy, rhoi, rhoj, r2, eta2, alpha, c, h)
+                        bri += pia
+                        brj += pia
+                    kv = viscous_factor(nu, iri, irj, fr)
+                    st[(C_PART + 1) * CH + ln] += mj * (kv * dux - bri * gxk)
+                    st[(C_PART + 2) * CH + ln] += mj * (kv * duy - bri * gyk)
+                    st[(C_OUT + 1) * CH + ln] = mi * (brj * gxk - kv * dux)
+                    st[(C_OUT + 2) * CH + ln] = mi * (brj * gyk - kv * duy)
+                    if with_grad or with_shift:
+                        volj = mj * irj
+                        voli = mi * iri
+                        if with_shift:
+                            sf = shift_weight(cw * wq_v(r * ih), shift_r)
+                            sx = sf * gxk
+                            sy = sf * gyk
+                            dro = rhoj - rhoi
+                            sdv = shift_divergence(st[C_SX * CH + ln] - sdxi, st[C_SY * CH + ln] - sdyi, gxk, gyk)
+                            st[(C_PART + 3) * CH + ln] += volj * sx
+                            st[(C_PART + 4) * CH + ln] += volj * sy
+                            st[(C_PART + 5) * CH + ln] += volj * dro * gxk
+                            st[(C_PART + 6) * CH + ln] += volj * dro * gyk
+                            st[(C_PART + 7) * CH + ln] += volj * sdv
+                            st[(C_OUT + 3) * CH + ln] = -(voli * sx)
+                            st[(C_OUT + 4) * CH + ln] = -(voli * sy)
+                            st[(C_OUT + 5) * CH + ln] = voli * dro * gxk
+                            st[(C_OUT + 6) * CH + ln] = voli * dro * gyk
+                            st[(C_OUT + 7) * CH + ln] = voli * sdv
+                        if with_grad:
+                            gq = gradient_sums(ddx, ddy, dux, duy, gxk, gyk)
+                            for e in range(7):
+                                st[(C_PART + g0 + e) * CH + ln] += volj * gq[e]
+                                st[(C_OUT + g0 + e) * CH + ln] = voli * gq[e]
+                for ln in range(min(CH, nf - c0)):  # 3. scatter j's terms into its row
+                    j = fj[c0 + ln]
+                    for q in range(width):
+                        acc[j, q] += st[(C_OUT + q) * CH + ln]
+            dr = _lanes(st, C_PART)
+            dd = _lanes(st, C_DD) if with_diff else 0.0
+            fx = _lanes(st, C_PART + 1)
+            fy = _lanes(st, C_PART + 2)
+            m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
+            scx = scy = sgx = sgy = sdiv = 0.0
+            if with_shift:
+                scx = _lanes(st, C_PART + 3)
+                scy = _lanes(st, C_PART + 4)
+                sgx = _lanes(st, C_PART + 5)
+                sgy = _lanes(st, C_PART + 6)
+                sdiv = _lanes(st, C_PART + 7)
+            if with_grad:
+                m11 = _lanes(st, C_PART + g0)
+                m12 = _lanes(st, C_PART + g0 + 1)
+                m22 = _lanes(st, C_PART + g0 + 2)
+                l11 = _lanes(st, C_PART + g0 + 3)
+                l12 = _lanes(st, C_PART + g0 + 4)
+                l21 = _lanes(st, C_PART + g0 + 5)
+                l22 = _lanes(st, C_PART + g0 + 6)
+            # the rest of i's list: the pair-once loop's scalar code (hemosph.physics.rates_symmetric)
+            for kr in range(nr):
+                k = rest[kr]
+                jj = np.int64(index[k])
+                inside = jj >= lo and jj < hi
+                j = np.uint32(jj)
+                kj = kind[j]
+                wall_j = wall_or_ghost(kj)
+                if wall_i and wall_j:
+                    continue  # both at rest: no contribution
+                ddx, ddy, r2 = separation(xi, yi, x[j], y[j], period_x, wrap)
+                if r2 >= s2:
+                    continue
+                r = np.sqrt(r2)
+                dwr, fr, gxk, gyk = gradient_factors(ddx, ddy, r, r2, eta2, cdw * dwq(r * ih))
+                dux = ui - u[j]
+                duy = vi - v[j]
+                cont = continuity(dux, duy, gxk, gyk)
+                fluid_j = kj == FLUID
+                irj = 0.0
+                sf = sdxj = sdyj = 0.0
+                if fluid_i or (inside and fluid_j):
+                    irj = 1.0 / rho[j]
+                    if with_shift:
+                        sf = shift_weight(cw * wq(r * ih), shift_r)
+                        sdxj = last_shift[0, j]
+                        sdyj = last_shift[1, j]
+                dr += m[j] * cont
+                if fluid_i:
+                    if wall_j:  # viscosity: the wall treatment's relative velocity
+                        bx, by = wall_velocity(xi, yi, ui, vi, x[j], y[j], nx[j], ny[j], dwall[j], uw[j], vw[j],
+                                               beta_max, dmin)
+                    else:
+                        bx = dux
+                        by = duy
+                    t = one_side(i, j, ddx, ddy, r2, gxk, gyk, fr, sf, iri, irj, bx, by, fluid_j, rho, p, m, sdxi,
+                                 sdyi, sdxj, sdyj, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff, hydrostatic,
+                                 with_grad, with_shift, tic)
+                    (dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv) = accumulate(
+                        (dd, fx, fy, m11, m12, m22, l11, l12, l21, l22, scx, scy, sgx, sgy, sdiv), t, True,
+                        with_grad, with_shift)
+                if inside:  # the other side of the pair, written into j's row (same block)
+                    if fluid_j:
+                        if wall_i:
+                            bx, by = wall_velocity(x[j], y[j], u[j], v[j], xi, yi, nx[i], ny[i], dwall[i], uw[i],
+                                                   vw[i], beta_max, dmin)
+                        else:
+                            bx = -dux
+                            by = -duy
+                        t = one_side(j, i, -ddx, -ddy, r2, -gxk, -gyk, fr, sf, irj, iri, bx, by, fluid_i, rho, p,
+                                     m, sdxj, sdyj, sdxi, sdyi, eta2, h, nu, alpha, c, gx, gy, hcoef, with_diff,
+                                     hydrostatic, with_grad, with_shift, tic)
+                        if with_diff:
+                            acc[j, 0] += mi * cont + dcoef * t[0]
+                        else:
+                            acc[j, 0] += mi * cont
+                        acc[j, 1] += t[1]
+                        acc[j, 2] += t[2]
+                        if with_shift:
+                            for q in range(5):
+                                acc[j, 3 + q] += t[10 + q]
+                        if with_grad:
+                            for q in range(7):
+                                acc[j, g0 + q] += t[3 + q]
+                    else:
+                        acc[j, 0] += mi * cont
+            # every pair of i is in: finish i
+            if with_diff:
+                drho[i] = acc[i, 0] + (dr + dcoef * dd)
+            else:
+                drho[i] = acc[i, 0] + dr
+            if fluid_i:
+                ax[i] = acc[i, 1] + fx + gx
+                ay[i] = acc[i, 2] + fy + gy
+                if with_shift:
+                    shift_sums[0, i] = acc[i, 3] + scx
+                    shift_sums[1, i] = acc[i, 4] + scy
+                    shift_sums[2, i] = acc[i, 5] + sgx
+                    shift_sums[3, i] = acc[i, 6] + sgy
+                    shift_sums[4, i] = acc[i, 7] + sdiv
+                if with_grad:
+                    dudx[i], dudy[i], dvdx[i], dvdy[i] = corrected_gradient(
+                        acc[i, g0] + m11, acc[i, g0 + 1] + m12, acc[i, g0 + 2] + m22, acc[i, g0 + 3] + l11,
+                        acc[i, g0 + 4] + l12, acc[i, g0 + 5] + l21, acc[i, g0 + 6] + l22)
+            else:
+                clear_outputs(i, ax, ay, shift_sums, dudx, dudy, dvdx, dvdy, with_shift, with_grad)
+
