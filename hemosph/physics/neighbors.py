@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hemosph.config.kinds import FLUID
 from hemosph.physics._numba import jit, pjit, prange
 from hemosph.physics.registry import lookup
 
@@ -36,6 +37,7 @@ class NeighborList:
     # the half list of the pair-once rates (hemosph.physics.rates_symmetric), set by :func:`halve`
     half_offset: np.ndarray | None = None
     half_index: np.ndarray | None = None
+    half_split: np.ndarray | None = None  # end of each i's common pairs in the half list (halve with kinds)
 
 
 @jit
@@ -58,10 +60,47 @@ def _halve(offset, index, nb):
     return start, out[:q].copy()
 
 
-def halve(nl: NeighborList, blocks: int) -> NeighborList:
+@jit
+def _halve_split(offset, index, nb, kind, fluid):
+    """:func:`_halve` with i's common pairs first: for a fluid i, the fluid j > i of i's block (kind ``fluid``),
+    then the rest in the list's order; also the end of each i's common pairs, split[i]."""
+    n = offset.shape[0] - 1
+    start = np.zeros(n + 1, np.int64)
+    split = np.empty(n, np.int64)
+    out = np.empty(index.shape[0], np.int32)
+    q = 0
+    for b in range(nb):
+        lo = (b * n) // nb
+        hi = ((b + 1) * n) // nb
+        for i in range(lo, hi):
+            fi = kind[i] == fluid
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                if fi and j > i and j < hi and kind[j] == fluid:
+                    out[q] = j
+                    q += 1
+            split[i] = q
+            for k in range(offset[i], offset[i + 1]):
+                j = index[k]
+                if (j < lo or j > i) and not (fi and j > i and j < hi and kind[j] == fluid):
+                    out[q] = j
+                    q += 1
+            start[i + 1] = q
+    return start, out[:q].copy(), split
+
+
+def halve(nl: NeighborList, blocks: int, kind=None) -> NeighborList:
     """Attach to ``nl`` the half list of the pair-once rates: i's neighbours without those j < i in i's own
-    block of ``blocks`` contiguous index ranges (each such pair is evaluated in j's loop).  Returns nl."""
-    nl.half_offset, nl.half_index = _halve(nl.offset, nl.index, int(blocks))
+    block of ``blocks`` contiguous index ranges (each such pair is evaluated in j's loop).  With ``kind`` (the
+    particles' kind codes; the ``simd`` pair loop, hemosph.physics.rates_simd) each fluid i's list holds first
+    its fluid neighbours j > i of its own block, and ``nl.half_split[i]`` is where they end (the loop checks
+    the kinds again: a list stays correct if kinds change before the next build).  Returns nl."""
+    if kind is None:
+        nl.half_offset, nl.half_index = _halve(nl.offset, nl.index, int(blocks))
+        nl.half_split = None
+    else:
+        nl.half_offset, nl.half_index, nl.half_split = _halve_split(nl.offset, nl.index, int(blocks), kind,
+                                                                    FLUID)
     return nl
 
 

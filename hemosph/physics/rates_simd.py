@@ -80,13 +80,13 @@ g0 = 8 if with_shift else 3  # first column of the gradient's sums in the accumu
 width = g0 + (7 if with_grad else 0)
 assert width <= WORK_COLUMNS
 
-# the columns of the chunk buffer ``st`` (each CH lanes): j's inputs, j's terms (the accumulator row's columns),
-# i's lane partials (the accumulator row's columns, then the diffusion sum)
-C_DX, C_DY, C_R2, C_U, C_V, C_RHO, C_P, C_M, C_SX, C_SY = range(10)
+# the columns of the chunk buffer ``st`` (each CH lanes): j's inputs; j's terms (the accumulator row's columns);
+# i's terms (the accumulator row's columns, then the diffusion sum)
+C_X, C_Y, C_U, C_V, C_RHO, C_IR, C_P, C_M, C_SX, C_SY = range(10)
 N_IN = 10 if with_shift else 8
 C_OUT = N_IN
-C_PART = C_OUT + width
-C_DD = C_PART + width
+C_I = C_OUT + width
+C_DD = C_I + width
 N_COL = C_DD + 1
 
 
@@ -154,24 +154,17 @@ def artificial_viscosity_v(bx, by, ddx, ddy, rho_a, rho_b, r2, eta2, alpha, c, h
     return -alpha * c * h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2))
 
 
-@jit(**_INLINE)
-def _lanes(st, col):
-    """The sum of CH lane partials, in lane order."""
-    s = 0.0
-    for q in range(CH):
-        s += st[col * CH + q]
-    return s
-
-
 @pjit(cache=True, fastmath=PAIR_FASTMATH)
 def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
           h, nu, beta_max, gx, gy, period_x, alpha, c, rho0, delta, drho, ax, ay,
-          dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums, work=None):
+          dudx, dudy, dvdx, dvdy, w_dx, last_shift, shift_sums, work=None, split=None):
     if not wrap and period_x > 0.0:
         raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
     n = x.shape[0]
+    if split is not None and split.shape[0] < n:
+        raise ValueError("split too short for the simd rates: needs n entries (neighbors.halve(..., kind))")
     s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
-    far = 4.0 * s2  # r^2 of a padding lane: beyond the support, so that its terms are exact zeros
+    far = 3.0 * np.sqrt(s2)  # y offset of a padding lane: beyond the support, so that its terms are exact zeros
     nb = n_blocks(n)
     if work is None:
         acc = np.empty((n, width))
@@ -187,13 +180,26 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
             for q in range(width):
                 acc[i, q] = 0.0
             longest = max(longest, offset[i + 1] - offset[i])
-        # the block's buffers: i's common pairs (j, separation), the rest of its list, and the chunk buffer
-        fj = np.empty(longest + 1, np.uint32)
-        fdx = np.empty(longest + 1)
-        fdy = np.empty(longest + 1)
-        fr2 = np.empty(longest + 1)
+        # the block's buffers: i's common pairs and the rest of its list where no valid split is given, and
+        # the chunk buffer
+        common_j = np.empty(longest + 1, index.dtype)
         rest = np.empty(longest + 1, np.int64)
         st = np.ones(N_COL * CH)
+        # the block's particles packed in rows (the chunks' gathers: one row a pair); j of a common pair is in it
+        pk = np.empty((hi - lo, N_IN))
+        for i in range(lo, hi):
+            r = i - lo
+            pk[r, C_X] = x[i]
+            pk[r, C_Y] = y[i]
+            pk[r, C_U] = u[i]
+            pk[r, C_V] = v[i]
+            pk[r, C_RHO] = rho[i]
+            pk[r, C_IR] = 1.0 / rho[i]  # the same quotient as the pair's 1 / rho_j, once a particle
+            pk[r, C_P] = p[i]
+            pk[r, C_M] = m[i]
+            if with_shift:
+                pk[r, C_SX] = last_shift[0, i]
+                pk[r, C_SY] = last_shift[1, i]
         for i in range(lo, hi):
             ki = kind[i]
             fluid_i = ki == FLUID
@@ -211,48 +217,53 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
             if with_shift:
                 sdxi = last_shift[0, i]
                 sdyi = last_shift[1, i]
-            # 0. compaction, branch-free: the common pairs (fluid i and j, j > i in i's block, r < support)
-            # to fj/fdx/fdy/fr2, the others but j < i in i's block (evaluated in j's loop) to ``rest``
-            nf = 0
-            nr = 0
-            for k in range(offset[i], offset[i + 1]):
-                jj = np.int64(index[k])
-                inside = jj >= lo and jj < hi
-                ju = np.uint32(jj)
-                ddx, ddy, r2 = separation(xi, yi, x[ju], y[ju], period_x, wrap)
-                common = fluid_i and inside and jj > i and kind[ju] == FLUID and r2 < s2
-                fj[nf] = ju
-                fdx[nf] = ddx
-                fdy[nf] = ddy
-                fr2[nf] = r2
-                nf += 1 if common else 0
-                rest[nr] = k
-                nr += 0 if common or (inside and jj < i) else 1
-            # 1.-3. the common pairs in chunks of CH lanes; i's sums in lane partials
-            for q in range(C_PART * CH, N_COL * CH):
-                st[q] = 0.0
+            # 0. i's common pairs (fluid i and j, j > i in i's block): jl[j0:j0 + nf]; the rest: k in [r0, r1),
+            # entries of ``index`` (a split list) or of ``rest`` (compacted here)
+            valid = False
+            j0 = nf = r0 = r1 = 0
+            jl = index
+            if split is not None:  # the list's own split (neighbors.halve with kinds): valid while kinds hold
+                j0 = offset[i]
+                nf = split[i] - j0
+                bad = 0 if fluid_i or nf == 0 else 1
+                for k in range(j0, j0 + nf):
+                    jj = np.int64(index[k])
+                    bad += 0 if kind[np.uint32(jj)] == FLUID and jj > i and jj < hi else 1
+                valid = bad == 0
+                r0 = j0 + nf
+                r1 = offset[i + 1]
+            if not valid:  # compaction, branch-free: appended at counters advancing by the test's 0/1
+                jl = common_j
+                j0 = 0
+                nf = 0
+                nr = 0
+                for k in range(offset[i], offset[i + 1]):
+                    jj = np.int64(index[k])
+                    inside = jj >= lo and jj < hi
+                    common = fluid_i and inside and jj > i and kind[np.uint32(jj)] == FLUID
+                    common_j[nf] = index[k]
+                    nf += 1 if common else 0
+                    rest[nr] = k
+                    nr += 0 if common or (inside and jj < i) else 1  # j < i in i's block: in j's loop
+                r0 = 0
+                r1 = nr
+            # 1.-3. the common pairs in chunks of CH lanes
+            dr = dd = fx = fy = 0.0
+            m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
+            scx = scy = sgx = sgy = sdiv = 0.0
             for c0 in range(0, nf, CH):
-                for ln in range(CH):  # 1. gather (a padding lane repeats the last pair, beyond the support)
-                    t = c0 + ln
-                    pad = t >= nf
-                    tt = nf - 1 if pad else t
-                    j = fj[tt]
-                    st[C_DX * CH + ln] = 0.0 if pad else fdx[tt]
-                    st[C_DY * CH + ln] = 0.0 if pad else fdy[tt]
-                    st[C_R2 * CH + ln] = far if pad else fr2[tt]
-                    st[C_U * CH + ln] = u[j]
-                    st[C_V * CH + ln] = v[j]
-                    st[C_RHO * CH + ln] = rho[j]
-                    st[C_P * CH + ln] = p[j]
-                    st[C_M * CH + ln] = m[j]
-                    if with_shift:
-                        st[C_SX * CH + ln] = last_shift[0, j]
-                        st[C_SY * CH + ln] = last_shift[1, j]
+                mc = min(CH, nf - c0)  # the chunk's pairs; its other lanes pad
+                for ln in range(mc):  # 1. gather, from the block's packed rows
+                    b = np.uint32(np.int64(jl[j0 + c0 + ln]) - lo)
+                    for f in range(N_IN):
+                        st[np.uint64(f * CH + ln)] = pk[b, f]
+                for ln in range(mc, CH):  # a padding lane: beyond the support (its other columns: earlier values)
+                    st[np.uint64(C_X * CH + ln)] = xi
+                    st[np.uint64(C_Y * CH + ln)] = yi + far
                 for ln in range(CH):  # 2. the pair terms: the vector loop (only st, fixed offsets, no branches)
-                    ddx = st[C_DX * CH + ln]
-                    ddy = st[C_DY * CH + ln]
-                    r2 = st[C_R2 * CH + ln]
+                    ddx, ddy, r2 = separation(xi, yi, st[C_X * CH + ln], st[C_Y * CH + ln], period_x, wrap)
                     r = np.sqrt(r2)
+                    # beyond the support dwq_v = 0: every term below is then an exact zero
                     dwr, fr, gxk, gyk = gradient_factors(ddx, ddy, r, r2, eta2, cdw * dwq_v(r * ih))
                     dux = ui - st[C_U * CH + ln]
                     duy = vi - st[C_V * CH + ln]
@@ -260,12 +271,12 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                     pj = st[C_P * CH + ln]
                     mj = st[C_M * CH + ln]
                     cont = continuity(dux, duy, gxk, gyk)
-                    irj = 1.0 / rhoj
-                    st[C_PART * CH + ln] += mj * cont
+                    irj = st[C_IR * CH + ln]
+                    st[C_I * CH + ln] = mj * cont
                     oj0 = mi * cont
                     if with_diff:
                         dfa = density_diffusion(rhoi, rhoj, fr, ddx, ddy, gx, gy, hcoef, hydrostatic)
-                        st[C_DD * CH + ln] += dfa * (mj * irj)
+                        st[C_DD * CH + ln] = dfa * (mj * irj)
                         oj0 -= dcoef * dfa * (mi * iri)
                     st[C_OUT * CH + ln] = oj0
                     bri = pressure_bracket(pri, pj, irj)
@@ -275,8 +286,8 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                         bri += pia
                         brj += pia
                     kv = viscous_factor(nu, iri, irj, fr)
-                    st[(C_PART + 1) * CH + ln] += mj * (kv * dux - bri * gxk)
-                    st[(C_PART + 2) * CH + ln] += mj * (kv * duy - bri * gyk)
+                    st[(C_I + 1) * CH + ln] = mj * (kv * dux - bri * gxk)
+                    st[(C_I + 2) * CH + ln] = mj * (kv * duy - bri * gyk)
                     st[(C_OUT + 1) * CH + ln] = mi * (brj * gxk - kv * dux)
                     st[(C_OUT + 2) * CH + ln] = mi * (brj * gyk - kv * duy)
                     if with_grad or with_shift:
@@ -288,11 +299,11 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                             sy = sf * gyk
                             dro = rhoj - rhoi
                             sdv = shift_divergence(st[C_SX * CH + ln] - sdxi, st[C_SY * CH + ln] - sdyi, gxk, gyk)
-                            st[(C_PART + 3) * CH + ln] += volj * sx
-                            st[(C_PART + 4) * CH + ln] += volj * sy
-                            st[(C_PART + 5) * CH + ln] += volj * dro * gxk
-                            st[(C_PART + 6) * CH + ln] += volj * dro * gyk
-                            st[(C_PART + 7) * CH + ln] += volj * sdv
+                            st[(C_I + 3) * CH + ln] = volj * sx
+                            st[(C_I + 4) * CH + ln] = volj * sy
+                            st[(C_I + 5) * CH + ln] = volj * dro * gxk
+                            st[(C_I + 6) * CH + ln] = volj * dro * gyk
+                            st[(C_I + 7) * CH + ln] = volj * sdv
                             st[(C_OUT + 3) * CH + ln] = -(voli * sx)
                             st[(C_OUT + 4) * CH + ln] = -(voli * sy)
                             st[(C_OUT + 5) * CH + ln] = voli * dro * gxk
@@ -301,37 +312,38 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                         if with_grad:
                             gq = gradient_sums(ddx, ddy, dux, duy, gxk, gyk)
                             for e in range(7):
-                                st[(C_PART + g0 + e) * CH + ln] += volj * gq[e]
+                                st[(C_I + g0 + e) * CH + ln] = volj * gq[e]
                                 st[(C_OUT + g0 + e) * CH + ln] = voli * gq[e]
-                for ln in range(min(CH, nf - c0)):  # 3. scatter j's terms into its row
-                    j = fj[c0 + ln]
+                for ln in range(mc):  # 3. j's terms into its row, i's into its sums (pair order)
+                    j = np.uint32(jl[j0 + c0 + ln])
                     for q in range(width):
-                        acc[j, q] += st[(C_OUT + q) * CH + ln]
-            dr = _lanes(st, C_PART)
-            dd = _lanes(st, C_DD) if with_diff else 0.0
-            fx = _lanes(st, C_PART + 1)
-            fy = _lanes(st, C_PART + 2)
-            m11 = m12 = m22 = l11 = l12 = l21 = l22 = 0.0
-            scx = scy = sgx = sgy = sdiv = 0.0
-            if with_shift:
-                scx = _lanes(st, C_PART + 3)
-                scy = _lanes(st, C_PART + 4)
-                sgx = _lanes(st, C_PART + 5)
-                sgy = _lanes(st, C_PART + 6)
-                sdiv = _lanes(st, C_PART + 7)
-            if with_grad:
-                m11 = _lanes(st, C_PART + g0)
-                m12 = _lanes(st, C_PART + g0 + 1)
-                m22 = _lanes(st, C_PART + g0 + 2)
-                l11 = _lanes(st, C_PART + g0 + 3)
-                l12 = _lanes(st, C_PART + g0 + 4)
-                l21 = _lanes(st, C_PART + g0 + 5)
-                l22 = _lanes(st, C_PART + g0 + 6)
+                        acc[j, q] += st[np.uint64((C_OUT + q) * CH + ln)]
+                    dr += st[np.uint64(C_I * CH + ln)]
+                    fx += st[np.uint64((C_I + 1) * CH + ln)]
+                    fy += st[np.uint64((C_I + 2) * CH + ln)]
+                    if with_diff:
+                        dd += st[np.uint64(C_DD * CH + ln)]
+                    if with_shift:
+                        scx += st[np.uint64((C_I + 3) * CH + ln)]
+                        scy += st[np.uint64((C_I + 4) * CH + ln)]
+                        sgx += st[np.uint64((C_I + 5) * CH + ln)]
+                        sgy += st[np.uint64((C_I + 6) * CH + ln)]
+                        sdiv += st[np.uint64((C_I + 7) * CH + ln)]
+                    if with_grad:
+                        m11 += st[np.uint64((C_I + g0) * CH + ln)]
+                        m12 += st[np.uint64((C_I + g0 + 1) * CH + ln)]
+                        m22 += st[np.uint64((C_I + g0 + 2) * CH + ln)]
+                        l11 += st[np.uint64((C_I + g0 + 3) * CH + ln)]
+                        l12 += st[np.uint64((C_I + g0 + 4) * CH + ln)]
+                        l21 += st[np.uint64((C_I + g0 + 5) * CH + ln)]
+                        l22 += st[np.uint64((C_I + g0 + 6) * CH + ln)]
             # the rest of i's list: the pair-once loop's scalar code (hemosph.physics.rates_symmetric)
-            for kr in range(nr):
-                k = rest[kr]
+            for kr in range(r0, r1):
+                k = kr if valid else rest[kr]
                 jj = np.int64(index[k])
                 inside = jj >= lo and jj < hi
+                if inside and jj < i:
+                    continue  # evaluated in jj's own loop (a full list with a split: not from neighbors.halve)
                 j = np.uint32(jj)
                 kj = kind[j]
                 wall_j = wall_or_ghost(kj)

@@ -88,6 +88,7 @@ class Simulation:
         # only the chosen variants are compiled: wall treatment, density diffusion (none: no code)
         per = self.period_x > 0  # the minimum image in x is compiled only into periodic scenes' passes
         self._symmetric = num.pair_loop in ("symmetric", "simd")  # the half list, the work buffer
+        self._simd = num.pair_loop == "simd"  # ... and the half list's split
         self._pair_work = np.empty((0, WORK_COLUMNS))  # the pair-once accumulators (physics.rates_symmetric)
         self._rates = make_rates(num.kernel, num.wall, num.density_diffusion, periodic=per,
                                  tensile=num.tensile_control, pairing=num.pair_loop)
@@ -191,7 +192,8 @@ class Simulation:
             raise Unstable("spread", self.step_count, self.t, -1, f"no neighbour list can be built: {e}",
                            HINTS["spread"]) from None
         if self._symmetric:  # the pair-once rates read each pair inside a block once: the half list
-            neighbors.halve(self.nl, n_blocks(P.n))
+            # (simd: each fluid particle's fluid neighbours of its block first, hemosph.physics.rates_simd)
+            neighbors.halve(self.nl, n_blocks(P.n), P.kind if self._simd else None)
         self._x_built = P.x.copy()
         self._y_built = P.y.copy()
         self.n_builds += 1
@@ -290,7 +292,10 @@ class Simulation:
         if self._symmetric:  # its accumulators in a buffer kept across steps (grown, never shrunk)
             if self._pair_work.shape[0] < P.n:
                 self._pair_work = np.empty((max(P.n, int(1.25 * self._pair_work.shape[0])), WORK_COLUMNS))
-            rates(*args, self._pair_work)
+            if self._simd:
+                rates(*args, self._pair_work, nl.half_split)
+            else:
+                rates(*args, self._pair_work)
         else:
             rates(*args)
         for b in self.boundaries:
