@@ -139,7 +139,7 @@ def test_rates_args_name_the_compiled_arguments_in_order(pairing):
     fn = make_rates("quartic", "morris", periodic=False, pairing=pairing)
     names = list(inspect.signature(fn.py_func).parameters)
     assert names[:len(RatesArgs._fields)] == list(RatesArgs._fields)
-    assert names[len(RatesArgs._fields):] == ([] if pairing == "gather" else ["work"])
+    assert names[len(RatesArgs._fields):] == {"gather": [], "symmetric": ["work"], "simd": ["work", "split"]}[pairing]
     ex = make_wall_extrapolation("quartic", periodic=False)
     assert list(inspect.signature(ex.py_func).parameters) == list(ExtrapolationArgs._fields)
 
