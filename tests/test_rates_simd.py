@@ -80,7 +80,8 @@ def test_simd_matches_the_pair_once_loop(variant, lattice):
     # with the split half list, and with the solver's work buffer (NaN: the loop clears what it uses)
     sl = _split_list(P, nl)
     assert np.array_equal(np.diff(sl.half_offset), np.diff(nl.half_offset))
-    assert (sl.half_split >= sl.half_offset[:-1]).all() and (sl.half_split <= sl.half_offset[1:]).all()
+    assert (sl.half_split[0] >= sl.half_offset[:-1]).all() and (sl.half_split[0] <= sl.half_offset[1:]).all()
+    assert np.array_equal(sl.half_split[1], P.kind)
     work = np.full((P.n + 5, WORK_COLUMNS), np.nan)
     got = _rates(lambda *a: simd(*a, work, sl.half_split), scene, P, sl.half_offset, sl.half_index, alpha, period)
     _compare(want, got, grad, shift)
@@ -88,7 +89,8 @@ def test_simd_matches_the_pair_once_loop(variant, lattice):
 
 def test_simd_split_stays_correct_when_kinds_change():
     """Buffers turned fluid and fluid turned buffer after the split was made (as the open boundaries do between
-    two neighbour builds): the loop sees it and falls back to compacting those particles' lists."""
+    two neighbour builds): the loop sees it and falls back to compacting the lists of the blocks concerned; here
+    one block changed, the other did not."""
     variant = VARIANTS[3]
     kernel, wall, diff, grad, shift, tic, alpha, periodic = variant
     scene, P = _state()
@@ -98,8 +100,9 @@ def test_simd_split_stays_correct_when_kinds_change():
     rng = np.random.default_rng(5)
     fluid = np.flatnonzero(P.kind == Kind.fluid)
     buf = np.flatnonzero(P.kind == Kind.inlet)
-    P.kind[rng.choice(buf, buf.size // 2, replace=False)] = Kind.fluid
-    P.kind[rng.choice(fluid, fluid.size // 10, replace=False)] = Kind.outlet
+    half = P.n // 2  # the first block's particles only
+    P.kind[rng.choice(buf[buf < half], 20, replace=False)] = Kind.fluid
+    P.kind[rng.choice(fluid[fluid < half], 20, replace=False)] = Kind.outlet
     neighbors.halve(nl, n_blocks(P.n))
     sym, simd = _fns(variant)
     want = _rates(sym, scene, P, nl.half_offset, nl.half_index, alpha, period)
@@ -107,12 +110,13 @@ def test_simd_split_stays_correct_when_kinds_change():
     _compare(want, got, grad, shift)
 
 
-def test_simd_refuses_a_short_split():
+def test_simd_refuses_a_split_of_another_shape():
     scene, P = _state()
     sl = _split_list(P, _nl(scene, P))
     simd = make_rates("quartic", "morris", periodic=False, pairing="simd")
-    with pytest.raises(ValueError, match="split too short"):
-        _rates(lambda *a: simd(*a, None, sl.half_split[:-1]), scene, P, sl.half_offset, sl.half_index)
+    for bad in (sl.half_split[:, :-1], sl.half_split[:1]):
+        with pytest.raises(ValueError, match="split of another shape"):
+            _rates(lambda *a, b=bad: simd(*a, None, b), scene, P, sl.half_offset, sl.half_index)
 
 
 _CHILD = """

@@ -37,7 +37,7 @@ class NeighborList:
     # the half list of the pair-once rates (hemosph.physics.rates_symmetric), set by :func:`halve`
     half_offset: np.ndarray | None = None
     half_index: np.ndarray | None = None
-    half_split: np.ndarray | None = None  # end of each i's common pairs in the half list (halve with kinds)
+    half_split: np.ndarray | None = None  # (2, n): end of i's common pairs, kinds at the split (halve with kinds)
 
 
 @jit
@@ -63,10 +63,11 @@ def _halve(offset, index, nb):
 @jit
 def _halve_split(offset, index, nb, kind, fluid):
     """:func:`_halve` with i's common pairs first: for a fluid i, the fluid j > i of i's block (kind ``fluid``),
-    then the rest in the list's order; also the end of each i's common pairs, split[i]."""
+    then the rest in the list's order; also split (2, n): the end of each i's common pairs, and the kinds the
+    split was made with."""
     n = offset.shape[0] - 1
     start = np.zeros(n + 1, np.int64)
-    split = np.empty(n, np.int64)
+    split = np.empty((2, n), np.int64)
     out = np.empty(index.shape[0], np.int32)
     q = 0
     for b in range(nb):
@@ -79,7 +80,8 @@ def _halve_split(offset, index, nb, kind, fluid):
                 if fi and j > i and j < hi and kind[j] == fluid:
                     out[q] = j
                     q += 1
-            split[i] = q
+            split[0, i] = q
+            split[1, i] = kind[i]
             for k in range(offset[i], offset[i + 1]):
                 j = index[k]
                 if (j < lo or j > i) and not (fi and j > i and j < hi and kind[j] == fluid):
@@ -93,8 +95,9 @@ def halve(nl: NeighborList, blocks: int, kind=None) -> NeighborList:
     """Attach to ``nl`` the half list of the pair-once rates: i's neighbours without those j < i in i's own
     block of ``blocks`` contiguous index ranges (each such pair is evaluated in j's loop).  With ``kind`` (the
     particles' kind codes; the ``simd`` pair loop, hemosph.physics.rates_simd) each fluid i's list holds first
-    its fluid neighbours j > i of its own block, and ``nl.half_split[i]`` is where they end (the loop checks
-    the kinds again: a list stays correct if kinds change before the next build).  Returns nl."""
+    its fluid neighbours j > i of its own block, ``nl.half_split[0, i]`` is where they end and
+    ``nl.half_split[1]`` the kinds they were chosen with (the loop compares them with the kinds it is given:
+    a block where one changed before the next build goes by its own compaction).  Returns nl."""
     if kind is None:
         nl.half_offset, nl.half_index = _halve(nl.offset, nl.index, int(blocks))
         nl.half_split = None

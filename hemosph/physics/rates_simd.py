@@ -3,38 +3,41 @@
 
 Contract: the template of the chunked pair-once loop; :func:`hemosph.physics.rates.make_rates` loads it
 specialised for a variant through :mod:`hemosph.physics.variants` (the ``# <variant>`` block, as in
-rates_symmetric).  ``rates`` has the signature, the outputs, the blocks and the optional ``work`` buffer of
-:func:`hemosph.physics.rates_symmetric.rates` (the same half list, the same WORK_COLUMNS); its results equal
-the pair-once loop's to round-off (the sums of a particle's common pairs are taken in another order) and are
-the same for any thread count (the blocks are the pair-once loop's, and the order of every sum depends on n
-and the neighbour lists only).
+rates_symmetric).  ``rates`` has the positional arguments, the outputs, the blocks and the optional ``work``
+buffer of :func:`hemosph.physics.rates_symmetric.rates`, and one more optional argument, ``split``: the half
+list's split, (2, n) int64, from :func:`hemosph.physics.neighbors.halve` called with the kinds (the solver
+does).  It reads the same half lists (any order of a list's entries).  Its results equal the pair-once loop's to
+round-off (a particle's sums are taken in another order: its common pairs first, and j's diffusion and
+continuity terms are added to j's row as one sum) and are the same for any thread count (the blocks are the
+pair-once loop's; the order of every sum depends on n, the lists and the kinds only).
 
-Why: the pair-once loop is scalar: per pair a square root, a division, the kernel's range branches, ~60
-floating-point operations in one lane of a CPU that has eight (AVX-512).  LLVM vectorises a loop only where
-it can prove that its stores do not alias its loads; an indexed read (``u[index[k]]``) next to any store
-into a numba array defeats that, and so do the branches.  So the common case, two fluid particles of one
-block within the kernel's support (about 80 % of the pairs evaluated in the cavity), is taken out of the
-scalar loop and done in four passes per particle i:
+Why: the pair-once loop is scalar: per pair a square root, a division, the kernel's range branches and some
+60 floating-point operations in one lane of a CPU that has eight (AVX-512).  LLVM vectorises a loop only where
+it can prove that its stores do not alias its loads; an indexed read (``u[index[k]]``) next to any store into
+a numba array defeats that, and so do the branches.  So the common case, two fluid particles of one block
+(``j > i``; 80 % of the half list's entries in the cavity), is taken out of the scalar loop:
 
-0. compaction (scalar, branch-free): i's list is split into the common pairs (j in i's block, j > i, both
-   fluid, r_ij < support: index and separation appended at a counter that advances by the test's 0/1) and
-   the rest (pairs with a wall, ghost or buffer particle, pairs across blocks; pairs beyond the support are
-   dropped, as the scalar loop's ``continue`` drops them);
-1. per chunk of ``CH`` = 16 common pairs, a gather (scalar): j's velocity, density, pressure, mass (and
-   previous shift) copied into a small buffer, ``st``, one column of CH lanes per quantity;
-2. the pair terms (the vector loop): reads only ``st`` and writes only ``st`` at compile-time offsets, has
-   no branches (the kernel's ranges and the artificial viscosity's "approaching" test as selects), and adds
-   i's sums into CH lane partials (columns of ``st``): LLVM vectorises it (8 doubles a zmm register);
-   padding lanes (the chunk's tail) carry r^2 beyond the support and add exact zeros;
-3. the scatter (scalar): j's terms added into j's accumulator row.
+0. i's common pairs: with a valid split, the first entries of i's list (``halve`` put them there, and
+   ``split[0, i]`` is where they end).  The split is valid for a block while every kind in it is the one it
+   was made with (``split[1]``; the open boundaries turn buffers into fluid between two neighbour builds);
+   otherwise, or without a split, the loop compacts i's list itself (branch-free: each entry appended at two
+   counters that advance by the test's 0 or 1), into the common pairs and the rest.
+1. per chunk of ``CH`` = 16 common pairs, a gather (scalar): j's position, velocity, density, 1/density,
+   pressure, mass (and previous shift) copied from the block's particles, packed in rows once a call, into a
+   small buffer, ``st``, one column of CH lanes a quantity;
+2. the pair terms: a loop that reads and writes only ``st``, at compile-time offsets, without branches (the
+   kernel's ranges as clamps at zero and selects, the artificial viscosity's "approaching" test as a select,
+   pairs beyond the support as exact zeros of the kernel, so that they need no test and the chunk's padding
+   lanes, moved beyond the support, add nothing): LLVM vectorises it, 8 doubles a zmm register;
+3. the scatter (scalar): j's terms added into j's accumulator row, i's into i's sums, in the list's order.
 
-After i's chunks its lane partials are summed in lane order, and the rest of its list goes through the
-pair-once loop's scalar code (:mod:`hemosph.physics.rates_symmetric`), unchanged.  The pair terms are the
-pair-once loop's pair-factored form (:mod:`hemosph.physics.pair_terms`), operation for operation, except that
-the diffusion and continuity terms j gets are added to its row as one sum.
+The rest of i's list (pairs with a wall, ghost or buffer particle, pairs across two blocks) goes through the
+pair-once loop's scalar code, unchanged.  The pair terms are the pair-once loop's pair-factored form
+(:mod:`hemosph.physics.pair_terms`), operation for operation.
 
-Benchmarks: benchmarks/results/simd.md (time), benchmarks/results/simd_asm.md (the packed instructions of the
-compiled loop, benchmarks/simd_asm.py).
+Measured (benchmarks/results/simd.md; the packed instructions: benchmarks/results/simd_asm.md,
+benchmarks/simd_asm.py): the vector loop costs about a sixth of the instructions a pair costs; the gather and
+the scatter, scalar indexed loads and stores, cost the rest.
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ from hemosph.physics.rates_symmetric import WORK_COLUMNS, n_blocks
 from hemosph.physics.walls import wall_or_ghost
 
 _INLINE = dict(INLINE, cache=False)  # inlined only: no cache files of their own (variants._cached looks for them)
-CH = 16  # lanes of a chunk: 16 (two zmm registers) vectorises; at 8 LLVM unrolls the loop fully first and does not
+CH = 16  # lanes of a chunk (two zmm registers of doubles); 8 measured slower (more chunks a particle)
 
 
 # <variant>
@@ -161,8 +164,8 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
     if not wrap and period_x > 0.0:
         raise ValueError("period_x > 0 given to the non-periodic rates variant (make_rates(periodic=True))")
     n = x.shape[0]
-    if split is not None and split.shape[0] < n:
-        raise ValueError("split too short for the simd rates: needs n entries (neighbors.halve(..., kind))")
+    if split is not None and (split.shape[0] != 2 or split.shape[1] != n):
+        raise ValueError("split of another shape than (2, n) given to the simd rates (neighbors.halve(..., kind))")
     s2, eta2, dmin, dcoef, hcoef, ih, cdw, cw = pair_constants(q_max, norm, h, c, delta, rho0, w_dx)
     far = 3.0 * np.sqrt(s2)  # y offset of a padding lane: beyond the support, so that its terms are exact zeros
     nb = n_blocks(n)
@@ -185,6 +188,11 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
         common_j = np.empty(longest + 1, index.dtype)
         rest = np.empty(longest + 1, np.int64)
         st = np.ones(N_COL * CH)
+        # the split holds for the block while every kind in it is the one it was made with
+        split_ok = split is not None
+        if split is not None:
+            for i in range(lo, hi):
+                split_ok = split_ok and kind[i] == split[1, i]
         # the block's particles packed in rows (the chunks' gathers: one row a pair); j of a common pair is in it
         pk = np.empty((hi - lo, N_IN))
         for i in range(lo, hi):
@@ -219,19 +227,16 @@ def rates(x, y, u, v, rho, p, m, kind, uw, vw, nx, ny, dwall, offset, index,
                 sdyi = last_shift[1, i]
             # 0. i's common pairs (fluid i and j, j > i in i's block): jl[j0:j0 + nf]; the rest: k in [r0, r1),
             # entries of ``index`` (a split list) or of ``rest`` (compacted here)
-            valid = False
-            j0 = nf = r0 = r1 = 0
+            valid = split_ok  # the list's own split (neighbors.halve with kinds)
+            j0 = offset[i]
+            nf = 0
+            r0 = r1 = 0
             jl = index
-            if split is not None:  # the list's own split (neighbors.halve with kinds): valid while kinds hold
-                j0 = offset[i]
-                nf = split[i] - j0
-                bad = 0 if fluid_i or nf == 0 else 1
-                for k in range(j0, j0 + nf):
-                    jj = np.int64(index[k])
-                    bad += 0 if kind[np.uint32(jj)] == FLUID and jj > i and jj < hi else 1
-                valid = bad == 0
-                r0 = j0 + nf
-                r1 = offset[i + 1]
+            if split is not None:
+                if valid:
+                    nf = split[0, i] - j0
+                    r0 = j0 + nf
+                    r1 = offset[i + 1]
             if not valid:  # compaction, branch-free: appended at counters advancing by the test's 0/1
                 jl = common_j
                 j0 = 0
