@@ -127,19 +127,27 @@ def main(argv=None):
            f"Python {sys.version.split()[0]}).  Counts of instructions in the assembly numba generates "
            f"(`inspect_asm`) for the cavity's two rates variants; the hot loop is the innermost loop that holds "
            f"the first square root (see the script's docstring).  In the simd loop one pass of the hot loop "
-           f"evaluates 8 pairs (one zmm register of doubles); in the pair-once loop one pass is one "
-           f"list entry.\n\n" + text)
+           f"evaluates 8 pairs per `vsqrtpd` on zmm (LLVM unrolls the predictor's loop twice: 16 pairs a pass); "
+           f"in the pair-once loop one pass is one list entry.\n\n" + text)
     a.out.write_text(doc + NOTES)
     print(f"written to {a.out}")
 
 
 NOTES = """
-Reading: the pair-once loop (`symmetric`) has no packed floating-point instruction in its pair loop: every
-pair is one lane.  The simd loop's hot loop is the chunk's pair terms on zmm registers (8 doubles), its square
-root and divisions packed; the compaction, the gather into the chunk buffer and the scatter into j's
-accumulator row stay scalar (indexed loads and stores; LLVM does not vectorise them: the stores may alias the
-indexed loads, and it emits no gathers or scatters for them), as do the pairs with a wall, ghost or buffer
-particle and those across two blocks (the pair-once loop's own code).
+Reading (the corrector; the loops' sizes from the assembly by hand): the pair-once loop (`symmetric`) has no
+packed floating-point instruction at all: every pair is one lane (`sd`), about 100 instructions a list entry
+in its hot loop.  The simd loop's hot loop is the chunk's pair terms on zmm registers, without a scalar
+floating-point instruction: 143 instructions for 8 pairs (18 a pair), its square root and division packed (in
+the predictor the second `vdivpd` a `vsqrtpd` is the artificial viscosity's, skipped at alpha = 0).  What stays
+scalar is the data movement around it: the gather of j's ten quantities into the chunk buffer (60 instructions
+for two pairs, unrolled: 30 a pair) and the scatter of j's eight terms into j's accumulator row with i's nine
+sums (42 a pair), indexed loads and stores that LLVM does not vectorise (the stores may alias the indexed
+loads); so a common pair costs about 90 instructions instead of about 100.  The pairs with a wall, ghost or
+buffer particle or across two blocks run the pair-once loop's own scalar code (about 200 instructions a
+pass).  The packed gathers and scatters in the whole function are the per-call packing of the block's
+particles into rows (ten quantities a particle), outside the pair loop.  An earlier version tested each
+common pair's kind in the loop; LLVM vectorised that test into byte gathers built of inserts, slower than the
+vector loop saved: the split now carries the kinds it was made with, compared once a particle.
 """
 
 
