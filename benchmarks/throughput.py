@@ -69,7 +69,8 @@ def main(argv=None):
     ap.add_argument("--threads", type=int)
     ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
                     help="morris-c10: the history's numerics (default); scene: the cavity's defaults; "
-                         "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass")
+                         "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass; "
+                         "scene-simd: the cavity's defaults with the vectorised pair-once pass")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)
