@@ -1,7 +1,7 @@
 """Throughput of the solver: particle-steps per second on the cavity, compile time excluded.
 
     python benchmarks/throughput.py [--dx 40 80 160] [--steps 300] [--threads N]
-                                    [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather]
+                                    [--formulation morris-c10|scene|scene-kdk|scene-gather|scene-kdk-gather|scene-simd]
                                     [--developed T]
 
 One predictor-corrector step (two rate evaluations) counts once, and so does one kick-drift-kick step (one
@@ -15,7 +15,8 @@ without a ``formulation`` entry) is the cavity's numerics until 2026-12-16 (``mo
 measures the cavity's own default since (Adami + Molteni + shifting, about 1.5x the cost per step,
 benchmarks/results/formulations_cost.md).  Since 2026-12-17 every formulation runs the pair-once rates pass
 (``numerics.pair_loop = "symmetric"``, hemosph.physics.rates_symmetric); ``scene-gather`` and ``scene-kdk-gather`` are
-``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured.
+``scene`` and ``scene-kdk`` with the former gather pass, which the rows before that date measured; ``scene-simd`` is
+``scene`` with the chunked, vectorised pair-once pass (``numerics.pair_loop = "simd"``, hemosph.physics.rates_simd).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ FIELDS = ["date", "commit", "cpu", "threads", "scene", "dx", "n_particles", "n_f
           "t_shear", "t_shifting", "formulation", "start_t"]
 FORMULATIONS = {"morris-c10": MORRIS_C10, "scene": {}, "scene-kdk": {"numerics.integrator": "kdk"},
                 "scene-gather": {"numerics.pair_loop": "gather"},
-                "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"}}
+                "scene-kdk-gather": {"numerics.integrator": "kdk", "numerics.pair_loop": "gather"},
+                "scene-simd": {"numerics.pair_loop": "simd"}}
 
 
 def measure(ndx: int, steps: int, warm: int = 20, formulation: str = "morris-c10", start_t: float = 0.0) -> dict:
@@ -77,7 +79,8 @@ def main(argv=None):
                          "instead of from rest")
     ap.add_argument("--formulation", choices=list(FORMULATIONS), default="morris-c10",
                     help="morris-c10: the history's numerics (default); scene: the cavity's defaults; "
-                         "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass")
+                         "scene-kdk: those with kick-drift-kick integration; -gather: with the gather pass; "
+                         "scene-simd: the cavity's defaults with the vectorised pair-once pass")
     a = ap.parse_args(argv)
     if a.threads:
         set_threads(a.threads)
