@@ -14,6 +14,9 @@ Contract
 * :func:`errors_at_ghia` compares profiles at Ghia's 17 points (in units of U);
   :func:`primary_vortex_centre` locates the primary vortex from the stream function;
   :func:`centreline_figure` draws the profiles over Ghia's points (style of :mod:`analysis.plots`).
+* :data:`BOTELLA_PEYRET_1000` and :func:`spectral_extrema`: the extrema of the centreline profiles at Re = 1000
+  (u_min on x = L/2, v_max and v_min on y = L/2) and their positions against the spectral solution of Botella &
+  Peyret (1998), in per cent of the reference value.
 * :data:`MORRIS_C10` and :data:`SHIFT_C20`: the scene overrides of the cavity's formulation until and since
   2026-12-16, for scripts whose results must keep meaning the same formulation when the default changes.
 
@@ -40,6 +43,8 @@ __all__ = [
     "strip_profiles",
     "interp_profiles",
     "errors_at_ghia",
+    "BOTELLA_PEYRET_1000",
+    "spectral_extrema",
     "primary_vortex_centre",
     "centreline_figure",
 ]
@@ -66,6 +71,16 @@ GHIA_VORTEX_CENTRE: dict[int, tuple[float, float]] = {
     100: (0.6172, 0.7344),
     400: (0.5547, 0.6055),
     1000: (0.5313, 0.5625),
+}
+
+#: The centreline extrema at Re = 1000 of the spectral (Chebyshev, N = 160) solution of Botella, O. & Peyret, R.
+#: (1998) "Benchmark spectral results on the lid-driven cavity flow", Computers & Fluids 27(4), 421-433, Table 9:
+#: {name: (value / U, position / L)}; u_min on the vertical centreline x = L/2 (position = y), v_max and v_min
+#: on the horizontal centreline y = L/2 (position = x).  Ghia et al.'s (1982) table is about 1.5 % off these.
+BOTELLA_PEYRET_1000: dict[str, tuple[float, float]] = {
+    "u_min": (-0.3885698, 0.1717),
+    "v_max": (0.3769447, 0.1578),
+    "v_min": (-0.5270771, 0.9092),
 }
 
 _U_FILE = "ghia1982_u_vertical.csv"
@@ -281,6 +296,48 @@ def errors_at_ghia(
             )
         )
     out["points"] = pd.concat(rows, ignore_index=True)
+    return out
+
+
+def _extremum(coord, val, sign, half_width):
+    """(value, position) of the largest ``sign * val``: the grid extremum refined by a least-squares parabola through
+    the points within ``half_width`` of it (at least its two neighbours)."""
+    coord = np.asarray(coord, float)
+    val = np.asarray(val, float)
+    ok = np.isfinite(coord) & np.isfinite(val)
+    coord, val = coord[ok], val[ok]
+    inner = (coord > 0.0) & (coord < 1.0)  # the wall values are not extrema of the jets
+    ci, vi = coord[inner], val[inner]
+    k = int(np.argmax(sign * vi))
+    sel = np.abs(ci - ci[k]) <= half_width
+    lo, hi = max(k - 1, 0), min(k + 2, ci.size)
+    sel[lo:hi] = True
+    if sel.sum() < 3:
+        return float(vi[k]), float(ci[k])
+    a, b, c = np.polyfit(ci[sel] - ci[k], vi[sel], 2)
+    if sign * a < 0.0:  # a peak: its vertex, kept if inside the window
+        off = -b / (2.0 * a)
+        if abs(off) <= max(half_width, abs(ci[min(k + 1, ci.size - 1)] - ci[k])):
+            return float(c - b * b / (4.0 * a)), float(ci[k] + off)
+    return float(vi[k]), float(ci[k])
+
+
+def spectral_extrema(profile_u: pd.DataFrame, profile_v: pd.DataFrame, *, half_width: float = 0.02) -> dict:
+    """The extrema of centreline profiles at Re = 1000 against Botella & Peyret (1998), :data:`BOTELLA_PEYRET_1000`.
+
+    ``profile_u`` (columns ``y, u``: u/U on x = L/2) gives u_min, ``profile_v`` (``x, v``: v/U on y = L/2) v_max and
+    v_min, each the profile's extreme value inside (0, 1) refined by a least-squares parabola over the points within
+    ``half_width`` (units of L) of the grid extremum (at least the two neighbours; the raw grid value where the fit
+    has no vertex there).  Returns ``{name: {"value", "at", "ref", "ref_at", "err_pct", "shift"}}`` for name in
+    u_min, v_max, v_min, with ``err_pct = 100 (|value| - |ref|) / |ref|`` (negative: a weaker jet than the
+    spectral one) and ``shift = at - ref_at`` (units of L)."""
+    out = {}
+    for name, prof, c, q, sign in (("u_min", profile_u, "y", "u", -1.0), ("v_max", profile_v, "x", "v", 1.0),
+                                   ("v_min", profile_v, "x", "v", -1.0)):
+        val, at = _extremum(prof[c], prof[q], sign, half_width)
+        ref, ref_at = BOTELLA_PEYRET_1000[name]
+        out[name] = {"value": val, "at": at, "ref": ref, "ref_at": ref_at,
+                     "err_pct": 100.0 * (abs(val) - abs(ref)) / abs(ref), "shift": at - ref_at}
     return out
 
 
