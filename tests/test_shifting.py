@@ -109,3 +109,92 @@ def test_cavity_default_stays_on_the_safe_side_of_the_stability_map(compiled):
     sim.advance(8.0, on_step=watch)
     assert seen["drho"] < 0.01, f"max density variation {100 * seen['drho']:.2f} %"
     assert seen["pair"] >= 0.5, f"closest fluid pair {seen['pair']:.3f} dx"
+
+
+# --- numerics.shift_velocity = "taylor": v_a += (d_a . grad) v_a after the shift (issue 23) ---------------------
+
+def _linear(x, y):
+    """A linear velocity field (u, v) = u0 + B r, B = [[0.3, -1.1], [0.7, -0.3]] (divergence-free)."""
+    return 0.2 + 0.3 * x - 1.1 * y, -0.1 + 0.7 * x - 0.3 * y
+
+
+@pytest.mark.parametrize("pairing", ["gather", "symmetric"])
+def test_taylor_velocity_is_exact_for_a_linear_field(compiled, pairing):
+    """On a jittered cavity carrying a linear velocity field (the Adami dummies too: their viscous velocity is the
+    field at their place), the corrected gradient of the corrector's pass (gradient + shifting variant, as the
+    solver compiles it for shift_velocity = taylor) is the field's, and the shifted particles' corrected velocity is
+    the field at their new positions, to round-off; without the correction it is off by B d."""
+    from hemosph.physics.rates_args import RatesConstants, pack
+    from hemosph.physics.rates_symmetric import n_blocks
+    from hemosph.physics.shifting import correct_velocity
+
+    scene = hemosph.load_scene("cavity", {"numerics.dx": 0.05, "guards.min_pair_distance": 0.0})
+    P = builders.build(scene).particles
+    rng = np.random.default_rng(7)
+    f = P.kind == Kind.fluid
+    dx = scene.numerics.dx
+    P.x[f] += rng.uniform(-0.15, 0.15, f.sum()) * dx
+    P.y[f] += rng.uniform(-0.15, 0.15, f.sum()) * dx
+    P.u[:], P.v[:] = _linear(P.x, P.y)
+    P.uw[:], P.vw[:] = P.u, P.v  # the viscous (dummy) velocity of the walls: the same field
+    kern = kernels.get("quartic")
+    nl = neighbors.build("cell_list", P.x, P.y, kern.support(scene.h) * 1.1)
+    half = pairing == "symmetric"
+    if half:
+        neighbors.halve(nl, n_blocks(P.n))
+    w_dx = float(kern.w(np.array([dx]), scene.h)[0])
+    out = [np.zeros(P.n) for _ in range(3)]
+    grad = [np.full(P.n, np.nan) for _ in range(4)]
+    sums = np.zeros((5, P.n))
+    last = np.zeros((2, P.n))
+    k = RatesConstants(scene.h, 0.01, scene.c, 1.0, delta=0.1, w_dx=w_dx)
+    make_rates("quartic", "adami", "molteni", gradient=True, shifting=True, periodic=False, pairing=pairing)(
+        *pack(P, nl, k, (0.0, 0.0), *out, gradient=grad, last_shift=last, shift_sums=sums, half=half))
+    B = np.array([[0.3, -1.1], [0.7, -0.3]])
+    for g, want in zip(grad, B.ravel()):
+        assert np.abs(g[f] - want).max() < 1e-10
+    dmax = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, sums, last, scene.h, 5e-3, 2.0, 0.1 * dx)
+    assert dmax > 1e-4 * dx  # the jittered particles did move
+    wu, wv = _linear(P.x, P.y)
+    off = np.hypot(P.u - wu, P.v - wv)[f].max()
+    assert off > 1e-6  # ... so without the correction their velocity is that of the old place
+    dv = correct_velocity(P.u, P.v, P.kind, last, *grad)
+    assert abs(dv - off) < 1e-9
+    assert np.abs(P.u - wu)[f].max() < 1e-12 and np.abs(P.v - wv)[f].max() < 1e-12
+    assert np.all(P.u[~f] == P.uw[~f])  # walls untouched
+
+
+def test_taylor_velocity_in_the_solver_step(compiled):
+    """The solver applies v += (d . grad) v with the corrector's gradient right after the shift, and only with
+    shift_velocity = taylor."""
+    from hemosph.run.solver import Simulation
+
+    class Recording(Simulation):
+        def _shift(self, dt):
+            self.u_pre, self.v_pre = self.P.u.copy(), self.P.v.copy()
+            return super()._shift(dt)
+
+    over = {"numerics.dx": 1 / 20, "guards.min_pair_distance": 0.0}
+    for mode in ("none", "taylor"):
+        sim = Recording(hemosph.load_scene("cavity", {**over, "numerics.shift_velocity": mode}))
+        sim.advance(0.3)
+        sim.step()
+        f = sim.P.kind == Kind.fluid
+        d = sim._last_shift
+        assert np.abs(d[:, f]).max() > 0
+        du = d[0] * sim._L[0] + d[1] * sim._L[1]
+        dv = d[0] * sim._L[2] + d[1] * sim._L[3]
+        if mode == "none":
+            assert np.all(sim.P.u == sim.u_pre) and np.all(sim.P.v == sim.v_pre)
+            continue
+        assert np.abs(du[f]).max() > 0
+        assert np.abs(sim.P.u - sim.u_pre - du)[f].max() < 1e-15
+        assert np.abs(sim.P.v - sim.v_pre - dv)[f].max() < 1e-15
+
+
+def test_taylor_velocity_needs_shifting():
+    from hemosph.config.scene import SceneError
+
+    with pytest.raises(SceneError, match="shift_velocity"):
+        hemosph.load_scene("cavity", {"numerics.shifting": "none", "numerics.shift_velocity": "taylor"})
+    assert hemosph.load_scene("cavity", {"numerics.shift_velocity": "taylor"}).numerics.shift_velocity == "taylor"

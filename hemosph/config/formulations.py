@@ -72,6 +72,10 @@ _RECORDS = (
     Formulation("numerics.shifting", "fickian", "Fickian particle shifting D = A h |v| dt",
                 "Lind et al. 2012; Skillen et al. 2013", "the concentration and density gradients in the rates "
                 "pass, a shift pass after each step", "paths are no longer exactly material"),
+    Formulation("numerics.shift_velocity", "none", "the velocity stays as it was before the shift"),
+    Formulation("numerics.shift_velocity", "taylor", "v_a += (d_a . grad) v_a after each shift",
+                "Xu et al. 2009; Sun et al. 2019", "the corrected velocity gradient in the corrector's rates pass, "
+                "a velocity update after each shift", "numerics.shifting not none"),
     Formulation("numerics.density_diffusion", "none", "no density diffusion (the paper)"),
     Formulation("numerics.density_diffusion", "molteni", "delta-SPH", "Molteni & Colagrossi 2009",
                 "a diffusion term in the continuity equation, fluid-fluid pairs"),

@@ -199,6 +199,10 @@ class Numerics:
     shift_coefficient: float = _f(2.0, gt=0, le=10, doc="A of the Fickian shifting D = A h |v| dt (used only "
                                                          "when shifting is not none)")
     shift_max: float = _f(0.1, gt=0, le=1, doc="cap of one step's shift, in units of dx")
+    shift_velocity: str = _f("none", choices=F.choices("numerics.shift_velocity"),
+                             doc="velocity of a shifted particle: none (kept as it was) or taylor (v += (d . grad) v "
+                                 "with the corrected velocity gradient, exact for a linear field; "
+                                 "hemosph.physics.shifting); taylor needs numerics.shifting")
     wall_layers: int = _f(3, ge=1, le=8, doc="ghost layers outside each wall")
     beta_max: float = _f(1.5, ge=1, doc="cap of Morris' extrapolation factor beta")
     neighbors: str = _f("cell_list", choices=("cell_list", "all_pairs"), doc="neighbour search")
@@ -718,6 +722,9 @@ def _check_scene(s: Scene) -> None:
     errors = []
     _check_tracking(s, errors)
     _check_periodic(s, errors)
+    if s.numerics.shift_velocity != "none" and s.numerics.shifting == "none":
+        errors.append(f"numerics.shift_velocity = {s.numerics.shift_velocity} corrects the velocity of shifted "
+                      "particles: it needs numerics.shifting (fickian)")
     try:  # a wall treatment that works with one wall pressure only (its record says which)
         F.wall_pressure(s.numerics.wall, s.numerics.wall_pressure)
     except ValueError as e:

@@ -17,10 +17,20 @@ the first term for the volume the previous step's shifts opened or closed around
 density of a closed cavity drifts by ~0.1 % per L/U: the fluid is shifted towards the walls and the pressure
 pushes it back), the second a Taylor step of the density to the new position.  Velocity is not
 re-interpolated (|d| is O(h |v| dt |grad C|), a small fraction of the step's own displacement); mass is
-unchanged.  A shifted particle no longer follows the flow exactly, so shifting is off by default
+unchanged.  ``numerics.shift_velocity = "taylor"`` re-interpolates it, :func:`correct_velocity`:
+
+    v_a <- v_a + (d_a . grad) v_a
+
+with the corrected velocity gradient grad v_a = L_a M_a^-1 of the corrector's rates pass (Bonet & Lok 1999, the
+``gradient=True`` variant of :mod:`hemosph.physics.rates`), the first-order Taylor step of the velocity to the
+shifted position, exact for a linear velocity field (the velocity counterpart of the density step above; Xu et
+al. 2009, Lind et al. 2012, Sun et al. 2019's delta+-SPH).  Without it a shifted particle carries its old
+velocity to a new place: the momentum is transported with v + d/dt but sees only v in the advection, the
+consistency term of the transport-velocity formulation (Adami et al. 2013) left out.  A shifted particle no
+longer follows the flow exactly, so shifting is off by default
 (``numerics.shifting = "none"``) and on only in scenes whose particles are not read as material paths (the
-cavity, geometries/cavity.toml).  It returns the largest |d_a| (m)
-and writes d into ``last`` for the next step.
+cavity, geometries/cavity.toml).  :func:`shift` returns the largest |d_a| (m)
+and writes d into ``last`` for the next step; :func:`correct_velocity` reads it from there.
 """
 
 from __future__ import annotations
@@ -56,3 +66,24 @@ def shift(x, y, u, v, rho, kind, sums, last, h, dt, coefficient, cap):
         if s > big:
             big = s
     return big
+
+
+@jit
+def correct_velocity(u, v, kind, last, dudx, dudy, dvdx, dvdy):
+    """v_a += (d_a . grad) v_a for the fluid particles (kind 0), d_a = ``last`` (the shift :func:`shift` just made),
+    grad v_a = (dudx, dudy; dvdx, dvdy) (the corrected gradient of the corrector's rates pass); returns the largest
+    |delta v_a|."""
+    big = 0.0
+    for i in range(u.shape[0]):
+        if kind[i] != FLUID:
+            continue
+        sx = last[0, i]
+        sy = last[1, i]
+        du = sx * dudx[i] + sy * dudy[i]
+        dv = sx * dvdx[i] + sy * dvdy[i]
+        u[i] += du
+        v[i] += dv
+        s = du * du + dv * dv
+        if s > big:
+            big = s
+    return np.sqrt(big)

@@ -41,7 +41,7 @@ from hemosph.physics.kernels import get as get_kernel
 from hemosph.physics.rates import make_rates
 from hemosph.physics.rates_args import RatesConstants, pack, pack_extrapolation
 from hemosph.physics.rates_symmetric import WORK_COLUMNS, n_blocks
-from hemosph.physics.shifting import shift
+from hemosph.physics.shifting import correct_velocity, shift
 from hemosph.physics.walls import make_wall_extrapolation, visc_velocity_source
 from hemosph.run import boundaries
 from hemosph.run.diagnostics import (
@@ -95,7 +95,10 @@ class Simulation:
         # velocity gradient of the shear history (tracked scenes only; the variant shares V_b grad W)
         self._shifting = num.shifting != "none"
         self._tracked = scene.tracking.select != "none"
-        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion, gradient=self._tracked,
+        # the Taylor velocity correction of a shift reads the same corrected gradient
+        self._taylor = self._shifting and num.shift_velocity == "taylor"
+        self._rates_corr = (make_rates(num.kernel, num.wall, num.density_diffusion,
+                                       gradient=self._tracked or self._taylor,
                                        shifting=self._shifting, periodic=per, tensile=num.tensile_control,
                                        pairing=num.pair_loop)
                             if self._shifting or self._tracked else self._rates)
@@ -305,6 +308,8 @@ class Simulation:
         num, P = self.scene.numerics, self.P
         self.max_shift = shift(P.x, P.y, P.u, P.v, P.rho, P.kind, self._shift_sums, self._last_shift, self.h,
                                dt, num.shift_coefficient, num.shift_max * num.dx)
+        if self._taylor:  # v += (d . grad) v with the corrector's velocity gradient
+            correct_velocity(P.u, P.v, P.kind, self._last_shift, *self._L)
         self.timers["shifting"] += time.perf_counter() - t0
         return True
 
