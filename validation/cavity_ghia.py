@@ -89,6 +89,23 @@ CASES = {
     "re1000-dx40-shifting": (1000, 40, 60.0, _SHIFT, _NEW),
     "re100-dx80-shifting": (100, 80, 30.0, _SHIFT, _NEW),
     "re400-dx80-shifting": (400, 80, 30.0, _SHIFT, _NEW),
+    # issue 23: what damps the wall jets; the default (re1000-dx40-shifting) with one change each
+    "re1000-dx40-noshift": (1000, 40, 60.0, {**_SHIFT, "numerics.shifting": "none"}, "default, shifting off"),
+    "re1000-dx40-taylor": (1000, 40, 60.0, {**_SHIFT, "numerics.shift_velocity": "taylor"},
+                           "default, shifted velocity Taylor-corrected (v += d . grad v)"),
+    "re1000-dx60-shifting": (1000, 60, 60.0, _SHIFT, _NEW),
+    "re1000-dx60-taylor": (1000, 60, 60.0, {**_SHIFT, "numerics.shift_velocity": "taylor"},
+                           "default, shifted velocity Taylor-corrected (v += d . grad v)"),
+    "re1000-dx80-taylor": (1000, 80, 60.0, {**_SHIFT, "numerics.shift_velocity": "taylor"},
+                           "default, shifted velocity Taylor-corrected (v += d . grad v)"),
+    "re1000-dx40-delta005": (1000, 40, 60.0, {**_SHIFT, "numerics.delta": 0.05}, "default, Molteni delta = 0.05"),
+    "re1000-dx40-c40": (1000, 40, 60.0, {**_SHIFT, "numerics.c_factor": 40.0}, "default, c = 40 U"),
+    "re1000-dx40-morris": (1000, 40, 60.0, {**_SHIFT, "numerics.wall": "morris"},
+                           "default, Morris walls (exact wall distance) instead of Adami's"),
+    "re1000-dx40-pb0": (1000, 40, 60.0, {**_SHIFT, "numerics.background_pressure": 0.0}, "default, p_b = 0"),
+    "re1000-dx40-wendland-h2": (1000, 40, 60.0, {**_SHIFT, "numerics.kernel": "wendland_c2",
+                                                 "numerics.h_factor": 2.0},
+                                "default, Wendland C2 at h = 2 dx (support 4 dx)"),
 }
 
 
@@ -199,6 +216,35 @@ def _fmt(r, key, spec, default="-"):
     return format(v, spec)
 
 
+def extrema_rows(rows: list[dict]) -> list[str]:
+    """The spectral-extrema table (Re = 1000 rows whose ``<case>_profiles.csv`` is in validation/cavity, kept rows
+    included): u_min on x = 0.5, v_max and v_min on y = 0.5 against Botella & Peyret (1998), strip and interp."""
+    ref = C.BOTELLA_PEYRET_1000
+    lines = ["## Centreline extrema against the spectral solution (Re = 1000)", "",
+             f"Botella & Peyret (1998): u_min = {ref['u_min'][0]} at y = {ref['u_min'][1]} (x = 0.5), v_max = "
+             f"{ref['v_max'][0]} at x = {ref['v_max'][1]} and v_min = {ref['v_min'][0]} at x = {ref['v_min'][1]} "
+             "(y = 0.5); `analysis.cavity.spectral_extrema` (the averaged profile's extremum refined by a "
+             "parabola over +-0.02 L).  Error: 100 (|sim| - |ref|) / |ref| (negative: a weaker jet); position: the "
+             "extremum's coordinate.", "",
+             "| case | dx | u_min strip / interp (err %) | at y | v_max strip / interp (err %) | at x "
+             "| v_min strip / interp (err %) | at x | wall s |", "|" + "---|" * 9]
+    for r in rows:
+        csv = OUT / f"{r['case']}_profiles.csv"
+        if int(r["Re"]) != 1000 or not csv.exists():
+            continue
+        d = pd.read_csv(csv)
+        e = {k: C.spectral_extrema(pd.DataFrame({"y": d.y, "u": d[f"u_{k}"]}),
+                                   pd.DataFrame({"x": d.y, "v": d[f"v_{k}"]})) for k in ("strip", "interp")}
+        cells = []
+        for name in ("u_min", "v_max", "v_min"):
+            s_, i_ = e["strip"][name], e["interp"][name]
+            cells.append(f"{s_['value']:.4f} / {i_['value']:.4f} ({s_['err_pct']:+.1f} / {i_['err_pct']:+.1f})")
+            cells.append(f"{s_['at']:.3f} / {i_['at']:.3f}")
+        kept = " (kept)" if r.get("kept") else ""
+        lines.append(f"| {r['case']}{kept} | {r['dx']} | " + " | ".join(cells) + f" | {r['wall_s']:.0f} |")
+    return lines
+
+
 def report(rows: list[dict], cmd: str) -> None:
     df = pd.DataFrame(rows)
     df.to_csv(OUT / "summary.csv", index=False, float_format="%.5g")
@@ -227,7 +273,8 @@ def report(rows: list[dict], cmd: str) -> None:
             f"| {_fmt(r, 'min_pair_dx_run', '.3f')} / {_fmt(r, 'min_pair_dx_end', '.3f')} "
             f"| {r['n_fluid']} | {r['wall_s']:.0f} | {r['Mpps']:.2f} |")
     lines += ["", "Figures: `<case>_centrelines.png` (profiles against Ghia), `<case>_energy.png` (kinetic energy).",
-              "Profiles: `<case>_profiles.csv`."]
+              "Profiles: `<case>_profiles.csv`.", ""]
+    lines += extrema_rows(rows)
     notes = OUT / "reading.md"
     if notes.exists():
         lines += ["", notes.read_text().rstrip()]
