@@ -95,6 +95,9 @@ FORMULATIONS = {
         "adami+molteni+shifting-pb05-kdk": ({**_CAVITY_SHIFTING, "numerics.background_pressure": 0.5,
                                              "numerics.integrator": "kdk"},
                                             "the same with kick-drift-kick integration"),
+        # added 2026-12-20 (issue 23): the shifted velocity Taylor-corrected, v += (d . grad) v; not run yet
+        "adami+molteni+shifting-taylor": ({**_CAVITY_SHIFTING, "numerics.shift_velocity": "taylor"},
+                                          "the default with the shifted velocity Taylor-corrected"),
     },
     "lv_simplified": {
         "paper": ({"numerics.eos": "absolute", "numerics.kernel": "quartic", "numerics.density_diffusion": "none",
@@ -132,7 +135,8 @@ FORMULATIONS = {
     },
 }
 FORM_ORDER = ("paper", "relative+morris", "adami+molteni", "wendland+adami+molteni", "adami+molteni+shifting",
-              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-pb100",
+              "adami+molteni+shifting-pb05", "adami+molteni+shifting-pb05-kdk", "adami+molteni+shifting-taylor",
+              "adami+molteni+shifting-pb100",
               "adami+molteni+shifting-pb0-tic-total", "adami+molteni+shifting-pb0-tic-total-adamiwalls")
 
 CLASSES = ("blow-up", "wall penetration", "particle disorder", "compressibility error >3%",
