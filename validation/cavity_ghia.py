@@ -106,6 +106,12 @@ CASES = {
     "re1000-dx40-wendland-h2": (1000, 40, 60.0, {**_SHIFT, "numerics.kernel": "wendland_c2",
                                                  "numerics.h_factor": 2.0},
                                 "default, Wendland C2 at h = 2 dx (support 4 dx)"),
+    "re1000-dx40-h1": (1000, 40, 60.0, {**_SHIFT, "numerics.h_factor": 1.0},
+                       "default, quartic at h = 1.0 dx (support 2.5 dx)"),
+    "re1000-dx40-taylor-h1": (1000, 40, 60.0, {**_SHIFT, "numerics.shift_velocity": "taylor",
+                                               "numerics.h_factor": 1.0}, "taylor, quartic at h = 1.0 dx"),
+    "re1000-dx40-taylor-pb0": (1000, 40, 60.0, {**_SHIFT, "numerics.shift_velocity": "taylor",
+                                                "numerics.background_pressure": 0.0}, "taylor, p_b = 0"),
 }
 
 
