@@ -46,8 +46,7 @@ print("RESULT " + json.dumps(r))
 
 def _env(config: str) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
-    env.update(PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="2", NUMBA_THREADING_LAYER="omp",
-               HEMOSPH_KEEP_OMP_POLICY="1")  # hemosph must not override what this benchmark sets
+    env.update(PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="2", NUMBA_THREADING_LAYER="omp")
     if config in ("ACTIVE", "PASSIVE"):
         env["OMP_WAIT_POLICY"] = config
     elif config.startswith("spin"):

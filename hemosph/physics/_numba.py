@@ -5,24 +5,18 @@ Every compiled function in hemosph is decorated with :func:`jit` (serial) or :fu
 machine code next to the sources, so a second process (a test session, a CLI run) does not pay the
 compile time again.  Threads follow ``NUMBA_NUM_THREADS`` / :func:`set_threads`.
 
-Waiting threads sleep: unless the environment says otherwise (``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` set,
-or ``HEMOSPH_KEEP_OMP_POLICY`` set to keep libgomp's own default), importing this module sets
-``OMP_WAIT_POLICY=PASSIVE`` before numba's OpenMP threading layer starts.  libgomp's default lets a worker
-that waits for the next parallel region spin for a while; on a machine whose cores are all busy (a shared
-workstation, a 2-core CI runner, two runs at once) the spinning worker takes the core the other worker needs
-and every one of a step's parallel regions waits for a thread that is not running: the cavity at 1/80 on two
-threads ran 5-20x slower beside one busy process, against 1.0-1.5x with sleeping workers
-(benchmarks/threading_policy.py, benchmarks/results/threading_policy.md).
+Waiting threads and a shared machine: numba's OpenMP layer (libgomp) lets a worker that waits for the next
+parallel region spin for a while before it sleeps.  hemosph leaves that default alone: on a quiet machine
+sleeping workers (``OMP_WAIT_POLICY=PASSIVE``) made two threads 2x slower (the cavity at 1/80: 9.6 against 4.8
+ms per step; waking a sleeping worker costs this virtual machine about a millisecond), while beside a busy
+program spinning workers made them 7-40x slower (83 ms against 11 ms sleeping;
+benchmarks/threading_policy.py, benchmarks/results/threading_policy.md).  On a machine busy with other work,
+run one thread (``--threads 1``) or set ``OMP_WAIT_POLICY=PASSIVE`` yourself.
 """
 
 from __future__ import annotations
 
-import os
-
-if not any(k in os.environ for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "HEMOSPH_KEEP_OMP_POLICY")):
-    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"  # read by libgomp when numba's omp layer first loads it
-
-import numba  # noqa: E402  (after the wait policy: libgomp reads it when it loads)
+import numba
 
 # Floating point.  Everything compiled with jit/pjit keeps IEEE semantics (FASTMATH = False).  The pair loops
 # (the variant modules of hemosph.physics.variants: hemosph.physics.rates_gather, rates_symmetric,
