@@ -84,7 +84,7 @@ def _developed(ndx: int):
     return scene, sim
 
 
-def profile_steps(ndx: int, steps: int) -> dict:
+def profile_steps(ndx: int, steps: int, builds: int = 30) -> dict:
     scene, sim = _developed(ndx)
     every = scene.guards.check_every
     b0, n0 = sim.n_builds, sim.step_count
@@ -104,13 +104,14 @@ def profile_steps(ndx: int, steps: int) -> dict:
     # the neighbour build alone, one pass against two, alternating on this state
     args = (scene.numerics.neighbors, sim.P.x, sim.P.y, sim.support + sim.skin, sim.period_x)
     one, two = [], []
-    for k in range(2 * BUILDS[0]):
-        saved = neighbors.SINGLE_PASS_MAX
-        if k % 2:
-            neighbors.SINGLE_PASS_MAX = -1
-        t0 = time.process_time()
-        neighbors.build(*args)
-        (two if k % 2 else one).append(time.process_time() - t0)
+    saved = neighbors.SINGLE_PASS_MAX
+    try:
+        for k in range(2 * builds):
+            neighbors.SINGLE_PASS_MAX = -1 if k % 2 else saved
+            t0 = time.process_time()
+            neighbors.build(*args)
+            (two if k % 2 else one).append(time.process_time() - t0)
+    finally:
         neighbors.SINGLE_PASS_MAX = saved
     row["ms_build_one_pass"] = statistics.median(one) * 1e3
     row["ms_build_two_pass"] = statistics.median(two) * 1e3
@@ -137,7 +138,6 @@ def recording_share(ndx: int, t1: float, t2: float) -> tuple[float, float, int]:
     return (rec2 - rec1) / n * 1e3, (w2 - w1) / n * 1e3, n
 
 
-BUILDS = [30]
 LOAD0 = " ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
@@ -150,7 +150,6 @@ def main(argv=None) -> int:
     ap.add_argument("--no-md", action="store_true", help="append to the CSV only")
     a = ap.parse_args(argv)
     set_threads(a.threads)
-    BUILDS[0] = a.builds
     command = "python benchmarks/step_profile.py " + " ".join(shlex.quote(s) for s in (argv or sys.argv[1:]))
     base = {"date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit(), "cpu": cpu_name(),
             "threads": get_threads()}
@@ -158,7 +157,7 @@ def main(argv=None) -> int:
                      progress=False)  # compile
     rows = []
     for ndx in a.dx:
-        row = {**base, **profile_steps(ndx, a.steps)}
+        row = {**base, **profile_steps(ndx, a.steps, a.builds)}
         rec, allms, nrec = recording_share(ndx, 0.25, 1.25 if ndx <= 80 else 0.75)
         row["ms_recording"] = rec
         row["recording_steps"] = nrec
